@@ -1,0 +1,49 @@
+"""cleanScanTuple (Algorithm 1, line 10): points on and behind a detected object.
+
+A point is *on* the object when it lies within ``plane_distance`` of its plane inside the
+rectangle (widened by ``vision_cone_margin``). A point is *behind* it when it lies beyond
+the plane and the ray from the sensor to it passes through the widened rectangle: the
+vision cone of the object.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.config import CleanConfig
+from reflectfilter.geometry import FloatArray, Rectangle
+
+
+def on_surface(rect: Rectangle, points: FloatArray, cfg: CleanConfig) -> NDArray[np.bool_]:
+    """Points on the object's plane inside its rectangle."""
+    sd = rect.plane.signed_distance(points)
+    near = np.abs(sd) <= cfg.plane_distance
+    projected = points - sd[:, None] * rect.plane.normal
+    return near & rect.contains(projected, cfg.vision_cone_margin)
+
+
+def in_vision_cone(
+    rect: Rectangle, origin: FloatArray, points: FloatArray, cfg: CleanConfig
+) -> NDArray[np.bool_]:
+    """Points behind the plane whose ray from ``origin`` crosses the widened rectangle.
+
+    >>> from reflectfilter.geometry import Plane
+    >>> plane = Plane(np.array([-1.0, 0, 0]), 2.0)  # x = 2, normal towards the sensor at 0
+    >>> rect = Rectangle(plane, np.array([2.0, 0, 0]), np.array([[0, 1.0, 0], [0, 0, 1.0]]),
+    ...                  np.array([0.5, 0.5]))
+    >>> pts = np.array([[4.0, 0, 0], [4.0, 0.9, 0], [4.0, 1.5, 0], [1.0, 0, 0]])
+    >>> in_vision_cone(rect, np.zeros(3), pts, CleanConfig()).tolist()
+    [True, True, False, False]
+    """
+    s_origin = float(rect.plane.signed_distance(origin[None, :])[0])
+    sd = rect.plane.signed_distance(points)
+    behind = sd < -cfg.plane_distance
+    out = np.zeros(points.shape[0], np.bool_)
+    idx = np.flatnonzero(behind)
+    if idx.size == 0 or s_origin <= 0:
+        return out
+    t = s_origin / (s_origin - sd[idx])
+    crossing = origin + t[:, None] * (points[idx] - origin)
+    out[idx] = rect.contains(crossing, cfg.vision_cone_margin)
+    return out

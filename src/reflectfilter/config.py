@@ -1,0 +1,186 @@
+"""One typed configuration for the whole pre-filter, with the authors' effective defaults.
+
+Every parameter of the paper lives here (NOTES §2 gives the reference values). The
+sensor-dependent ones sit in :class:`SensorProfile`; the rest follow the stages of
+Algorithm 1. YAML in and out:
+
+>>> cfg = Config()
+>>> cfg.objects.n_object
+100
+>>> Config.from_yaml_text(cfg.to_yaml()) == cfg
+True
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from pathlib import Path
+from typing import Any, Self
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from reflectfilter.errors import ConfigError
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class SensorProfile(_Section):
+    """What the filter needs to know about the scanner (defaults: rotating Hokuyo UTM-30LX-EW)."""
+
+    name: str = "hokuyo-utm30lx-ew"
+    #: Angle between neighbouring beams along a scan line / between lines (coarsest), degrees.
+    #: The rotating Hokuyo: 0.25° along the line, 1.5° between lines (120 lines per half turn).
+    angular_step_deg: float = Field(0.25, gt=0, le=10)
+    line_step_deg: float = Field(1.5, gt=0, le=20)
+    max_echoes: int = Field(3, ge=1, le=8)
+    #: Intensity scale of the device (Hokuyo: 0..65535, Hesai: 0..255).
+    intensity_max: float = Field(65535.0, gt=0)
+
+
+class RangeFilterConfig(_Section):
+    """distanceThresFilter: keep ranges in [d_min, d_max]."""
+
+    d_min: float = Field(0.3, ge=0)
+    d_max: float = Field(30.0, gt=0)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Self:
+        if self.d_min >= self.d_max:
+            raise ValueError("d_min must be below d_max")
+        return self
+
+
+class BoxFilterConfig(_Section):
+    """boxFilter: drop points inside the robot's footprint (sensor frame, metres)."""
+
+    enabled: bool = True
+    min_xyz: tuple[float, float, float] = (-0.1, -0.1, -0.1)
+    max_xyz: tuple[float, float, float] = (0.1, 0.1, 0.1)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Self:
+        if any(lo > hi for lo, hi in zip(self.min_xyz, self.max_xyz, strict=True)):
+            raise ValueError("min_xyz must not exceed max_xyz")
+        return self
+
+
+class OutlierConfig(_Section):
+    """outlierFilter: a point needs ``n_inlier`` neighbours within a radius.
+
+    With ``adaptive`` the radius grows with range so that it spans
+    ``adaptive_spacings`` beam spacings of the profile's coarsest angular step:
+    r(d) = max(radius, adaptive_spacings · d · line_step). A fixed radius is density-blind
+    (NOTES §6): with 120 lines per half turn a surface ~3.5 m away has too few neighbours in
+    0.1 m and would vanish whole.
+    """
+
+    n_inlier: int = Field(20, ge=0, le=1000)
+    radius: float = Field(0.1, gt=0, le=10)
+    adaptive: bool = True
+    adaptive_spacings: float = Field(2.0, gt=0, le=20)
+
+
+class ReflectionConfig(_Section):
+    """identifyReflections: echoes of one pulse further apart than this mark a reflection."""
+
+    echo_distance: float = Field(0.05, gt=0)
+
+
+class ObjectConfig(_Section):
+    """identifyObjects: plane RANSAC on the surface candidates, corners by PCA."""
+
+    n_object: int = Field(100, ge=3)
+    ransac_distance: float = Field(0.1, gt=0)
+    ransac_iterations: int = Field(100, ge=1, le=100000)
+    cluster_tolerance: float = Field(0.05, gt=0)
+    #: Clusters whose smaller PCA extent is below this are lines (edges), not panes.
+    min_extent: float = Field(0.1, ge=0)
+    max_objects: int = Field(16, ge=1)
+
+
+class CleanConfig(_Section):
+    """cleanScanTuple: plane and vision-cone thresholds."""
+
+    plane_distance: float = Field(0.05, gt=0)
+    vision_cone_margin: float = Field(0.05, ge=0)
+
+
+class VoteMode(StrEnum):
+    MAJORITY = "majority"
+    WEIGHTED = "weighted"
+
+
+class CheckConfig(_Section):
+    """analyzeObjectType: the three checks and their vote (NOTES §1 says how each is read)."""
+
+    intensity_factor_threshold: float = Field(0.55, gt=0)
+    icp_max_translation: float = Field(0.6, gt=0)
+    #: Read but unused in the authors' code; here it is applied (radians → degrees: 10°).
+    icp_max_rotation_deg: float = Field(10.0, gt=0, le=180)
+    icp_max_correspondence: float = Field(0.5, gt=0)
+    icp_max_iterations: int = Field(50, ge=1)
+    icp_min_points: int = Field(10, ge=3)
+    similar: float = Field(0.2, gt=0, le=1)
+    vary: float = Field(0.4, gt=0, le=1)
+    min_points: int = Field(10, ge=1)
+    vote: VoteMode = VoteMode.MAJORITY
+
+
+class Config(_Section):
+    """The whole pre-filter configuration."""
+
+    seed: int = Field(0, ge=0)
+    sensor: SensorProfile = SensorProfile()
+    range_filter: RangeFilterConfig = RangeFilterConfig()
+    box_filter: BoxFilterConfig = BoxFilterConfig()
+    outlier: OutlierConfig = OutlierConfig()
+    reflections: ReflectionConfig = ReflectionConfig()
+    #: The second pass, on the surface candidates only (Algorithm 1, line 8).
+    surface_outlier: OutlierConfig = OutlierConfig()
+    objects: ObjectConfig = ObjectConfig()
+    checks: CheckConfig = CheckConfig()
+    clean: CleanConfig = CleanConfig()
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "config") -> Config:
+        """Validate a mapping; errors name the parameter and what is allowed."""
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise ConfigError(f"{source}: expected a mapping of sections, got {type(data).__name__}")
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            where = ".".join(str(p) for p in err["loc"]) or "config"
+            raise ConfigError(f"{source}: parameter '{where}': {err['msg']}") from None
+
+    @classmethod
+    def from_yaml_text(cls, text: str, source: str = "config") -> Config:
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{source}: not valid YAML ({str(exc).splitlines()[0]})") from None
+        return cls.from_dict(data, source)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Config:
+        p = Path(path)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ConfigError(f"{p}: cannot read config ({exc.strerror})") from None
+        return cls.from_yaml_text(text, str(p))
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
+
+    def updated(self, **sections: dict[str, Any]) -> Config:
+        """A copy with some fields of some sections replaced, validated."""
+        data = self.model_dump(mode="json")
+        for name, values in sections.items():
+            data[name] = {**data[name], **values} if isinstance(data[name], dict) else values
+        return Config.from_dict(data)

@@ -1,0 +1,108 @@
+"""identifyObjects (Algorithm 2, line 3): planar objects among the surface candidates.
+
+Surface candidates are clustered (neighbours within a tolerance that follows the beam
+spacing at their range), a plane is fitted to each cluster by seeded RANSAC, and the
+corners, width and height come from the principal axes of the plane's inliers, as the
+paper's PCA feature extractor does. Clusters that are lines rather than panes (furniture
+edges, whose double echoes are the commonest false alarm) are rejected by their extent.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from reflectfilter.config import ObjectConfig, SensorProfile
+from reflectfilter.geometry import FloatArray, Plane, Rectangle
+
+
+@dataclass(frozen=True, slots=True)
+class PlaneCandidate:
+    """A plane found among the surface candidates."""
+
+    rectangle: Rectangle
+    inliers: NDArray[np.intp]  #: indices into the candidate points
+
+    @property
+    def plane(self) -> Plane:
+        return self.rectangle.plane
+
+
+def cluster(
+    points: FloatArray, ranges: FloatArray, cfg: ObjectConfig, sensor: SensorProfile
+) -> NDArray[np.int64]:
+    """Euclidean clusters; two points join when closer than the tolerance at their range.
+
+    The tolerance is the larger of ``cluster_tolerance`` and 1.5 beam spacings at the nearer
+    point's range, so that a pane is not cut into its scan lines.
+    """
+    n = points.shape[0]
+    if n == 0:
+        return np.zeros(0, np.int64)
+    step = np.deg2rad(max(sensor.line_step_deg, sensor.angular_step_deg))
+    tol = np.maximum(cfg.cluster_tolerance, 1.5 * ranges * step)
+    pairs = cKDTree(points).query_pairs(float(tol.max()), output_type="ndarray")
+    if pairs.size:
+        dist = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+        pairs = pairs[dist <= np.minimum(tol[pairs[:, 0]], tol[pairs[:, 1]])]
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    return labels.astype(np.int64)
+
+
+def ransac_plane(
+    points: FloatArray, distance: float, iterations: int, rng: np.random.Generator
+) -> tuple[Plane, NDArray[np.bool_]] | None:
+    """The plane with most inliers over random 3-point samples, refitted on its inliers."""
+    n = points.shape[0]
+    if n < 3:
+        return None
+    samples = rng.integers(0, n, size=(iterations, 3))
+    a, b, c = points[samples[:, 0]], points[samples[:, 1]], points[samples[:, 2]]
+    normals = np.cross(b - a, c - a)
+    length = np.linalg.norm(normals, axis=1)
+    good = length > 1e-12
+    if not good.any():
+        return None
+    normals = normals[good] / length[good, None]
+    offsets = -np.einsum("ij,ij->i", normals, a[good])
+    scores = (np.abs(points @ normals.T + offsets) <= distance).sum(axis=0)
+    best = int(np.argmax(scores))
+    inliers = np.abs(points @ normals[best] + offsets[best]) <= distance
+    plane = Plane.fit(points[inliers])
+    return plane, np.abs(plane.signed_distance(points)) <= distance
+
+
+def identify_objects(
+    points: FloatArray,
+    ranges: FloatArray,
+    origin: FloatArray,
+    cfg: ObjectConfig,
+    sensor: SensorProfile,
+    rng: np.random.Generator,
+) -> list[PlaneCandidate]:
+    """Planar objects among the surface candidates ``points``, largest cluster first."""
+    labels = cluster(points, ranges, cfg, sensor)
+    sizes = np.bincount(labels) if labels.size else np.zeros(0, np.int64)
+    found: list[PlaneCandidate] = []
+    for c in np.argsort(-sizes, kind="stable"):
+        if sizes[c] < cfg.n_object or len(found) >= cfg.max_objects:
+            break
+        members = np.flatnonzero(labels == c)
+        fit = ransac_plane(points[members], cfg.ransac_distance, cfg.ransac_iterations, rng)
+        if fit is None:
+            continue
+        plane, inl = fit
+        if inl.sum() < cfg.n_object:
+            continue
+        inliers = members[inl]
+        rect = Rectangle.from_points(plane.facing(origin), points[inliers])
+        if min(rect.width, rect.height) < cfg.min_extent:
+            continue
+        found.append(PlaneCandidate(rect, inliers))
+    return found

@@ -1,0 +1,245 @@
+"""The 3D-Reflection-Pre-Filter (Algorithm 1), built from its stages.
+
+>>> import numpy as np
+>>> scan = ScanTuple.from_arrays(np.random.default_rng(0).random((500, 3)) + 1.0,
+...                              intensity=np.ones(500), echo=np.ones(500), beam=np.arange(500))
+>>> result = PreFilter().process(scan)
+>>> result.objects
+[]
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.checks import (
+    TypeChecks,
+    intensity_variation,
+    mean_intensity_factor,
+    transformation_check,
+    vote,
+)
+from reflectfilter.clean import in_vision_cone, on_surface
+from reflectfilter.config import Config
+from reflectfilter.errors import ScanDataError
+from reflectfilter.geometry import FloatArray, Rectangle
+from reflectfilter.labels import Label, ObjectType
+from reflectfilter.objects import identify_objects
+from reflectfilter.outlier import outlier
+from reflectfilter.pulses import pulse_ids
+from reflectfilter.range_filter import box, distance_threshold
+from reflectfilter.reflections import identify_reflections
+from reflectfilter.scan import ScanTuple
+
+_SURFACE_LABEL = {
+    ObjectType.MIRROR: Label.MIRROR_SURFACE,
+    ObjectType.GLASS: Label.GLASS_SURFACE,
+    ObjectType.UNRESOLVED: Label.UNRESOLVED,
+}
+_BEHIND_LABEL = {
+    ObjectType.MIRROR: Label.MIRRORED,
+    ObjectType.GLASS: Label.BEHIND_GLASS,
+    ObjectType.UNRESOLVED: Label.UNRESOLVED,
+}
+#: Output fields the filter adds; input fields of these names are kept as ``<name>_input``.
+OUTPUT_FIELDS = ("label", "rx", "ry", "rz")
+
+
+@dataclass(frozen=True, slots=True)
+class DetectedObject:
+    """A mirror or glass pane found in one scan."""
+
+    id: int
+    type: ObjectType
+    rectangle: Rectangle
+    n_surface: int
+    n_behind: int
+    checks: TypeChecks
+
+    @property
+    def width(self) -> float:
+        return self.rectangle.width
+
+    @property
+    def height(self) -> float:
+        return self.rectangle.height
+
+    def to_dict(self) -> dict[str, Any]:
+        c = self.checks
+        return {
+            "id": self.id,
+            "type": self.type.value,
+            "corners": self.rectangle.corners().round(6).tolist(),
+            "width": round(self.width, 6),
+            "height": round(self.height, 6),
+            "plane": [round(v, 9) for v in self.rectangle.plane.as_tuple()],
+            "n_surface": self.n_surface,
+            "n_behind": self.n_behind,
+            "checks": {
+                "mean_intensity_factor": {
+                    "value": c.mean_intensity_factor.value,
+                    "vote": c.mean_intensity_factor.vote.value,
+                },
+                "transformation": {
+                    "rotation_deg": list(c.transformation.rotation_deg),
+                    "translation_m": list(c.transformation.translation_m),
+                    "fitness": c.transformation.fitness,
+                    "converged": c.transformation.converged,
+                    "vote": c.transformation.vote.value,
+                },
+                "intensity_variation": {
+                    "value": c.intensity_variation.value,
+                    "vote": c.intensity_variation.vote.value,
+                },
+            },
+        }
+
+
+@dataclass(slots=True)
+class Result:
+    """Per-point labels and corrected positions aligned with the input, objects and timings."""
+
+    labels: NDArray[np.uint8]
+    corrected: FloatArray
+    objects: list[DetectedObject]
+    timing_ms: dict[str, float] = field(default_factory=dict)
+    config: Config = field(default_factory=Config)
+
+    def counts(self) -> dict[str, int]:
+        """Number of points per label name."""
+        hist = np.bincount(self.labels, minlength=len(Label))
+        return {lab.name.lower(): int(hist[lab]) for lab in Label}
+
+    def labelled_scan(self, scan: ScanTuple) -> ScanTuple:
+        """The input scan with ``label`` and ``rx ry rz`` added (SPEC §2)."""
+        fields = {(f"{k}_input" if k in OUTPUT_FIELDS else k): v for k, v in scan.fields.items()}
+        fields["label"] = self.labels
+        for axis, name in enumerate(("rx", "ry", "rz")):
+            fields[name] = self.corrected[:, axis].astype(np.float32)
+        return ScanTuple(
+            scan.xyz, scan.intensity, scan.echo, scan.beam, fields, scan.viewpoint, scan.aliases
+        )
+
+    def objects_json(self) -> dict[str, Any]:
+        return {
+            "objects": [o.to_dict() for o in self.objects],
+            "timing_ms": {k: round(v, 3) for k, v in self.timing_ms.items()},
+            "config": self.config.model_dump(mode="json"),
+        }
+
+
+class _Timer:
+    def __init__(self) -> None:
+        self.ms: dict[str, float] = {}
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        yield
+        self.ms[name] = self.ms.get(name, 0.0) + (time.perf_counter() - t0) * 1e3
+
+
+class PreFilter:
+    """The pre-filter; one instance can process many scans with the same configuration."""
+
+    def __init__(self, config: Config | None = None) -> None:
+        self.config = config or Config()
+
+    def process(self, scan: ScanTuple) -> Result:
+        """Label every point of ``scan`` and find its mirrors and glass panes."""
+        cfg = self.config
+        timer = _Timer()
+        n = len(scan)
+        if n == 0:
+            raise ScanDataError("scan has no points")
+        xyz, origin = scan.xyz, scan.origin
+        labels = np.full(n, Label.FILTERED, np.uint8)
+        corrected = xyz.copy()
+
+        with timer.stage("distance_threshold"):
+            finite = np.isfinite(xyz).all(axis=1)
+            ranges = np.where(finite, scan.ranges(), np.inf)
+            in_range = distance_threshold(ranges, cfg.range_filter)
+        with timer.stage("box"):
+            in_range &= box(np.where(finite[:, None], scan.local_xyz(), np.inf), cfg.box_filter)
+            candidates = np.flatnonzero(in_range)
+        with timer.stage("outlier"):
+            keep = outlier(xyz[candidates], ranges[candidates], cfg.outlier, cfg.sensor)
+            kept = candidates[keep]
+            labels[kept] = Label.VALID
+        with timer.stage("identify_reflections"):
+            pulse = pulse_ids(scan)
+            refl = identify_reflections(pulse[kept], ranges[kept], cfg.reflections)
+
+        objects: list[DetectedObject] = []
+        if refl.n_affected >= cfg.objects.n_object:
+            with timer.stage("surface_outlier"):
+                surface = kept[refl.surface]
+                ok = outlier(xyz[surface], ranges[surface], cfg.surface_outlier, cfg.sensor)
+                surface = surface[ok]
+            with timer.stage("identify_objects"):
+                rng = np.random.default_rng(cfg.seed)
+                planes = identify_objects(
+                    xyz[surface], ranges[surface], origin, cfg.objects, cfg.sensor, rng
+                )
+            affected = np.zeros(n, np.bool_)
+            affected[kept[refl.affected]] = True
+            # Phantoms are phantoms even when isolated: outlier-dropped points behind a found
+            # plane take its label too (range- and box-filtered points stay filtered).
+            relabel_pool = candidates
+            for cand in planes:
+                # Algorithm 2: go on while enough affected points remain unexplained.
+                if int(affected.sum()) < cfg.objects.n_object:
+                    break
+                rect = cand.rectangle
+                with timer.stage("clean_scan_tuple"):
+                    pool = relabel_pool[
+                        (labels[relabel_pool] == Label.VALID)
+                        | (labels[relabel_pool] == Label.FILTERED)
+                    ]
+                    pts = xyz[pool]
+                    on = on_surface(rect, pts, cfg.clean)
+                    behind = in_vision_cone(rect, origin, pts, cfg.clean)
+                    valid_now = labels[pool] == Label.VALID
+                    on_idx, behind_idx = pool[on & valid_now], pool[behind]
+                    if not affected[behind_idx].any():
+                        continue
+                with timer.stage("analyze_object_type"):
+                    measured_behind = pool[behind & valid_now]
+                    target = pool[valid_now & ~on & ~behind]
+                    checks = self._analyze(scan, rect, on_idx, measured_behind, target)
+                with timer.stage("clean_scan_tuple"):
+                    labels[on_idx] = _SURFACE_LABEL[checks.type]
+                    labels[behind_idx] = _BEHIND_LABEL[checks.type]
+                    if checks.type is ObjectType.MIRROR:
+                        corrected[behind_idx] = rect.plane.reflect(xyz[behind_idx])
+                    affected[behind_idx] = False
+                objects.append(
+                    DetectedObject(
+                        len(objects), checks.type, rect, int(on_idx.size), int(behind_idx.size), checks
+                    )
+                )
+        timer.ms["total"] = sum(timer.ms.values())
+        return Result(labels, corrected, objects, timer.ms, cfg)
+
+    def _analyze(
+        self,
+        scan: ScanTuple,
+        rect: Rectangle,
+        on_idx: NDArray[np.intp],
+        behind_idx: NDArray[np.intp],
+        target_idx: NDArray[np.intp],
+    ) -> TypeChecks:
+        """analyzeObjectType: the three checks and their vote."""
+        cfg = self.config.checks
+        mif = mean_intensity_factor(scan.intensity[on_idx], scan.intensity[behind_idx], cfg)
+        trans = transformation_check(rect.plane, scan.xyz[behind_idx], scan.xyz[target_idx], cfg)
+        var = intensity_variation(scan.intensity[behind_idx], cfg)
+        return TypeChecks(mif, trans, var, vote([mif, trans, var], cfg.vote))
