@@ -1,0 +1,195 @@
+"""The command line: a thin layer over the library.
+
+Every :class:`~reflectfilter.errors.ReflectFilterError` and every usage error is caught
+here once and becomes one line on stderr with exit code 2.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Annotated
+
+import click
+import typer
+
+from reflectfilter.config import Config
+from reflectfilter.errors import OutputError, ReflectFilterError, ScanFormatError
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+    help="Find mirrors and glass in multi-echo lidar scans and clean the scans.",
+)
+
+SCAN_SUFFIXES = (".pcd", ".ply")
+
+
+def _echo_err(message: str) -> None:
+    typer.echo(message, err=True)
+
+
+def load_config(path: Path | None, profile: str | None = None) -> Config:
+    """The configuration: defaults, a sensor profile, then the user's YAML on top."""
+    from reflectfilter.profiles import apply_profile
+
+    cfg = Config.load(path) if path else Config()
+    return apply_profile(cfg, profile) if profile else cfg
+
+
+def expand_inputs(inputs: list[Path]) -> list[Path]:
+    """Files as given; folders expand to the scans they hold, sorted by name."""
+    out: list[Path] = []
+    for p in inputs:
+        if p.is_dir():
+            found = sorted(f for f in p.iterdir() if f.suffix.lower() in SCAN_SUFFIXES)
+            if not found:
+                raise ScanFormatError(f"{p}: folder holds no .pcd or .ply scans")
+            out.extend(found)
+        elif p.exists():
+            out.append(p)
+        else:
+            raise ScanFormatError(f"{p}: no such file or folder")
+    return out
+
+
+def _summary(name: str, n: int, objects: list[dict[str, object]], ms: float) -> str:
+    objs = ", ".join(f"{o['type']} {o['width']:.2f}×{o['height']:.2f} m" for o in objects)
+    return f"{name}: {n} points, {len(objects)} objects" + (f" ({objs})" if objs else "") + (
+        f", {ms:.0f} ms"
+    )
+
+
+@app.command("filter")
+def filter_cmd(
+    inputs: Annotated[list[Path], typer.Argument(help="Scan files (.pcd, .ply) or folders.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output file, or folder for many.")],
+    objects: Annotated[
+        Path | None, typer.Option("--objects", help="Objects JSON (one input only).")
+    ] = None,
+    config: Annotated[Path | None, typer.Option("--config", help="YAML configuration.")] = None,
+    profile: Annotated[
+        str | None, typer.Option("--profile", help="Sensor profile (see `reflectfilter profiles`).")
+    ] = None,
+) -> None:
+    """Pre-filter scans: label every point, find mirrors and glass."""
+    from reflectfilter.io import read_scan
+    from reflectfilter.pipeline import PreFilter
+    from reflectfilter.profiles import profile_for_scan
+
+    files = expand_inputs(inputs)
+    many = len(files) > 1 or any(p.is_dir() for p in inputs)
+    if many and objects is not None:
+        raise OutputError("--objects takes one input; with many, each scan's JSON goes beside it")
+    base_cfg = load_config(config, None)
+    for path, out_path, json_path in _plan(files, output, objects, many):
+        scan = read_scan(path)
+        name = profile or profile_for_scan(scan)
+        cfg = load_config(config, name) if name else base_cfg
+        result = PreFilter(cfg).process(scan)
+        doc = result.objects_json()
+        _write_outputs(out_path, json_path, result.labelled_scan(scan), doc)
+        typer.echo(_summary(path.name, len(scan), doc["objects"], result.timing_ms["total"]))
+
+
+def _plan(
+    files: list[Path], output: Path, objects: Path | None, many: bool
+) -> Iterator[tuple[Path, Path, Path | None]]:
+    if not many:
+        yield files[0], output, objects
+        return
+    if output.exists() and not output.is_dir():
+        raise OutputError(f"{output}: with many inputs the output must be a folder")
+    try:
+        output.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{output}: cannot create folder ({exc.strerror})") from None
+    from rich.progress import Progress
+
+    with Progress(transient=True, console=_stderr_console()) as bar:
+        task = bar.add_task("filtering", total=len(files))
+        for f in files:
+            yield f, output / f.name, output / f"{f.stem}.objects.json"
+            bar.advance(task)
+
+
+def _stderr_console() -> object:
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+def _write_outputs(
+    out_path: Path, json_path: Path | None, labelled: object, doc: dict[str, object]
+) -> None:
+    """Write the scan and its JSON; both or neither (atomic renames)."""
+    from reflectfilter.io import atomic_write, write_scan
+    from reflectfilter.scan import ScanTuple
+
+    assert isinstance(labelled, ScanTuple)
+    if json_path is None:
+        write_scan(out_path, labelled)
+        return
+    with atomic_write(json_path) as tmp_json:
+        tmp_json.write_text(json.dumps(doc, indent=2), encoding="utf-8")
+        write_scan(out_path, labelled)
+
+
+@app.command("config")
+def config_cmd(
+    config: Annotated[Path | None, typer.Option("--config", help="Start from this YAML.")] = None,
+    profile: Annotated[str | None, typer.Option("--profile", help="Sensor profile.")] = None,
+) -> None:
+    """Print the configuration (defaults) as YAML, loadable with --config."""
+    typer.echo(load_config(config, profile).to_yaml(), nl=False)
+
+
+@app.command("profiles")
+def profiles_cmd() -> None:
+    """List the sensor profiles."""
+    from reflectfilter.profiles import PROFILES
+
+    for name, prof in PROFILES.items():
+        typer.echo(f"{name}: {prof.description}")
+
+
+@app.command("simulate")
+def simulate_cmd(
+    scene: Annotated[str, typer.Argument(help="Built-in scene name or scene YAML file.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output scan (.pcd).")],
+    seed: Annotated[int, typer.Option("--seed", help="Random seed.")] = 0,
+) -> None:
+    """Simulate a multi-echo scan of a scene, with its ground truth beside it."""
+    from reflectfilter.io import write_scan
+    from reflectfilter.sim import load_scene, save_truth, simulate
+
+    sim = simulate(load_scene(scene), seed=seed)
+    write_scan(output, sim.scan)
+    save_truth(output.with_suffix(""), sim)
+    typer.echo(f"{output}: {len(sim.scan)} points, truth in {output.with_suffix('')}.truth.*")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the app, turning every known error into one line and exit code 2."""
+    try:
+        app(args=argv, standalone_mode=False)
+    except ReflectFilterError as exc:
+        _echo_err(f"reflectfilter: error: {exc}")
+        return 2
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code)
+    except click.exceptions.Abort:
+        _echo_err("reflectfilter: aborted")
+        return 130
+    except click.ClickException as exc:
+        _echo_err(f"reflectfilter: error: {exc.format_message()}")
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

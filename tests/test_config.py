@@ -1,0 +1,42 @@
+import pytest
+
+from reflectfilter.config import Config
+from reflectfilter.errors import ConfigError
+
+
+def test_defaults_are_the_reference_values() -> None:
+    cfg = Config()
+    assert (cfg.range_filter.d_min, cfg.range_filter.d_max) == (0.3, 30.0)
+    assert (cfg.outlier.n_inlier, cfg.outlier.radius) == (20, 0.1)
+    assert cfg.reflections.echo_distance == 0.05
+    assert (cfg.objects.n_object, cfg.objects.ransac_distance) == (100, 0.1)
+    assert cfg.checks.intensity_factor_threshold == 0.55
+    assert (cfg.checks.similar, cfg.checks.vary, cfg.checks.icp_max_translation) == (0.2, 0.4, 0.6)
+
+
+def test_yaml_round_trip(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    cfg = Config().updated(outlier={"n_inlier": 7}, seed=3)  # type: ignore[arg-type]
+    path = tmp_path / "c.yaml"
+    path.write_text(cfg.to_yaml())
+    assert Config.load(path) == cfg
+
+
+@pytest.mark.parametrize(
+    ("text", "fragment"),
+    [
+        ("outlier: {radius: -1}", "outlier.radius"),
+        ("range_filter: {d_min: 5, d_max: 1}", "range_filter"),
+        ("objects: {n_objekt: 3}", "objects.n_objekt"),
+        ("checks: {vote: loudest}", "checks.vote"),
+        ("[1, 2]", "mapping"),
+        ("a: [", "YAML"),
+    ],
+)
+def test_bad_values_name_the_parameter(text: str, fragment: str) -> None:
+    with pytest.raises(ConfigError, match=fragment.replace(".", r"\.")):
+        Config.from_yaml_text(text, "my.yaml")
+
+
+def test_missing_file_names_it(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ConfigError, match="nope.yaml"):
+        Config.load(tmp_path / "nope.yaml")

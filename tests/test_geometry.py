@@ -1,0 +1,42 @@
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from reflectfilter.geometry import Plane, Rectangle
+
+
+def test_plane_fit_recovers_known_plane() -> None:
+    rng = np.random.default_rng(1)
+    uv = rng.uniform(-1, 1, (200, 2))
+    pts = np.c_[uv, np.full(200, 2.0)]
+    plane = Plane.fit(pts).facing(np.zeros(3))
+    assert np.allclose(plane.normal, [0, 0, -1])
+    assert np.isclose(plane.d, 2.0)
+
+
+def test_rectangle_known_corners_and_size() -> None:
+    # A 0.6 x 0.4 m pane in the plane x = 2, densely sampled.
+    g = np.stack(np.meshgrid(np.linspace(-0.3, 0.3, 61), np.linspace(-0.2, 0.2, 41)), -1)
+    pts = np.c_[np.full(g.shape[0] * g.shape[1], 2.0), g.reshape(-1, 2)]
+    plane = Plane.fit(pts).facing(np.zeros(3))
+    rect = Rectangle.from_points(plane, pts)
+    assert np.isclose(rect.width, 0.6) and np.isclose(rect.height, 0.4)
+    corners = rect.corners()
+    assert np.allclose(np.sort(corners[:, 1]), [-0.3, -0.3, 0.3, 0.3])
+    assert np.allclose(np.sort(corners[:, 2]), [-0.2, -0.2, 0.2, 0.2])
+    assert np.allclose(corners[:, 0], 2.0)
+
+
+@given(st.floats(-5, 5), st.floats(-5, 5), st.floats(-5, 5), st.floats(-3, 3))
+def test_reflection_is_an_involution(a: float, b: float, c: float, d: float) -> None:
+    n = np.array([a, b, c])
+    if np.linalg.norm(n) < 1e-3:
+        n = np.array([1.0, 0, 0])
+    plane = Plane(n / np.linalg.norm(n), d)
+    pts = np.random.default_rng(0).normal(size=(20, 3))
+    assert np.allclose(plane.reflect(plane.reflect(pts)), pts)
+    # The plane is the perpendicular bisector of a point and its image.
+    mid = (pts + plane.reflect(pts)) / 2
+    assert np.allclose(plane.signed_distance(mid), 0, atol=1e-9)
+    homo = np.c_[pts, np.ones(20)] @ plane.reflection_matrix().T
+    assert np.allclose(homo[:, :3], plane.reflect(pts))

@@ -1,0 +1,47 @@
+import numpy as np
+
+from reflectfilter.pulses import azimuth_step, pulse_ids
+from reflectfilter.scan import ScanTuple
+
+
+def _dual_return(step_deg: float, with_ring: bool) -> tuple[ScanTuple, np.ndarray]:
+    az = np.deg2rad(np.arange(-180, 180, step_deg))
+    rings = np.arange(4)
+    A, R = np.meshgrid(az, rings)
+    A, R = A.ravel(), R.ravel()
+    elev = np.deg2rad(R * 2.0 - 3.0)
+    dirs = np.c_[np.cos(elev) * np.cos(A), np.cos(elev) * np.sin(A), np.sin(elev)]
+    n = dirs.shape[0]
+    xyz = np.vstack([dirs * 3.0, dirs * 5.0])
+    fields = {"ring": np.r_[R, R].astype(np.float32)} if with_ring else {}
+    scan = ScanTuple.from_arrays(xyz, intensity=np.ones(2 * n), echo=np.r_[np.ones(n), 2 * np.ones(n)],
+                                 fields=fields)
+    truth = np.r_[np.arange(n), np.arange(n)]
+    return scan, truth
+
+
+def _same_partition(a: np.ndarray, b: np.ndarray) -> bool:
+    _, ia = np.unique(a, return_inverse=True)
+    _, ib = np.unique(b, return_inverse=True)
+    pairs = set(zip(ia.tolist(), ib.tolist(), strict=True))
+    return len(pairs) == len(set(ia.tolist())) == len(set(ib.tolist()))
+
+
+def test_pairing_by_ring_and_azimuth_bin_derived_from_data() -> None:
+    scan, truth = _dual_return(0.6, with_ring=True)
+    assert _same_partition(pulse_ids(scan), truth)
+
+
+def test_pairing_by_nearest_direction_without_ring() -> None:
+    scan, truth = _dual_return(0.6, with_ring=False)
+    assert _same_partition(pulse_ids(scan), truth)
+
+
+def test_beam_id_wins() -> None:
+    scan = ScanTuple.from_arrays(np.ones((3, 3)), beam=[4, 4, 9])
+    assert pulse_ids(scan).tolist() == [4, 4, 9]
+
+
+def test_azimuth_step() -> None:
+    az = np.deg2rad(np.arange(0, 360, 0.2))
+    assert np.isclose(np.rad2deg(azimuth_step(az, np.zeros(az.size, np.int64))), 0.2)
