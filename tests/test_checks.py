@@ -76,8 +76,11 @@ def test_rotation_angles() -> None:
 
 
 def test_vote_majority_and_weighted() -> None:
-    m, g, a = (CheckResult(1.0, Vote.MIRROR, 0.1), CheckResult(1.0, Vote.GLASS, 0.9),
-               CheckResult(None, Vote.ABSTAIN))
+    m, g, a = (
+        CheckResult(1.0, Vote.MIRROR, 0.1),
+        CheckResult(1.0, Vote.GLASS, 0.9),
+        CheckResult(None, Vote.ABSTAIN),
+    )
     assert vote([m, m, g], VoteMode.MAJORITY) is ObjectType.MIRROR
     assert vote([g, g, m], VoteMode.MAJORITY) is ObjectType.GLASS
     assert vote([m, g, a], VoteMode.MAJORITY) is ObjectType.UNRESOLVED

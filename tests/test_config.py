@@ -38,5 +38,5 @@ def test_bad_values_name_the_parameter(text: str, fragment: str) -> None:
 
 
 def test_missing_file_names_it(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    with pytest.raises(ConfigError, match="nope.yaml"):
+    with pytest.raises(ConfigError, match=r"nope\.yaml"):
         Config.load(tmp_path / "nope.yaml")

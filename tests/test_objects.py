@@ -40,8 +40,9 @@ def test_deterministic_by_seed() -> None:
     pts = np.vstack([_pane(rng), rng.uniform(-1, 1, (100, 3)) + [0, 2, 0]])
     ranges = np.linalg.norm(pts, axis=1)
     runs = [
-        identify_objects(pts, ranges, np.zeros(3), ObjectConfig(), SensorProfile(),
-                         np.random.default_rng(7))[0].inliers.tolist()
+        identify_objects(
+            pts, ranges, np.zeros(3), ObjectConfig(), SensorProfile(), np.random.default_rng(7)
+        )[0].inliers.tolist()
         for _ in range(2)
     ]
     assert runs[0] == runs[1]
@@ -50,7 +51,11 @@ def test_deterministic_by_seed() -> None:
 def test_cluster_tolerance_follows_range() -> None:
     # Two scan lines 1.5° apart at 4 m (10.5 cm): one cluster, though 10 cm > 5 cm tolerance.
     line = np.linspace(-0.5, 0.5, 50)
-    pts = np.vstack([np.c_[line, np.full(50, 4.0), np.zeros(50)],
-                     np.c_[line, np.full(50, 4.0), np.full(50, 0.105)]])
+    pts = np.vstack(
+        [
+            np.c_[line, np.full(50, 4.0), np.zeros(50)],
+            np.c_[line, np.full(50, 4.0), np.full(50, 0.105)],
+        ]
+    )
     labels = cluster(pts, np.linalg.norm(pts, axis=1), ObjectConfig(), SensorProfile())
     assert len(set(labels.tolist())) == 1

@@ -14,8 +14,9 @@ def _dual_return(step_deg: float, with_ring: bool) -> tuple[ScanTuple, np.ndarra
     n = dirs.shape[0]
     xyz = np.vstack([dirs * 3.0, dirs * 5.0])
     fields = {"ring": np.r_[R, R].astype(np.float32)} if with_ring else {}
-    scan = ScanTuple.from_arrays(xyz, intensity=np.ones(2 * n), echo=np.r_[np.ones(n), 2 * np.ones(n)],
-                                 fields=fields)
+    scan = ScanTuple.from_arrays(
+        xyz, intensity=np.ones(2 * n), echo=np.r_[np.ones(n), 2 * np.ones(n)], fields=fields
+    )
     truth = np.r_[np.arange(n), np.arange(n)]
     return scan, truth
 

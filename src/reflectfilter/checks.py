@@ -117,9 +117,10 @@ def transformation_check(
     converged = bool(result.converged)
     # Fitness: how much of the reflected set lands on valid points (the strength of the proof).
     fitness = min(1.0, float(result.num_inliers) / max(1, source.shape[0]))
-    small = max(abs(v) for v in trans) <= cfg.icp_max_translation and max(
-        abs(a) for a in angles
-    ) <= cfg.icp_max_rotation_deg
+    small = (
+        max(abs(v) for v in trans) <= cfg.icp_max_translation
+        and max(abs(a) for a in angles) <= cfg.icp_max_rotation_deg
+    )
     is_mirror = converged and small and fitness > 0
     # Margin: worst of translation/rotation headroom, scaled by the fit.
     headroom = min(
@@ -145,7 +146,8 @@ def vote(checks: list[CheckResult], mode: VoteMode) -> ObjectType:
     abstain; a tie (or no vote at all) is unresolved. ``weighted``: each vote counts with
     its margin from its threshold, so a check sitting on its threshold hardly counts.
 
-    >>> m, g, a = CheckResult(1, Vote.MIRROR), CheckResult(1, Vote.GLASS), CheckResult(None, Vote.ABSTAIN)
+    >>> m, g = CheckResult(1, Vote.MIRROR), CheckResult(1, Vote.GLASS)
+    >>> a = CheckResult(None, Vote.ABSTAIN)
     >>> vote([m, m, g], VoteMode.MAJORITY).value, vote([m, g, a], VoteMode.MAJORITY).value
     ('mirror', 'unresolved')
     """

@@ -10,10 +10,12 @@ import json
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
-import click
 import typer
+
+if TYPE_CHECKING:
+    from rich.console import Console
 
 from reflectfilter.config import Config
 from reflectfilter.errors import OutputError, ReflectFilterError, ScanFormatError
@@ -58,16 +60,20 @@ def expand_inputs(inputs: list[Path]) -> list[Path]:
 
 
 def _summary(name: str, n: int, objects: list[dict[str, object]], ms: float) -> str:
-    objs = ", ".join(f"{o['type']} {o['width']:.2f}×{o['height']:.2f} m" for o in objects)
-    return f"{name}: {n} points, {len(objects)} objects" + (f" ({objs})" if objs else "") + (
-        f", {ms:.0f} ms"
+    objs = ", ".join(f"{o['type']} {o['width']:.2f} x {o['height']:.2f} m" for o in objects)
+    return (
+        f"{name}: {n} points, {len(objects)} objects"
+        + (f" ({objs})" if objs else "")
+        + (f", {ms:.0f} ms")
     )
 
 
 @app.command("filter")
 def filter_cmd(
     inputs: Annotated[list[Path], typer.Argument(help="Scan files (.pcd, .ply) or folders.")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Output file, or folder for many.")],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Output file, or folder for many.")
+    ],
     objects: Annotated[
         Path | None, typer.Option("--objects", help="Objects JSON (one input only).")
     ] = None,
@@ -117,7 +123,7 @@ def _plan(
             bar.advance(task)
 
 
-def _stderr_console() -> object:
+def _stderr_console() -> Console:
     from rich.console import Console
 
     return Console(stderr=True)
@@ -180,13 +186,17 @@ def main(argv: list[str] | None = None) -> int:
     except ReflectFilterError as exc:
         _echo_err(f"reflectfilter: error: {exc}")
         return 2
-    except click.exceptions.Exit as exc:
+    except typer.Exit as exc:
         return int(exc.exit_code)
-    except click.exceptions.Abort:
+    except typer.Abort:
         _echo_err("reflectfilter: aborted")
         return 130
-    except click.ClickException as exc:
-        _echo_err(f"reflectfilter: error: {exc.format_message()}")
+    except typer.TyperException as exc:  # usage errors: bad option, missing argument, ...
+        message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
+        if type(exc).__name__ == "NoArgsIsHelpError":  # bare `reflectfilter`: the help
+            typer.echo(message)
+            return 0
+        _echo_err(f"reflectfilter: error: {message}")
         return 2
     return 0
 

@@ -27,7 +27,9 @@ class Plane:
 
     def facing(self, origin: FloatArray) -> Plane:
         """The same plane with its normal towards ``origin`` (the sensor side is positive)."""
-        return self if self.signed_distance(origin[None, :])[0] >= 0 else Plane(-self.normal, -self.d)
+        return (
+            self if self.signed_distance(origin[None, :])[0] >= 0 else Plane(-self.normal, -self.d)
+        )
 
     def signed_distance(self, points: FloatArray) -> FloatArray:
         return points @ self.normal + self.d
@@ -94,4 +96,5 @@ class Rectangle:
     def contains(self, points_in_plane: FloatArray, margin: float = 0.0) -> NDArray[np.bool_]:
         """Whether points (lying in the plane) fall inside the rectangle widened by ``margin``."""
         uv = (points_in_plane - self.centre) @ self.axes.T
-        return np.all(np.abs(uv) <= self.half + margin, axis=1)
+        inside: NDArray[np.bool_] = np.all(np.abs(uv) <= self.half + margin, axis=1)
+        return inside

@@ -21,7 +21,9 @@ def _cell_keys(cells: NDArray[np.int64]) -> NDArray[np.int64]:
     keys = np.empty(n, np.int64)
     for i in range(n):
         keys[i] = (
-            ((cells[i, 0] + _OFFSET) << 42) | ((cells[i, 1] + _OFFSET) << 21) | (cells[i, 2] + _OFFSET)
+            ((cells[i, 0] + _OFFSET) << 42)
+            | ((cells[i, 1] + _OFFSET) << 21)
+            | (cells[i, 2] + _OFFSET)
         )
     return keys
 
@@ -47,7 +49,11 @@ def _count_kernel(
         for dx in range(-1, 2):
             for dy in range(-1, 2):
                 for dz in range(-1, 2):
-                    key = ((cx + dx + _OFFSET) << 42) | ((cy + dy + _OFFSET) << 21) | (cz + dz + _OFFSET)
+                    key = (
+                        ((cx + dx + _OFFSET) << 42)
+                        | ((cy + dy + _OFFSET) << 21)
+                        | (cz + dz + _OFFSET)
+                    )
                     k = np.searchsorted(uniq_keys, key)
                     if k >= uniq_keys.shape[0] or uniq_keys[k] != key:
                         continue
@@ -79,7 +85,9 @@ def _count_fixed_cell(
     keys = keys[order]
     uniq, first = np.unique(keys, return_index=True)
     starts = np.append(first, keys.shape[0]).astype(np.int64)
-    return _count_kernel(query, radius, np.ascontiguousarray(ref[order]), uniq, starts, cell, stop_at)
+    return _count_kernel(
+        query, radius, np.ascontiguousarray(ref[order]), uniq, starts, cell, stop_at
+    )
 
 
 def count_neighbours(

@@ -52,7 +52,8 @@ def cluster(
         pairs = pairs[dist <= np.minimum(tol[pairs[:, 0]], tol[pairs[:, 1]])]
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, labels = connected_components(graph, directed=False)
-    return labels.astype(np.int64)
+    out: NDArray[np.int64] = labels.astype(np.int64)
+    return out
 
 
 def ransac_plane(

@@ -21,7 +21,8 @@ def outlier_radius(
     if not cfg.adaptive:
         return base
     spacing = ranges * np.deg2rad(max(sensor.line_step_deg, sensor.angular_step_deg))
-    return np.maximum(base, cfg.adaptive_spacings * spacing)
+    radius: NDArray[np.float64] = np.maximum(base, cfg.adaptive_spacings * spacing)
+    return radius
 
 
 def outlier(

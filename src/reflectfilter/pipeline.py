@@ -164,11 +164,13 @@ class PreFilter:
         corrected = xyz.copy()
 
         with timer.stage("distance_threshold"):
-            finite = np.isfinite(xyz).all(axis=1)
+            finite = np.asarray(np.isfinite(xyz).all(axis=1), dtype=np.bool_)
             ranges = np.where(finite, scan.ranges(), np.inf)
             in_range = distance_threshold(ranges, cfg.range_filter)
         with timer.stage("box"):
-            in_range &= box(np.where(finite[:, None], scan.local_xyz(), np.inf), cfg.box_filter)
+            in_range = in_range & box(
+                np.where(finite[:, None], scan.local_xyz(), np.inf), cfg.box_filter
+            )
             candidates = np.flatnonzero(in_range)
         with timer.stage("outlier"):
             keep = outlier(xyz[candidates], ranges[candidates], cfg.outlier, cfg.sensor)
@@ -223,7 +225,12 @@ class PreFilter:
                     affected[behind_idx] = False
                 objects.append(
                     DetectedObject(
-                        len(objects), checks.type, rect, int(on_idx.size), int(behind_idx.size), checks
+                        len(objects),
+                        checks.type,
+                        rect,
+                        int(on_idx.size),
+                        int(behind_idx.size),
+                        checks,
                     )
                 )
         timer.ms["total"] = sum(timer.ms.values())

@@ -21,8 +21,9 @@ def azimuth_step(azimuth: NDArray[np.float64], ring: NDArray[np.int64]) -> float
     The typical gap between neighbouring azimuths of one ring: the median of the positive
     gaps, taken on first returns so that second returns of the same pulse do not halve it.
 
-    >>> az = np.deg2rad(np.arange(0, 360, 0.6)); float(np.rad2deg(azimuth_step(az, np.zeros_like(az, dtype=np.int64))))
-    0.6...
+    >>> az = np.deg2rad(np.arange(0, 360, 0.6))
+    >>> round(float(np.rad2deg(azimuth_step(az, np.zeros(az.size, np.int64)))), 6)
+    0.6
     """
     order = np.lexsort((azimuth, ring))
     a, r = azimuth[order], ring[order]
@@ -48,7 +49,8 @@ def pulse_ids(scan: ScanTuple) -> NDArray[np.int64]:
         step = azimuth_step(azimuth[first], ring[first])
         nbins = int(np.ceil(2 * np.pi / step)) + 1
         bins = np.floor((azimuth + np.pi) / step + 0.5).astype(np.int64) % nbins
-        return (ring - ring.min()) * nbins + bins
+        ids: NDArray[np.int64] = (ring - ring.min()) * nbins + bins
+        return ids
     return _pair_by_direction(scan)
 
 

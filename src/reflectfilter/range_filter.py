@@ -15,12 +15,15 @@ def distance_threshold(ranges: NDArray[np.float64], cfg: RangeFilterConfig) -> N
     [False, True, False, False]
     """
     with np.errstate(invalid="ignore"):
-        return (ranges >= cfg.d_min) & (ranges <= cfg.d_max)
+        keep: NDArray[np.bool_] = (ranges >= cfg.d_min) & (ranges <= cfg.d_max)
+    return keep
 
 
 def box(local_xyz: NDArray[np.float64], cfg: BoxFilterConfig) -> NDArray[np.bool_]:
     """Keep points outside the robot's footprint box (sensor frame)."""
     if not cfg.enabled:
         return np.ones(local_xyz.shape[0], dtype=np.bool_)
-    inside = np.all((local_xyz >= cfg.min_xyz) & (local_xyz <= cfg.max_xyz), axis=1)
+    inside: NDArray[np.bool_] = np.all(
+        (local_xyz >= cfg.min_xyz) & (local_xyz <= cfg.max_xyz), axis=1
+    )
     return ~inside

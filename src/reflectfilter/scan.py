@@ -39,7 +39,11 @@ class Pose:
     def __post_init__(self) -> None:
         t = np.asarray(self.translation, dtype=np.float64).reshape(-1)
         q = np.asarray(self.rotation, dtype=np.float64).reshape(-1)
-        if t.shape != (3,) or q.shape != (4,) or not (np.isfinite(t).all() and np.isfinite(q).all()):
+        if (
+            t.shape != (3,)
+            or q.shape != (4,)
+            or not (np.isfinite(t).all() and np.isfinite(q).all())
+        ):
             raise ScanDataError("viewpoint: needs 3 finite translation and 4 quaternion values")
         norm = float(np.linalg.norm(q))
         if norm < 1e-9:
@@ -71,7 +75,9 @@ class Pose:
         return Pose.from_matrix(self.matrix() @ other.matrix())
 
     def is_identity(self) -> bool:
-        return bool(np.allclose(self.translation, 0.0) and np.allclose(np.abs(self.rotation[0]), 1.0))
+        return bool(
+            np.allclose(self.translation, 0.0) and np.allclose(np.abs(self.rotation[0]), 1.0)
+        )
 
 
 def quaternion_to_rotation(q: ArrayLike) -> FloatArray:
@@ -183,7 +189,9 @@ class ScanTuple:
 
     def ranges(self) -> FloatArray:
         """Range d of each point from the sensor."""
-        return np.sqrt(np.einsum("ij,ij->i", self.rays(), self.rays()))
+        r = self.rays()
+        out: FloatArray = np.sqrt(np.einsum("ij,ij->i", r, r))
+        return out
 
     def directions(self) -> FloatArray:
         """Unit ray directions from the sensor (zero for points at the sensor)."""
@@ -191,7 +199,8 @@ class ScanTuple:
         d = np.sqrt(np.einsum("ij,ij->i", r, r))
         with np.errstate(invalid="ignore", divide="ignore"):
             out = r / d[:, None]
-        return np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+        clean: FloatArray = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+        return clean
 
     def local_xyz(self) -> FloatArray:
         """Points in the sensor frame (the inverse of the viewpoint applied)."""
