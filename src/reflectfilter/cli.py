@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from rich.console import Console
 
 from reflectfilter.config import Config
-from reflectfilter.errors import OutputError, ReflectFilterError, ScanFormatError
+from reflectfilter.errors import ConfigError, OutputError, ReflectFilterError, ScanFormatError
 
 app = typer.Typer(
     add_completion=False,
@@ -177,6 +177,50 @@ def simulate_cmd(
     write_scan(output, sim.scan)
     save_truth(output.with_suffix(""), sim)
     typer.echo(f"{output}: {len(sim.scan)} points, truth in {output.with_suffix('')}.truth.*")
+
+
+@app.command("eval")
+def eval_cmd(
+    scenes: Annotated[
+        list[str] | None, typer.Argument(help="Built-in scene names or scene YAML files.")
+    ] = None,
+    seeds: Annotated[str, typer.Option("--seeds", help="Comma-separated seeds.")] = "0,1,2",
+    config: Annotated[Path | None, typer.Option("--config", help="YAML configuration.")] = None,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Write the figures as JSON.")
+    ] = None,
+) -> None:
+    """Simulate scenes, filter them and print the metrics and targets against the truth."""
+    from rich.console import Console
+
+    from reflectfilter.eval.report import point_table, target_rows, target_table
+    from reflectfilter.eval.simulated import evaluate_scene
+    from reflectfilter.sim import builtin_scenes
+
+    seed_list = _parse_seeds(seeds)
+    cfg = load_config(config)
+    names = scenes or list(builtin_scenes())
+    evals = [evaluate_scene(s, seed, cfg) for s in names for seed in seed_list]
+    rows = target_rows(evals)
+    console = Console()
+    console.print(point_table(evals))
+    console.print(target_table(rows))
+    if json_out is not None:
+        from reflectfilter.io import atomic_write
+
+        doc = {"scans": [e.as_dict() for e in evals], "targets": rows}
+        with atomic_write(json_out) as tmp:
+            tmp.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
+
+
+def _parse_seeds(text: str) -> list[int]:
+    try:
+        seeds = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise ConfigError(f"--seeds: expected comma-separated integers, got '{text}'") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise ConfigError(f"--seeds: expected non-negative integers, got '{text}'")
+    return seeds
 
 
 def main(argv: list[str] | None = None) -> int:
