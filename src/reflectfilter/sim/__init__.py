@@ -1,0 +1,40 @@
+"""A multi-echo rotating-scanner simulator with per-point ground truth.
+
+>>> from reflectfilter.sim import builtin_scenes
+>>> "paper-mirror" in builtin_scenes()
+True
+
+Typical use::
+
+    scene = load_scene("paper-mirror")          # or the path of a scene YAML file
+    sim = simulate(scene, SensorModel(), seed=0)
+    sim.scan                                    # a ScanTuple: xyz, intensity, echo, beam, viewpoint
+    sim.truth.cls                               # TruthClass per point, aligned with sim.scan
+    save_truth("out/scan", sim)                 # out/scan.truth.npz + out/scan.truth.json
+"""
+
+from reflectfilter.sim.raycast import simulate
+from reflectfilter.sim.scene import Scene, builtin_scenes, load_scene
+from reflectfilter.sim.sensor import SensorModel
+from reflectfilter.sim.truth import (
+    GroundTruth,
+    SimulatedScan,
+    TrueObject,
+    TruthClass,
+    load_truth,
+    save_truth,
+)
+
+__all__ = [
+    "GroundTruth",
+    "Scene",
+    "SensorModel",
+    "SimulatedScan",
+    "TrueObject",
+    "TruthClass",
+    "builtin_scenes",
+    "load_scene",
+    "load_truth",
+    "save_truth",
+    "simulate",
+]
