@@ -2,13 +2,15 @@
 
 Geometry. The scanner's 270° fan lies in a vertical plane; its 90° blind sector points straight
 down into the mount. The mount turns about its vertical (z) axis, so one line covers both sides of
-the axis and half a turn covers the whole sphere except the cone below the mount. Step ``j`` of a
-line is at ``α = -fov/2 + j·step`` from the mount's up axis (α = 0 points up, ±90° horizontal).
+the axis and half a turn covers the whole sphere except a cone below the mount (the blind sector
+and the mount's shadow, ``mount_shadow_deg`` at each fan end). Step ``j`` of a line is at
+``α = -fov/2 + j·step`` from the mount's up axis (α = 0 points up, ±90° horizontal).
 
 Echo formation (:func:`form_echoes`) turns the traced returns of all footprint sub-rays of a pulse
-into what the device reports: returns closer than ``echo_separation`` merge (energies add, the
-stronger return's range wins), merged echoes below ``detection_threshold`` are lost, ranges get
-noise and mm quantisation, and at most ``max_echoes`` echoes per pulse are kept, nearest first.
+into what the device reports: returns from one surface along one path are one echo; returns
+closer than ``echo_separation`` merge (energies add, the stronger return's range wins); merged
+echoes below ``detection_threshold`` are lost; ranges get noise and mm quantisation; and at most
+``max_echoes`` echoes per pulse are kept, nearest first.
 """
 
 from __future__ import annotations
