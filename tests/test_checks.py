@@ -4,6 +4,7 @@ from reflectfilter.checks import (
     CheckResult,
     intensity_variation,
     mean_intensity_factor,
+    IcpTarget,
     rotation_angles_deg,
     transformation_check,
     vote,
@@ -49,14 +50,15 @@ def test_transformation_check_recovers_mirror_and_rejects_glass() -> None:
     # Phantoms: a part of the room seen in the mirror, i.e. reflected behind y = 4.
     seen = room[rng.choice(room.shape[0], 1500, replace=False)]
     phantoms = mirror.reflect(seen)
-    res = transformation_check(mirror, phantoms, room, CFG)
-    assert res.vote is Vote.MIRROR and res.converged
+    target = IcpTarget(room, CFG.icp_target_voxel)
+    res = transformation_check(mirror, phantoms, target, CFG)
+    assert res.vote is Vote.MIRROR and res.converged and res.fitness > 0.9
     assert max(abs(v) for v in res.translation_m) < 0.05
     assert max(abs(a) for a in res.rotation_deg) < 1.0
     # Glass: real objects behind the pane; reflected they land in empty space.
     behind = np.c_[rng.uniform(-3, 3, 1500), rng.uniform(6, 9, 1500), rng.uniform(0, 3, 1500)]
-    assert transformation_check(mirror, behind, room, CFG).vote is Vote.GLASS
-    assert transformation_check(mirror, behind[:3], room, CFG).vote is Vote.ABSTAIN
+    assert transformation_check(mirror, behind, target, CFG).vote is Vote.GLASS
+    assert transformation_check(mirror, behind[:3], target, CFG).vote is Vote.ABSTAIN
 
 
 def test_transformation_check_measures_a_known_rigid_offset() -> None:
@@ -65,7 +67,8 @@ def test_transformation_check_measures_a_known_rigid_offset() -> None:
     mirror = Plane(np.array([0.0, -1.0, 0.0]), 4.0)
     seen = room[rng.choice(room.shape[0], 3000, replace=False)]
     offset = np.array([0.1, 0.0, 0.05])  # the phantoms are displaced by a known offset
-    res = transformation_check(mirror, mirror.reflect(seen + offset), room, CFG)
+    target = IcpTarget(room, 0.02)
+    res = transformation_check(mirror, mirror.reflect(seen + offset), target, CFG)
     assert np.allclose(res.translation_m, -offset, atol=0.02)
 
 
@@ -85,5 +88,9 @@ def test_vote_majority_and_weighted() -> None:
     assert vote([g, g, m], VoteMode.MAJORITY) is ObjectType.GLASS
     assert vote([m, g, a], VoteMode.MAJORITY) is ObjectType.UNRESOLVED
     assert vote([a, a, a], VoteMode.MAJORITY) is ObjectType.UNRESOLVED
-    # Weighted: one sure glass vote outweighs two unsure mirror votes.
+    # Weighted: one sure glass vote outweighs two unsure mirror votes ...
     assert vote([m, m, g], VoteMode.WEIGHTED) is ObjectType.GLASS
+    # ... and a heavily weighted check outweighs two sure votes against it.
+    sure_m = CheckResult(1.0, Vote.MIRROR, 1.0)
+    assert vote([g, sure_m, g], VoteMode.WEIGHTED, (1.0, 3.0, 1.0)) is ObjectType.MIRROR
+    assert vote([g, sure_m, g], VoteMode.WEIGHTED) is ObjectType.GLASS

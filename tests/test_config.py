@@ -9,7 +9,8 @@ def test_defaults_are_the_reference_values() -> None:
     assert (cfg.range_filter.d_min, cfg.range_filter.d_max) == (0.3, 30.0)
     assert (cfg.outlier.n_inlier, cfg.outlier.radius) == (20, 0.1)
     assert cfg.reflections.echo_distance == 0.05
-    assert (cfg.objects.n_object, cfg.objects.ransac_distance) == (100, 0.1)
+    # n_object 50, not 100: measured reason in config.py (the paper's glass patch is ~90 points).
+    assert (cfg.objects.n_object, cfg.objects.ransac_distance) == (50, 0.1)
     assert cfg.checks.intensity_factor_threshold == 0.55
     assert (cfg.checks.similar, cfg.checks.vary, cfg.checks.icp_max_translation) == (0.2, 0.4, 0.6)
 

@@ -35,6 +35,8 @@ class TransformationResult(CheckResult):
     translation_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     fitness: float = 0.0  #: fraction of reflected points with a valid point near them after ICP
     converged: bool = False
+    #: The 4×4 ICP result T (target ← reflected source); T ∘ reflection is the measured mirror.
+    matrix: FloatArray = field(default_factory=lambda: np.eye(4))
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,62 +91,80 @@ def rotation_angles_deg(r: FloatArray) -> tuple[float, float, float]:
     return (float(np.rad2deg(roll)), float(np.rad2deg(pitch)), float(np.rad2deg(yaw)))
 
 
+class IcpTarget:
+    """The valid points as an ICP target: downsampled once per scan, its k-d tree reused."""
+
+    def __init__(self, points: FloatArray, voxel: float) -> None:
+        import small_gicp
+
+        self.n_points = int(points.shape[0])
+        cloud = small_gicp.PointCloud(np.ascontiguousarray(points, dtype=np.float64))
+        self.cloud = small_gicp.voxelgrid_sampling(cloud, voxel) if self.n_points else cloud
+        self.tree = small_gicp.KdTree(self.cloud)
+
+    def nearest_distance(self, points: FloatArray) -> FloatArray:
+        _, sq = self.tree.batch_nearest_neighbor_search(np.ascontiguousarray(points))
+        return np.sqrt(np.asarray(sq, dtype=np.float64))
+
+
 def transformation_check(
-    plane: Plane, behind: FloatArray, valid: FloatArray, cfg: CheckConfig
+    plane: Plane, behind: FloatArray, target: IcpTarget, cfg: CheckConfig
 ) -> TransformationResult:
     """Reflect the behind-plane points across the plane and register them to the valid points.
 
-    Converged with every |translation| ≤ ``icp_max_translation`` and every |angle| ≤
-    ``icp_max_rotation_deg`` → mirror; otherwise glass. Too few points abstain.
+    Converged with every |translation| ≤ ``icp_max_translation``, every |angle| ≤
+    ``icp_max_rotation_deg`` and a fitness of at least ``icp_min_fitness`` → mirror;
+    otherwise glass. Too few points abstain. The fitness
+    (share of reflected points that land on a valid point after ICP) measures how much of
+    the image the room explains: the margin of the vote.
     """
-    if behind.shape[0] < cfg.icp_min_points or valid.shape[0] < cfg.icp_min_points:
+    if behind.shape[0] < cfg.icp_min_points or target.n_points < cfg.icp_min_points:
         return TransformationResult(None, Vote.ABSTAIN)
     import small_gicp
 
     source = plane.reflect(behind)
     result = small_gicp.align(
-        np.ascontiguousarray(valid, dtype=np.float64),
-        np.ascontiguousarray(source, dtype=np.float64),
+        target.cloud,
+        small_gicp.PointCloud(np.ascontiguousarray(source, dtype=np.float64)),
+        target.tree,
         registration_type="ICP",
-        downsampling_resolution=0.02,
         max_correspondence_distance=cfg.icp_max_correspondence,
         max_iterations=cfg.icp_max_iterations,
         num_threads=1,
     )
     t = np.asarray(result.T_target_source)
     angles = rotation_angles_deg(t[:3, :3])
-    trans = tuple(float(v) for v in t[:3, 3])
+    trans = (float(t[0, 3]), float(t[1, 3]), float(t[2, 3]))
     converged = bool(result.converged)
-    # Fitness: how much of the reflected set lands on valid points (the strength of the proof).
-    fitness = min(1.0, float(result.num_inliers) / max(1, source.shape[0]))
-    small = (
-        max(abs(v) for v in trans) <= cfg.icp_max_translation
-        and max(abs(a) for a in angles) <= cfg.icp_max_rotation_deg
-    )
-    is_mirror = converged and small and fitness > 0
-    # Margin: worst of translation/rotation headroom, scaled by the fit.
-    headroom = min(
-        1 - max(abs(v) for v in trans) / cfg.icp_max_translation,
-        1 - max(abs(a) for a in angles) / cfg.icp_max_rotation_deg,
-    )
-    margin = abs(headroom) * fitness if converged else 0.0
+    moved = source @ t[:3, :3].T + t[:3, 3]
+    fitness = float(np.mean(target.nearest_distance(moved) <= cfg.icp_inlier_distance))
+    worst_t = max(abs(v) for v in trans) / cfg.icp_max_translation
+    worst_r = max(abs(a) for a in angles) / cfg.icp_max_rotation_deg
+    is_mirror = converged and worst_t <= 1 and worst_r <= 1 and fitness >= cfg.icp_min_fitness
+    # Margin of a glass vote: how far past a limit the registration ended.
+    if is_mirror:
+        margin = fitness  # how much of the image the room explains is the proof
+    else:
+        margin = min(1.0, max(max(worst_t, worst_r) - 1, cfg.icp_min_fitness - fitness))
     return TransformationResult(
         float(np.linalg.norm(t[:3, 3])),
         Vote.MIRROR if is_mirror else Vote.GLASS,
-        margin,
+        abs(margin) if converged else 0.0,
         angles,
-        (trans[0], trans[1], trans[2]),
+        trans,
         fitness,
         converged,
+        t,
     )
 
 
-def vote(checks: list[CheckResult], mode: VoteMode) -> ObjectType:
+def vote(checks: list[CheckResult], mode: VoteMode, weights: tuple[float, ...] = ()) -> ObjectType:
     """evaluateResults: the object's type from the checks' votes.
 
     ``majority``: a type needs more votes than the other among the checks that did not
     abstain; a tie (or no vote at all) is unresolved. ``weighted``: each vote counts with
-    its margin from its threshold, so a check sitting on its threshold hardly counts.
+    its margin from its threshold (capped at 1), times the check's weight, so a check
+    sitting on its threshold hardly counts.
 
     >>> m, g = CheckResult(1, Vote.MIRROR), CheckResult(1, Vote.GLASS)
     >>> a = CheckResult(None, Vote.ABSTAIN)
@@ -152,9 +172,10 @@ def vote(checks: list[CheckResult], mode: VoteMode) -> ObjectType:
     ('mirror', 'unresolved')
     """
     if mode is VoteMode.WEIGHTED:
+        w = weights or (1.0,) * len(checks)
         score = sum(
-            (c.margin if c.vote is Vote.MIRROR else -c.margin)
-            for c in checks
+            wi * min(1.0, c.margin) * (1 if c.vote is Vote.MIRROR else -1)
+            for c, wi in zip(checks, w, strict=True)
             if c.vote is not Vote.ABSTAIN
         )
     else:

@@ -1,18 +1,35 @@
 """cleanScanTuple (Algorithm 1, line 10): points on and behind a detected object.
 
 A point is *on* the object when it lies within ``plane_distance`` of its plane inside the
-rectangle (widened by ``vision_cone_margin``). A point is *behind* it when it lies beyond
+rectangle. A point is *behind* it when it lies beyond
 the plane and the ray from the sensor to it passes through the widened rectangle: the
 vision cone of the object.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import CleanConfig
 from reflectfilter.geometry import FloatArray, Rectangle
+from reflectfilter.labels import Label, ObjectType
+
+if TYPE_CHECKING:
+    from reflectfilter.separate import FoundObject
+
+SURFACE_LABEL = {
+    ObjectType.MIRROR: Label.MIRROR_SURFACE,
+    ObjectType.GLASS: Label.GLASS_SURFACE,
+    ObjectType.UNRESOLVED: Label.UNRESOLVED,
+}
+BEHIND_LABEL = {
+    ObjectType.MIRROR: Label.MIRRORED,
+    ObjectType.GLASS: Label.BEHIND_GLASS,
+    ObjectType.UNRESOLVED: Label.UNRESOLVED,
+}
 
 
 def on_surface(rect: Rectangle, points: FloatArray, cfg: CleanConfig) -> NDArray[np.bool_]:
@@ -20,7 +37,8 @@ def on_surface(rect: Rectangle, points: FloatArray, cfg: CleanConfig) -> NDArray
     sd = rect.plane.signed_distance(points)
     near = np.abs(sd) <= cfg.plane_distance
     projected = points - sd[:, None] * rect.plane.normal
-    return near & rect.contains(projected, cfg.vision_cone_margin)
+    # No margin here: the margin widens the cone only, so the wall around a mirror stays valid.
+    return near & rect.contains(projected)
 
 
 def in_vision_cone(
@@ -47,3 +65,14 @@ def in_vision_cone(
     crossing = origin + t[:, None] * (points[idx] - origin)
     out[idx] = rect.contains(crossing, cfg.vision_cone_margin)
     return out
+
+
+def clean_scan_tuple(
+    labels: NDArray[np.uint8], corrected: FloatArray, xyz: FloatArray, objects: list[FoundObject]
+) -> None:
+    """Label the points of each object (in place); mirrored points move back across the mirror."""
+    for obj in objects:
+        labels[obj.surface] = SURFACE_LABEL[obj.type]
+        labels[obj.behind] = BEHIND_LABEL[obj.type]
+        if obj.type is ObjectType.MIRROR:
+            corrected[obj.behind] = obj.rectangle.plane.reflect(xyz[obj.behind])

@@ -6,7 +6,7 @@ Algorithm 1. YAML in and out:
 
 >>> cfg = Config()
 >>> cfg.objects.n_object
-100
+50
 >>> Config.from_yaml_text(cfg.to_yaml()) == cfg
 True
 """
@@ -80,7 +80,9 @@ class OutlierConfig(_Section):
     n_inlier: int = Field(20, ge=0, le=1000)
     radius: float = Field(0.1, gt=0, le=10)
     adaptive: bool = True
-    adaptive_spacings: float = Field(2.0, gt=0, le=20)
+    #: 3 measured on the simulated scenes: with 2, 1.1 % of the real points of `clutter` and
+    #: 18 % of the points behind the `paper-glass` doors were dropped; with 3, < 0.1 %.
+    adaptive_spacings: float = Field(3.0, gt=0, le=20)
 
 
 class ReflectionConfig(_Section):
@@ -92,13 +94,30 @@ class ReflectionConfig(_Section):
 class ObjectConfig(_Section):
     """identifyObjects: plane RANSAC on the surface candidates, corners by PCA."""
 
-    n_object: int = Field(100, ge=3)
+    #: 50, not the reference 100: at 120 lines per half turn the paper's own 24 × 21 cm glass
+    #: patch at 2 m holds only ~90 points (86 in the simulated `paper-glass`).
+    n_object: int = Field(50, ge=3)
     ransac_distance: float = Field(0.1, gt=0)
     ransac_iterations: int = Field(100, ge=1, le=100000)
     cluster_tolerance: float = Field(0.05, gt=0)
+    #: Two candidates join a cluster within this many beam spacings at their range (or
+    #: ``cluster_tolerance``, the larger): 2.5 bridges one missing scan line, which a mirror
+    #: shows where it reflects the beam back to the robot or onto a floor at grazing angle.
+    cluster_spacings: float = Field(2.5, ge=0)
+    #: After RANSAC the plane is refitted on the candidates within this distance of it.
+    refine_distance: float = Field(0.03, gt=0)
     #: Clusters whose smaller PCA extent is below this are lines (edges), not panes.
     min_extent: float = Field(0.1, ge=0)
     max_objects: int = Field(16, ge=1)
+    #: Beyond the paper: grow the rectangle over the plane crossings of the rays to points lying
+    #: more than ``grow_depth`` behind it, connected to the surface candidates. A mirror's
+    #: single-echo phantoms and a pane's see-through area then belong to the object too.
+    grow: bool = True
+    grow_depth: float = Field(0.1, gt=0)
+    grow_limit: float = Field(2.0, ge=0)
+    #: Explained phantoms join across gaps of this many beam spacings: a mirror image has
+    #: holes where the reflected beam finds nothing it can detect (a floor at grazing angle).
+    grow_spacings: float = Field(4.0, ge=0)
 
 
 class CleanConfig(_Section):
@@ -123,10 +142,30 @@ class CheckConfig(_Section):
     icp_max_correspondence: float = Field(0.5, gt=0)
     icp_max_iterations: int = Field(50, ge=1)
     icp_min_points: int = Field(10, ge=3)
+    #: A reflected point is explained by the room when a valid point lies this close after ICP.
+    icp_inlier_distance: float = Field(0.1, gt=0)
+    #: A mirror vote needs this share of the reflected points explained: ICP that finds no
+    #: correspondences stays at the identity, which must not pass for a mirror.
+    icp_min_fitness: float = Field(0.5, ge=0, le=1)
+    #: Beyond the paper: a mirror's plane is re-measured from ICP ∘ reflection (the phantoms
+    #: registered onto the room) when that plane lies within these limits of the fitted one.
+    #: A plane fitted to a small pane tilts by a degree or two; reflected 3 m behind it, that
+    #: is 10–20 cm of back-projection error.
+    refine_plane: bool = True
+    refine_max_angle_deg: float = Field(5.0, ge=0)
+    refine_max_offset: float = Field(0.1, ge=0)
+    #: Voxel size of the ICP target (the valid points), for speed.
+    icp_target_voxel: float = Field(0.05, gt=0)
     similar: float = Field(0.2, gt=0, le=1)
     vary: float = Field(0.4, gt=0, le=1)
     min_points: int = Field(10, ge=1)
-    vote: VoteMode = VoteMode.MAJORITY
+    #: ``weighted`` (measured better than the paper's majority: see the README): the
+    #: geometric check weighs ``icp_weight`` against 1 for each intensity check. Both
+    #: intensity checks sit near their thresholds in the paper's own table (NOTES §1.5) and
+    #: point the wrong way on a mirror that reflects evenly lit walls; the registration of
+    #: the reflected points onto the room is the physical proof.
+    vote: VoteMode = VoteMode.WEIGHTED
+    icp_weight: float = Field(3.0, ge=0)
 
 
 class Config(_Section):
@@ -138,8 +177,9 @@ class Config(_Section):
     box_filter: BoxFilterConfig = BoxFilterConfig()
     outlier: OutlierConfig = OutlierConfig()
     reflections: ReflectionConfig = ReflectionConfig()
-    #: The second pass, on the surface candidates only (Algorithm 1, line 8).
-    surface_outlier: OutlierConfig = OutlierConfig()
+    #: The second pass, on the surface candidates only (Algorithm 1, line 8). Tighter (2 beam
+    #: spacings) so that the thin strips of double echoes along furniture edges drop out.
+    surface_outlier: OutlierConfig = OutlierConfig(adaptive_spacings=2.0)
     objects: ObjectConfig = ObjectConfig()
     checks: CheckConfig = CheckConfig()
     clean: CleanConfig = CleanConfig()

@@ -38,14 +38,14 @@ def cluster(
 ) -> NDArray[np.int64]:
     """Euclidean clusters; two points join when closer than the tolerance at their range.
 
-    The tolerance is the larger of ``cluster_tolerance`` and 1.5 beam spacings at the nearer
-    point's range, so that a pane is not cut into its scan lines.
+    The tolerance is the larger of ``cluster_tolerance`` and ``cluster_spacings`` beam
+    spacings at the nearer point's range, so that a pane is not cut into its scan lines.
     """
     n = points.shape[0]
     if n == 0:
         return np.zeros(0, np.int64)
     step = np.deg2rad(max(sensor.line_step_deg, sensor.angular_step_deg))
-    tol = np.maximum(cfg.cluster_tolerance, 1.5 * ranges * step)
+    tol = np.maximum(cfg.cluster_tolerance, cfg.cluster_spacings * ranges * step)
     pairs = cKDTree(points).query_pairs(float(tol.max()), output_type="ndarray")
     if pairs.size:
         dist = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
@@ -57,9 +57,17 @@ def cluster(
 
 
 def ransac_plane(
-    points: FloatArray, distance: float, iterations: int, rng: np.random.Generator
+    points: FloatArray,
+    distance: float,
+    iterations: int,
+    rng: np.random.Generator,
+    refine_distance: float | None = None,
 ) -> tuple[Plane, NDArray[np.bool_]] | None:
-    """The plane with most inliers over random 3-point samples, refitted on its inliers."""
+    """The plane with most inliers over random 3-point samples, refitted on its inliers.
+
+    The refit uses the points within ``refine_distance`` (default: ``distance``) of the best
+    sample plane: RANSAC's loose threshold finds the plane, a tight one places it.
+    """
     n = points.shape[0]
     if n < 3:
         return None
@@ -76,6 +84,10 @@ def ransac_plane(
     best = int(np.argmax(scores))
     inliers = np.abs(points @ normals[best] + offsets[best]) <= distance
     plane = Plane.fit(points[inliers])
+    if refine_distance is not None:
+        close = np.abs(plane.signed_distance(points)) <= refine_distance
+        if close.sum() >= 3:
+            plane = Plane.fit(points[close])
     return plane, np.abs(plane.signed_distance(points)) <= distance
 
 
@@ -95,15 +107,55 @@ def identify_objects(
         if sizes[c] < cfg.n_object or len(found) >= cfg.max_objects:
             break
         members = np.flatnonzero(labels == c)
-        fit = ransac_plane(points[members], cfg.ransac_distance, cfg.ransac_iterations, rng)
+        fit = ransac_plane(
+            points[members], cfg.ransac_distance, cfg.ransac_iterations, rng, cfg.refine_distance
+        )
         if fit is None:
             continue
         plane, inl = fit
         if inl.sum() < cfg.n_object:
             continue
         inliers = members[inl]
-        rect = Rectangle.from_points(plane.facing(origin), points[inliers])
+        rect = Rectangle.from_points(plane.facing(origin), points[inliers], sampled=True)
         if min(rect.width, rect.height) < cfg.min_extent:
             continue
         found.append(PlaneCandidate(rect, inliers))
     return found
+
+
+def plane_crossings(plane: Plane, origin: FloatArray, points: FloatArray) -> FloatArray:
+    """Where the rays from ``origin`` to ``points`` cross the plane (points behind it)."""
+    s_origin = float(plane.signed_distance(origin[None, :])[0])
+    t = s_origin / (s_origin - plane.signed_distance(points))
+    crossing: FloatArray = origin + t[:, None] * (points - origin)
+    return crossing
+
+
+def grow_extent(
+    rect: Rectangle,
+    seeds: FloatArray,
+    joinable: FloatArray,
+    origin: FloatArray,
+    cfg: ObjectConfig,
+    sensor: SensorProfile,
+) -> Rectangle:
+    """The rectangle grown over the ``joinable`` points connected to the ``seeds``.
+
+    Both sets are projected onto the rectangle's plane; joinable points further than
+    ``grow_limit`` from the rectangle are not considered. Points join across gaps of
+    ``grow_spacings`` beam spacings.
+    """
+    plane = rect.plane
+    if joinable.shape[0] == 0:
+        return rect
+    project = lambda p: p - plane.signed_distance(p)[:, None] * plane.normal  # noqa: E731
+    near = project(joinable)
+    near = near[rect.contains(near, cfg.grow_limit)]
+    if near.shape[0] == 0:
+        return rect
+    on_seeds = project(seeds)
+    both = np.vstack([on_seeds, near])
+    wide = cfg.model_copy(update={"cluster_spacings": cfg.grow_spacings})
+    labels = cluster(both, np.linalg.norm(both - origin, axis=1), wide, sensor)
+    connected = np.isin(labels, np.unique(labels[: on_seeds.shape[0]]))
+    return Rectangle.from_points(plane, both[connected], sampled=True)

@@ -15,7 +15,7 @@ def outlier_radius(
     """Search radius per point: fixed, or growing with range to span a few beam spacings.
 
     >>> outlier_radius(np.array([1.0, 10.0]), OutlierConfig(), SensorProfile()).round(3).tolist()
-    [0.1, 0.524]
+    [0.1, 0.785]
     """
     base = np.full(ranges.shape, cfg.radius)
     if not cfg.adaptive:

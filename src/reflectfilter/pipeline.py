@@ -19,14 +19,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.checks import (
-    TypeChecks,
-    intensity_variation,
-    mean_intensity_factor,
-    transformation_check,
-    vote,
-)
-from reflectfilter.clean import in_vision_cone, on_surface
+from reflectfilter.checks import IcpTarget, TypeChecks
+from reflectfilter.clean import clean_scan_tuple
 from reflectfilter.config import Config
 from reflectfilter.errors import ScanDataError
 from reflectfilter.geometry import FloatArray, Rectangle
@@ -37,17 +31,8 @@ from reflectfilter.pulses import pulse_ids
 from reflectfilter.range_filter import box, distance_threshold
 from reflectfilter.reflections import identify_reflections
 from reflectfilter.scan import ScanTuple
+from reflectfilter.separate import FoundObject, separate_objects
 
-_SURFACE_LABEL = {
-    ObjectType.MIRROR: Label.MIRROR_SURFACE,
-    ObjectType.GLASS: Label.GLASS_SURFACE,
-    ObjectType.UNRESOLVED: Label.UNRESOLVED,
-}
-_BEHIND_LABEL = {
-    ObjectType.MIRROR: Label.MIRRORED,
-    ObjectType.GLASS: Label.BEHIND_GLASS,
-    ObjectType.UNRESOLVED: Label.UNRESOLVED,
-}
 #: Output fields the filter adds; input fields of these names are kept as ``<name>_input``.
 OUTPUT_FIELDS = ("label", "rx", "ry", "rz")
 
@@ -180,7 +165,7 @@ class PreFilter:
             pulse = pulse_ids(scan)
             refl = identify_reflections(pulse[kept], ranges[kept], cfg.reflections)
 
-        objects: list[DetectedObject] = []
+        found: list[FoundObject] = []
         if refl.n_affected >= cfg.objects.n_object:
             with timer.stage("surface_outlier"):
                 surface = kept[refl.surface]
@@ -191,62 +176,34 @@ class PreFilter:
                 planes = identify_objects(
                     xyz[surface], ranges[surface], origin, cfg.objects, cfg.sensor, rng
                 )
-            affected = np.zeros(n, np.bool_)
-            affected[kept[refl.affected]] = True
-            # Phantoms are phantoms even when isolated: outlier-dropped points behind a found
-            # plane take its label too (range- and box-filtered points stay filtered).
-            relabel_pool = candidates
-            for cand in planes:
-                # Algorithm 2: go on while enough affected points remain unexplained.
-                if int(affected.sum()) < cfg.objects.n_object:
-                    break
-                rect = cand.rectangle
-                with timer.stage("clean_scan_tuple"):
-                    pool = relabel_pool[
-                        (labels[relabel_pool] == Label.VALID)
-                        | (labels[relabel_pool] == Label.FILTERED)
-                    ]
-                    pts = xyz[pool]
-                    on = on_surface(rect, pts, cfg.clean)
-                    behind = in_vision_cone(rect, origin, pts, cfg.clean)
-                    valid_now = labels[pool] == Label.VALID
-                    on_idx, behind_idx = pool[on & valid_now], pool[behind]
-                    if not affected[behind_idx].any():
-                        continue
-                with timer.stage("analyze_object_type"):
-                    measured_behind = pool[behind & valid_now]
-                    target = pool[valid_now & ~on & ~behind]
-                    checks = self._analyze(scan, rect, on_idx, measured_behind, target)
-                with timer.stage("clean_scan_tuple"):
-                    labels[on_idx] = _SURFACE_LABEL[checks.type]
-                    labels[behind_idx] = _BEHIND_LABEL[checks.type]
-                    if checks.type is ObjectType.MIRROR:
-                        corrected[behind_idx] = rect.plane.reflect(xyz[behind_idx])
-                    affected[behind_idx] = False
-                objects.append(
-                    DetectedObject(
-                        len(objects),
-                        checks.type,
-                        rect,
-                        int(on_idx.size),
-                        int(behind_idx.size),
-                        checks,
+            if planes:
+                with timer.stage("separate_objects"):
+                    kept_mask = labels == Label.VALID
+                    affected = np.zeros(n, np.bool_)
+                    affected[kept[refl.affected]] = True
+                    target = IcpTarget(
+                        xyz[kept_mask & ~affected & ~np.isin(np.arange(n), surface)],
+                        cfg.checks.icp_target_voxel,
                     )
-                )
+                    relabel = np.zeros(n, np.bool_)
+                    relabel[candidates] = True
+                    found = separate_objects(
+                        scan,
+                        planes,
+                        xyz[surface],
+                        kept_mask,
+                        relabel,
+                        affected,
+                        target,
+                        cfg,
+                    )
+                with timer.stage("clean_scan_tuple"):
+                    clean_scan_tuple(labels, corrected, xyz, found)
+        objects = [
+            DetectedObject(
+                i, f.type, f.rectangle, int(f.surface.size), int(f.behind.size), f.checks
+            )
+            for i, f in enumerate(found)
+        ]
         timer.ms["total"] = sum(timer.ms.values())
         return Result(labels, corrected, objects, timer.ms, cfg)
-
-    def _analyze(
-        self,
-        scan: ScanTuple,
-        rect: Rectangle,
-        on_idx: NDArray[np.intp],
-        behind_idx: NDArray[np.intp],
-        target_idx: NDArray[np.intp],
-    ) -> TypeChecks:
-        """analyzeObjectType: the three checks and their vote."""
-        cfg = self.config.checks
-        mif = mean_intensity_factor(scan.intensity[on_idx], scan.intensity[behind_idx], cfg)
-        trans = transformation_check(rect.plane, scan.xyz[behind_idx], scan.xyz[target_idx], cfg)
-        var = intensity_variation(scan.intensity[behind_idx], cfg)
-        return TypeChecks(mif, trans, var, vote([mif, trans, var], cfg.vote))
