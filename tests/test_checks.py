@@ -2,9 +2,9 @@ import numpy as np
 
 from reflectfilter.checks import (
     CheckResult,
+    IcpTarget,
     intensity_variation,
     mean_intensity_factor,
-    IcpTarget,
     rotation_angles_deg,
     transformation_check,
     vote,

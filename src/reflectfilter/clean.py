@@ -36,7 +36,7 @@ def on_surface(rect: Rectangle, points: FloatArray, cfg: CleanConfig) -> NDArray
     """Points on the object's plane inside its rectangle."""
     sd = rect.plane.signed_distance(points)
     near = np.abs(sd) <= cfg.plane_distance
-    projected = points - sd[:, None] * rect.plane.normal
+    projected = rect.plane.project(points)
     # No margin here: the margin widens the cone only, so the wall around a mirror stays valid.
     return near & rect.contains(projected)
 

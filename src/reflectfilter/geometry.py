@@ -67,6 +67,11 @@ class Plane:
         c = abs(float(self.normal @ other.normal))
         return float(np.degrees(np.arccos(min(1.0, c))))
 
+    def project(self, points: FloatArray) -> FloatArray:
+        """The feet of the perpendiculars from the points onto the plane."""
+        foot: FloatArray = points - self.signed_distance(points)[:, None] * self.normal
+        return foot
+
     def as_tuple(self) -> tuple[float, float, float, float]:
         a, b, c = (float(v) for v in self.normal)
         return (a, b, c, float(self.d))
@@ -88,11 +93,13 @@ class Rectangle:
         The paper takes the principal axes (PCA); PCA tilts when the points cover the
         rectangle unevenly (a mirror's phantoms are dense where it reflects walls and sparse
         where it reflects the floor), so the axes here are those of the minimum-area
-        rectangle around the points, which a rectangular object's hits fit exactly. With ``sampled``, the points are beam hits on a surface that goes on past them: the
-        extent is widened by half the typical sample spacing along each axis at each side, the
-        expected distance from the outermost hit to the true edge.
+        rectangle around the points, which a rectangular object's hits fit exactly.
+
+        With ``sampled``, the points are beam hits on a surface that goes on past them: the
+        extent is widened by half the typical sample spacing along each axis at each side,
+        the expected distance from the outermost hit to the true edge.
         """
-        on = points - plane.signed_distance(points)[:, None] * plane.normal
+        on = plane.project(points)
         mean = on.mean(axis=0)
         cov = np.cov((on - mean).T) if on.shape[0] > 1 else np.eye(3)
         w, v = np.linalg.eigh(cov)

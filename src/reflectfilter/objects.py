@@ -148,12 +148,11 @@ def grow_extent(
     plane = rect.plane
     if joinable.shape[0] == 0:
         return rect
-    project = lambda p: p - plane.signed_distance(p)[:, None] * plane.normal  # noqa: E731
-    near = project(joinable)
+    near = plane.project(joinable)
     near = near[rect.contains(near, cfg.grow_limit)]
     if near.shape[0] == 0:
         return rect
-    on_seeds = project(seeds)
+    on_seeds = plane.project(seeds)
     both = np.vstack([on_seeds, near])
     wide = cfg.model_copy(update={"cluster_spacings": cfg.grow_spacings})
     labels = cluster(both, np.linalg.norm(both - origin, axis=1), wide, sensor)
