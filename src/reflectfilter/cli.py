@@ -28,7 +28,7 @@ app = typer.Typer(
     help="Find mirrors and glass in multi-echo lidar scans and clean the scans.",
 )
 
-SCAN_SUFFIXES = (".pcd", ".ply")
+SCAN_SUFFIXES = (".pcd", ".ply", ".las", ".laz")
 
 
 def _echo_err(message: str) -> None:
@@ -47,10 +47,10 @@ def expand_inputs(inputs: list[Path]) -> list[Path]:
     """Files as given; folders expand to the scans they hold, sorted by name."""
     out: list[Path] = []
     for p in inputs:
-        if p.is_dir():
+        if p.is_dir() and not (p / "metadata.yaml").is_file():  # a ROS 2 bag is a folder
             found = sorted(f for f in p.iterdir() if f.suffix.lower() in SCAN_SUFFIXES)
             if not found:
-                raise ScanFormatError(f"{p}: folder holds no .pcd or .ply scans")
+                raise ScanFormatError(f"{p}: folder holds no .pcd, .ply, .las or .laz scans")
             out.extend(found)
         elif p.exists():
             out.append(p)
@@ -70,7 +70,9 @@ def _summary(name: str, n: int, objects: list[dict[str, object]], ms: float) -> 
 
 @app.command("filter")
 def filter_cmd(
-    inputs: Annotated[list[Path], typer.Argument(help="Scan files (.pcd, .ply) or folders.")],
+    inputs: Annotated[
+        list[Path], typer.Argument(help="Scan files (.pcd, .ply, .las, .laz), folders, or a bag.")
+    ],
     output: Annotated[
         Path, typer.Option("-o", "--output", help="Output file, or folder for many.")
     ],
@@ -81,12 +83,35 @@ def filter_cmd(
     profile: Annotated[
         str | None, typer.Option("--profile", help="Sensor profile (see `reflectfilter profiles`).")
     ] = None,
+    # --- issue 6: bag options ---
+    topic: Annotated[
+        list[str] | None,
+        typer.Option("--topic", "-t", help="Bag: scan topic(s); two for one cloud per return."),
+    ] = None,
+    joint: Annotated[
+        str | None, typer.Option("--joint", help="Bag: mount angle from this JointState joint.")
+    ] = None,
+    frame: Annotated[
+        str | None, typer.Option("--frame", help="Bag: fixed frame of assembled scans (tf).")
+    ] = None,
+    storage: Annotated[
+        str | None, typer.Option("--storage", help="Bag: ROS 2 output storage, sqlite3 or mcap.")
+    ] = None,
+    # --- end issue 6 ---
 ) -> None:
     """Pre-filter scans: label every point, find mirrors and glass."""
     from reflectfilter.io import read_scan
+    from reflectfilter.io.bag import is_bag  # issue 6
     from reflectfilter.pipeline import PreFilter
     from reflectfilter.profiles import profile_for_scan
 
+    # --- issue 6: a bag in, a bag out (every message copied, results added) ---
+    if any(is_bag(p) for p in inputs):
+        if len(inputs) != 1 or objects is not None:
+            raise OutputError("a bag is filtered on its own, its objects go into the output bag")
+        _filter_bag(inputs[0], output, load_config(config, profile), topic, joint, frame, storage)
+        return
+    # --- end issue 6 ---
     files = expand_inputs(inputs)
     many = len(files) > 1 or any(p.is_dir() for p in inputs)
     if many and objects is not None:
@@ -100,6 +125,53 @@ def filter_cmd(
         doc = result.objects_json()
         _write_outputs(out_path, json_path, result.labelled_scan(scan), doc)
         typer.echo(_summary(path.name, len(scan), doc["objects"], result.timing_ms["total"]))
+
+
+# --- issue 6: bags ---------------------------------------------------------------------------
+
+
+def _filter_bag(
+    src: Path,
+    dst: Path,
+    cfg: Config,
+    topics: list[str] | None,
+    joint: str | None,
+    frame: str | None,
+    storage: str | None,
+) -> None:
+    from reflectfilter.io.bag import filter_bag
+    from reflectfilter.io.console import bag_feedback
+    from reflectfilter.pipeline import PreFilter
+
+    with bag_feedback(f"filtering {src.name}") as (progress, on_problem):
+        summary = filter_bag(
+            src,
+            dst,
+            PreFilter(cfg).process,
+            storage=storage,
+            progress=progress,
+            on_problem=on_problem,
+            topics=topics or (),
+            joint=joint,
+            fixed_frame=frame,
+        )
+    typer.echo(summary.text())
+
+
+@app.command("info")
+def info_cmd(
+    bag: Annotated[Path, typer.Argument(help="A ROS 1 .bag or a ROS 2 bag folder.")],
+    topic: Annotated[list[str] | None, typer.Option("--topic", "-t", help="Scan topic(s).")] = None,
+    joint: Annotated[str | None, typer.Option("--joint", help="JointState joint.")] = None,
+    frame: Annotated[str | None, typer.Option("--frame", help="Fixed frame (tf).")] = None,
+) -> None:
+    """List a bag's topics and the scan source `filter` would use."""
+    from reflectfilter.io.bag import bag_info, format_info
+
+    typer.echo(format_info(bag_info(bag, topic or (), joint=joint, fixed_frame=frame)))
+
+
+# --- end issue 6 ---
 
 
 def _plan(

@@ -41,6 +41,7 @@ __all__ = [
     "ECHO_NAMES",
     "DataKind",
     "atomic_write",
+    "iter_scans",
     "read_pcd",
     "read_ply",
     "read_scan",
@@ -118,8 +119,17 @@ def read_scan(path: StrPath) -> ScanTuple:
         return read_pcd(path)
     if suffix == ".ply":
         return read_ply(path)
+    # --- issue 6: LAS/LAZ files and bags (optional extras `las`, `bags`) ---
+    if suffix in (".las", ".laz"):
+        from reflectfilter.io.las import read_las
+
+        return read_las(path)
+    if suffix in (".bag", ".db3", ".mcap") or (Path(path) / "metadata.yaml").is_file():
+        return _first_bag_scan(path)
+    # --- end issue 6 ---
     raise ScanFormatError(
-        f"{os.fspath(path)}: unknown scan format '{suffix}' (expected .pcd or .ply)"
+        f"{os.fspath(path)}: unknown scan format '{suffix}' "
+        "(expected .pcd, .ply, .las, .laz or a bag)"
     )
 
 
@@ -131,14 +141,39 @@ def write_scan(path: StrPath, scan: ScanTuple, *, data: DataKind = "binary") -> 
     suffix = Path(path).suffix.lower()
     if suffix == ".pcd":
         write_pcd(path, scan, data)
+    elif suffix in (".las", ".laz"):  # issue 6: LAS/LAZ (optional extra `las`)
+        from reflectfilter.io.las import write_las
+
+        write_las(path, scan)
     elif suffix == ".ply":
         if data not in ("ascii", "binary"):
             raise OutputError(f"{os.fspath(path)}: PLY has no DATA kind '{data}'")
         write_ply(path, scan, binary=data == "binary")
     else:
         raise OutputError(
-            f"{os.fspath(path)}: unknown scan format '{suffix}' (expected .pcd or .ply)"
+            f"{os.fspath(path)}: unknown scan format '{suffix}' (expected .pcd, .ply, .las or .laz)"
         )
+
+
+# --- issue 6: bags and the scan source API ----------------------------------------------
+
+
+def _first_bag_scan(path: StrPath) -> ScanTuple:
+    """The first scan of a bag (topics guessed); :func:`iter_scans` streams them all."""
+    for _, scan in iter_scans(path):
+        return scan
+    raise ScanFormatError(f"{os.fspath(path)}: the bag holds no scan")
+
+
+def iter_scans(path: StrPath, **options: Any) -> Iterator[tuple[Any, ScanTuple]]:
+    """``(key, scan)`` of every scan of a file, folder or bag: see
+    :func:`reflectfilter.io.sources.iter_scans`."""
+    from reflectfilter.io.sources import iter_scans as _iter
+
+    return _iter(path, **options)
+
+
+# --- end issue 6 ---
 
 
 # --- shared by the format modules -------------------------------------------------------

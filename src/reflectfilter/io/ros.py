@@ -1,0 +1,544 @@
+"""ROS messages ↔ scans, without ROS: PointCloud2, MultiEchoLaserScan lines and markers.
+
+Nothing here imports ``rosbags`` or ``rclpy``: clouds are read from any object with the
+``sensor_msgs/PointCloud2`` attributes (a rosbags message, an rclpy message, a namespace),
+MultiEchoLaserScan lines from their serialized bytes (ROS 1 or CDR), and what is written
+back comes out as plain arrays for :mod:`reflectfilter.io.bag` (or a user's own node) to
+wrap into messages. So a ROS node can call these functions on the messages it receives.
+
+Pulse pairing of one cloud (SPEC §1): an ``echo``/``return``/``return_number`` field gives
+the echo number and ``beam`` the pulse id; without ``beam``, the echoes of one pulse are
+the points that share ``ring`` and firing time (``t``, ``time``, ...) or ``ring`` and a column
+index; with neither, pairing is left to :func:`reflectfilter.pulses.pulse_ids` (direction).
+
+>>> import numpy as np
+>>> from types import SimpleNamespace as NS
+>>> scan = ScanTuple.from_arrays([[1.0, 0, 0], [2.0, 0, 0]], intensity=[5, 3], echo=[1, 2],
+...                              beam=[7, 7])
+>>> cloud = encode_cloud(scan)
+>>> msg = NS(height=cloud.height, width=cloud.width, fields=[NS(name=f.name, offset=f.offset,
+...          datatype=f.datatype, count=f.count) for f in cloud.fields], is_bigendian=False,
+...          point_step=cloud.point_step, row_step=cloud.row_step, data=cloud.data)
+>>> back = cloud_to_scan(msg)
+>>> back.xyz.tolist(), back.echo.tolist(), back.beam.tolist()
+([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]], [1, 2], [7, 7])
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.errors import ScanFormatError
+from reflectfilter.io import ECHO_NAMES
+from reflectfilter.labels import Label, ObjectType
+from reflectfilter.scan import Pose, ScanTuple
+
+__all__ = [
+    "KEPT_LABELS",
+    "CloudData",
+    "CloudField",
+    "MessageDecodeError",
+    "MultiEchoLine",
+    "RectangleMarker",
+    "cloud_arrays",
+    "cloud_to_scan",
+    "dual_clouds_to_scan",
+    "encode_cloud",
+    "object_markers",
+    "parse_multi_echo",
+    "valid_cloud_scan",
+]
+
+#: sensor_msgs/PointField datatypes.
+POINT_FIELD_DTYPES: dict[int, str] = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4"}
+POINT_FIELD_DTYPES[8] = "f8"
+_DATATYPE_OF = {np.dtype(v).str[1:]: k for k, v in POINT_FIELD_DTYPES.items()}
+#: Fields that carry a point's firing time (pulses are the points sharing ring and time).
+TIME_NAMES = ("t", "time", "timestamp", "offset_time", "time_offset")
+#: Fields that carry a column index of the sensor's firing pattern.
+COLUMN_NAMES = ("column", "col", "column_index")
+#: Labels whose points a map should keep: trusted surfaces and what was seen through glass.
+KEPT_LABELS = (Label.VALID, Label.BEHIND_GLASS)
+
+
+class MessageDecodeError(ScanFormatError):
+    """One message cannot be decoded (bad layout, truncated data, missing field)."""
+
+
+# --- PointCloud2 -> scan ---------------------------------------------------------------------
+
+
+def cloud_arrays(msg: Any) -> dict[str, NDArray[Any]]:
+    """The named per-point columns of a PointCloud2, in point order (row-major).
+
+    Vectorised: one structured view over the byte buffer, whatever the point layout or row
+    padding; fields with ``count > 1`` come out as ``(n, count)`` arrays, in native byte order.
+    """
+    height, width = int(msg.height), int(msg.width)
+    point_step, row_step = int(msg.point_step), int(msg.row_step)
+    order = ">" if bool(msg.is_bigendian) else "<"
+    names: list[str] = []
+    formats: list[Any] = []
+    offsets: list[int] = []
+    for f in msg.fields:
+        name, datatype, count = str(f.name), int(f.datatype), int(f.count)
+        if datatype not in POINT_FIELD_DTYPES:
+            raise MessageDecodeError(f"field '{name}' has unknown PointField datatype {datatype}")
+        if name in names or not name:
+            # PCL pads with repeated or empty names; such columns carry no data.
+            continue
+        base = np.dtype(order + POINT_FIELD_DTYPES[datatype])
+        count = max(count, 1)
+        if int(f.offset) + base.itemsize * count > point_step:
+            raise MessageDecodeError(f"field '{name}' reaches beyond point_step {point_step}")
+        names.append(name)
+        formats.append(base if count == 1 else (base, (count,)))
+        offsets.append(int(f.offset))
+    n = height * width
+    data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
+    if n and (
+        row_step < width * point_step or data.size < (height - 1) * row_step + width * point_step
+    ):
+        raise MessageDecodeError(
+            f"data holds {data.size} bytes, too few for {height} x {width} points of {point_step} "
+            f"bytes (row_step {row_step})"
+        )
+    if not names:
+        raise MessageDecodeError("cloud has no fields")
+    dtype = np.dtype(
+        {"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step}
+    )
+    if n == 0:
+        records = np.zeros(0, dtype)
+    else:
+        # Rows may be padded: stride by row_step, then flatten to point order.
+        records = np.ndarray(
+            (height, width), dtype, buffer=data.data, strides=(row_step, point_step)
+        ).reshape(-1)
+    return {
+        k: np.ascontiguousarray(records[k]).astype(records[k].dtype.newbyteorder("="))
+        for k in names
+    }
+
+
+def cloud_to_scan(msg: Any, viewpoint: Pose | None = None) -> ScanTuple:
+    """The scan of one PointCloud2 holding all echoes of its pulses (see the module doc).
+
+    Every point is kept, in cloud order (invalid NaN points too: the range filter labels
+    them ``filtered``), so the labelled cloud lines up with the input one.
+    """
+    cols = cloud_arrays(msg)
+    return _scan_from_cloud_columns(cols, viewpoint)
+
+
+def _scan_from_cloud_columns(cols: dict[str, NDArray[Any]], viewpoint: Pose | None) -> ScanTuple:
+    for axis in "xyz":
+        if axis not in cols:
+            raise MessageDecodeError(f"cloud lacks field '{axis}'")
+        if cols[axis].ndim != 1:
+            raise MessageDecodeError(f"field '{axis}' must have count 1")
+    xyz = np.column_stack([cols.pop(a).astype(np.float64) for a in "xyz"])
+    n = xyz.shape[0]
+    aliases: dict[str, str] = {}
+    intensity = np.zeros(n, np.float32)
+    for name in ("intensity", "i", "intensities"):
+        if name in cols and cols[name].ndim == 1:
+            intensity = cols.pop(name).astype(np.float32)
+            if name != "intensity":
+                aliases["intensity"] = name
+            break
+    echo = np.ones(n, np.uint8)
+    echo_name = next((k for k in ECHO_NAMES if k in cols and cols[k].ndim == 1), None)
+    if echo_name is not None:
+        values = cols.pop(echo_name)
+        if n and (values.min() < 1 or values.max() > 255):
+            raise MessageDecodeError(
+                f"field '{echo_name}' must be a 1-based return number in 1..255, "
+                f"found {values.min()}..{values.max()}"
+            )
+        echo = values.astype(np.uint8)
+        if echo_name != "echo":
+            aliases["echo"] = echo_name
+    beam: NDArray[np.int64] | None = None
+    if "beam" in cols and cols["beam"].ndim == 1:
+        beam = cols.pop("beam").astype(np.int64)
+    elif "ring" in cols and cols["ring"].ndim == 1:
+        pair = next((k for k in (*TIME_NAMES, *COLUMN_NAMES) if k in cols), None)
+        if pair is not None and cols[pair].ndim == 1:
+            beam = _pulse_ids(cols["ring"], cols[pair])
+    for clash in ("echo", "beam", "intensity"):
+        # A second field of a core name (e.g. both 'return' and 'echo') is kept renamed.
+        if clash in cols:
+            cols[f"{clash}_input"] = cols.pop(clash)
+    try:
+        return ScanTuple(xyz, intensity, echo, beam, cols, viewpoint or Pose(), aliases)
+    except ScanFormatError:
+        raise
+    except Exception as exc:  # ScanDataError: inconsistent columns of a malformed cloud
+        raise MessageDecodeError(str(exc)) from None
+
+
+def _pulse_ids(ring: NDArray[Any], key: NDArray[Any]) -> NDArray[np.int64]:
+    """One id per distinct (ring, firing time or column): the echoes of one pulse share it."""
+    pairs = np.column_stack([ring.astype(np.float64), key.astype(np.float64)])
+    _, inverse = np.unique(pairs, axis=0, return_inverse=True)
+    out: NDArray[np.int64] = inverse.reshape(-1).astype(np.int64)
+    return out
+
+
+def dual_clouds_to_scan(first: Any, second: Any, viewpoint: Pose | None = None) -> ScanTuple:
+    """The scan of a dual-return lidar that publishes one organised cloud per return.
+
+    Point ``i`` of both clouds is the same pulse (beam ``i``); the first cloud's points get
+    echo 1, the second's echo 2. Fields the two clouds do not share are dropped.
+    """
+    a, b = cloud_arrays(first), cloud_arrays(second)
+    na, nb = len(next(iter(a.values()))), len(next(iter(b.values())))
+    if na != nb:
+        raise MessageDecodeError(f"the two returns' clouds differ in size ({na} and {nb} points)")
+    common = [k for k in a if k in b and a[k].shape[1:] == b[k].shape[1:]]
+    for drop in ECHO_NAMES:
+        # Each cloud is one return; a per-cloud return field would contradict that.
+        if drop in common:
+            common.remove(drop)
+    cols = {k: np.concatenate([a[k], b[k].astype(a[k].dtype)]) for k in common}
+    echo = np.concatenate([np.ones(na, np.uint8), np.full(nb, 2, np.uint8)])
+    beam = np.concatenate([np.arange(na), np.arange(nb)]).astype(np.int64)
+    cols.pop("beam", None)
+    scan = _scan_from_cloud_columns(cols, viewpoint)
+    return ScanTuple(
+        scan.xyz, scan.intensity, echo, beam, scan.fields, scan.viewpoint, scan.aliases
+    )
+
+
+# --- scan -> PointCloud2 ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class CloudField:
+    """One sensor_msgs/PointField."""
+
+    name: str
+    offset: int
+    datatype: int
+    count: int = 1
+
+
+@dataclass(frozen=True, slots=True)
+class CloudData:
+    """The parts of a PointCloud2 message (little endian, dense rows)."""
+
+    fields: tuple[CloudField, ...]
+    point_step: int
+    height: int
+    width: int
+    data: NDArray[np.uint8]
+
+    @property
+    def row_step(self) -> int:
+        return self.point_step * self.width
+
+    @property
+    def is_dense(self) -> bool:
+        return False
+
+
+def _cloud_column(name: str, values: NDArray[Any]) -> NDArray[Any]:
+    """A column in a PointField type: int64 (none in ROS) narrows when it fits, else float64."""
+    arr = np.asarray(values)
+    if arr.dtype == np.bool_:
+        return arr.astype(np.uint8)
+    if arr.dtype == np.float16:
+        return arr.astype(np.float32)
+    if arr.dtype.kind in "iu" and arr.dtype.itemsize == 8:
+        if arr.size == 0:
+            return arr.astype(np.int32)
+        for small in (np.int32, np.uint32):
+            info = np.iinfo(small)
+            if arr.min() >= info.min and arr.max() <= info.max:
+                return arr.astype(small)
+        return arr.astype(np.float64)
+    if arr.dtype.str[1:] not in _DATATYPE_OF:
+        raise ScanFormatError(
+            f"field '{name}' has dtype {arr.dtype}, which a PointCloud2 cannot hold"
+        )
+    return arr
+
+
+def encode_cloud(scan: ScanTuple, layout: tuple[int, int] | None = None) -> CloudData:
+    """A scan as the parts of a PointCloud2: x y z intensity float32, echo uint8, beam
+    int32, then every extra field (so a labelled scan carries ``label`` and ``rx ry rz``).
+
+    Core fields keep the names they came with (``scan.aliases``). ``layout`` is
+    ``(height, width)`` for an organised cloud; by default the cloud is one row. Fields are
+    aligned to their size (as C structs are), which every PointCloud2 reader handles.
+    """
+    n = len(scan)
+
+    def name(core: str) -> str:
+        return scan.aliases.get(core, core)
+
+    columns: list[tuple[str, NDArray[Any]]] = [
+        (name(a), scan.xyz[:, i].astype(np.float32)) for i, a in enumerate("xyz")
+    ]
+    columns.append((name("intensity"), scan.intensity.astype(np.float32)))
+    columns.append((name("echo"), scan.echo.astype(np.uint8)))
+    if scan.beam is not None:
+        columns.append((name("beam"), _cloud_column("beam", scan.beam)))
+    columns.extend((k, _cloud_column(k, v)) for k, v in scan.fields.items())
+    seen: set[str] = set()
+    for key, _ in columns:
+        if key in seen:
+            raise ScanFormatError(f"field '{key}' would be written twice")
+        seen.add(key)
+    dtype = np.dtype(
+        {
+            "names": [k for k, _ in columns],
+            "formats": [
+                v.dtype.newbyteorder("<")
+                if v.ndim == 1
+                else (v.dtype.newbyteorder("<"), v.shape[1:])
+                for k, v in columns
+            ],
+        },
+        align=True,
+    )
+    records = np.zeros(n, dtype)
+    for key, values in columns:
+        records[key] = values
+    fields = tuple(
+        CloudField(
+            key,
+            int(dtype.fields[key][1]),  # type: ignore[index]
+            _DATATYPE_OF[values.dtype.str[1:]],
+            1 if values.ndim == 1 else int(np.prod(values.shape[1:])),
+        )
+        for key, values in columns
+    )
+    height, width = layout if layout is not None and layout[0] * layout[1] == n else (1, n)
+    data = np.frombuffer(records.tobytes(), np.uint8)
+    return CloudData(fields, dtype.itemsize, height, width, data)
+
+
+def valid_cloud_scan(labelled: ScanTuple) -> ScanTuple:
+    """The points a map should keep (:data:`KEPT_LABELS`: valid, and real surfaces seen
+    through glass), from a labelled scan."""
+    labels = np.asarray(labelled.fields["label"])
+    return labelled.select(np.isin(labels, np.asarray(KEPT_LABELS, np.uint8)))
+
+
+# --- objects -> markers ----------------------------------------------------------------------
+
+#: RGBA per object type: mirrors blue, glass cyan, undecided orange.
+MARKER_COLORS: Mapping[str, tuple[float, float, float, float]] = {
+    ObjectType.MIRROR.value: (0.1, 0.3, 1.0, 1.0),
+    ObjectType.GLASS.value: (0.0, 0.9, 0.9, 1.0),
+    ObjectType.UNRESOLVED.value: (1.0, 0.6, 0.0, 1.0),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class RectangleMarker:
+    """One found object as a closed outline (LINE_STRIP) and a translucent fill
+    (TRIANGLE_LIST): what :mod:`reflectfilter.io.bag` turns into visualization_msgs/Marker."""
+
+    id: int
+    type: str
+    corners: NDArray[np.float64]  # (4, 3)
+    color: tuple[float, float, float, float]
+    text: str
+
+    def outline(self) -> NDArray[np.float64]:
+        out: NDArray[np.float64] = np.vstack([self.corners, self.corners[:1]])
+        return out
+
+    def triangles(self) -> NDArray[np.float64]:
+        c = self.corners
+        out: NDArray[np.float64] = np.vstack([c[0], c[1], c[2], c[0], c[2], c[3]])
+        return out
+
+
+def object_markers(objects_json: Mapping[str, Any]) -> list[RectangleMarker]:
+    """Markers of the objects of :meth:`reflectfilter.pipeline.Result.objects_json`."""
+    out: list[RectangleMarker] = []
+    for obj in objects_json.get("objects", []):
+        kind = str(obj["type"])
+        corners = np.asarray(obj["corners"], np.float64).reshape(4, 3)
+        text = f"{kind} {float(obj['width']):.2f} x {float(obj['height']):.2f} m"
+        out.append(
+            RectangleMarker(
+                int(obj["id"]), kind, corners, MARKER_COLORS.get(kind, (1, 1, 1, 1)), text
+            )
+        )
+    return out
+
+
+# --- MultiEchoLaserScan ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class MultiEchoLine:
+    """One sensor_msgs/MultiEchoLaserScan: a 2D line of pulses with up to k echoes each.
+
+    ``ranges`` and ``intensities`` are ``(steps, k)`` float32, NaN where a pulse has fewer
+    echoes (intensities all NaN when the message has none).
+    """
+
+    stamp_ns: int
+    frame_id: str
+    angle_min: float
+    angle_increment: float
+    time_increment: float
+    range_min: float
+    range_max: float
+    ranges: NDArray[np.float32]
+    intensities: NDArray[np.float32]
+    seq: int = 0
+
+    @property
+    def steps(self) -> int:
+        return int(self.ranges.shape[0])
+
+    def points(
+        self,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float32], NDArray[np.uint8], NDArray[np.int64]]:
+        """The echoes as 3D points in the laser frame: xyz, intensity, echo, step.
+
+        Echoes outside ``[range_min, range_max]`` or not finite are no measurement (the driver's
+        error codes) and are dropped; the others keep their echo number (index + 1).
+        """
+        r = self.ranges
+        with np.errstate(invalid="ignore"):
+            ok = np.isfinite(r) & (r > 0) & (r >= self.range_min) & (r <= self.range_max)
+        step, echo_index = np.nonzero(ok)
+        rng = r[step, echo_index].astype(np.float64)
+        theta = self.angle_min + step * self.angle_increment
+        xyz = np.column_stack([rng * np.cos(theta), rng * np.sin(theta), np.zeros_like(rng)])
+        inten = self.intensities[step, echo_index]
+        inten = np.where(np.isfinite(inten), inten, 0.0).astype(np.float32)
+        return xyz, inten, (echo_index + 1).astype(np.uint8), step.astype(np.int64)
+
+
+@numba.njit(cache=True)
+def _walk_echo_arrays(
+    buf: NDArray[np.uint8], pos: int, big: bool
+) -> tuple[NDArray[np.int64], NDArray[np.int64], int]:  # pragma: no cover - compiled
+    """Walk a serialized ``LaserEcho[]``: per element its echo count and the byte offset of
+    its first float32, and the offset after the array (-1 when the buffer ends early)."""
+    size = buf.size
+    empty = np.zeros(0, np.int64)
+    if pos + 4 > size:
+        return empty, empty, -1
+    if big:
+        n = (buf[pos] << 24) | (buf[pos + 1] << 16) | (buf[pos + 2] << 8) | buf[pos + 3]
+    else:
+        n = buf[pos] | (buf[pos + 1] << 8) | (buf[pos + 2] << 16) | (buf[pos + 3] << 24)
+    pos += 4
+    # Each element needs at least its 4-byte length: a larger n is garbage.
+    if n > (size - pos) // 4:
+        return empty, empty, -1
+    counts = np.empty(n, np.int64)
+    starts = np.empty(n, np.int64)
+    for i in range(n):
+        if pos + 4 > size:
+            return empty, empty, -1
+        if big:
+            c = (buf[pos] << 24) | (buf[pos + 1] << 16) | (buf[pos + 2] << 8) | buf[pos + 3]
+        else:
+            c = buf[pos] | (buf[pos + 1] << 8) | (buf[pos + 2] << 16) | (buf[pos + 3] << 24)
+        pos += 4
+        if c > (size - pos) // 4:
+            return empty, empty, -1
+        counts[i] = c
+        starts[i] = pos
+        pos += 4 * c
+    return counts, starts, pos
+
+
+def _gather_echoes(
+    raw: NDArray[np.uint8], counts: NDArray[np.int64], starts: NDArray[np.int64], big: bool, k: int
+) -> NDArray[np.float32]:
+    """The ``(n, k)`` NaN-padded float32 table of walked echo arrays (one fancy index)."""
+    n = counts.size
+    out = np.full((n, k), np.nan, np.float32)
+    total = int(counts.sum())
+    if total == 0:
+        return out
+    elem = np.repeat(np.arange(n), counts)
+    first = np.repeat(np.cumsum(counts) - counts, counts)
+    slot = np.arange(total) - first
+    addr = starts[elem] + 4 * slot
+    values = raw[addr[:, None] + np.arange(4)].reshape(-1).view(">f4" if big else "<f4")
+    keep = slot < k
+    out[elem[keep], slot[keep]] = values[keep]
+    return out
+
+
+def parse_multi_echo(raw: bytes | memoryview | NDArray[np.uint8], *, cdr: bool) -> MultiEchoLine:
+    """Decode a serialized sensor_msgs/MultiEchoLaserScan (ROS 1, or ROS 2 CDR).
+
+    Read straight from the bytes with numpy and a compiled walk over the echo arrays: a
+    generic deserializer builds one Python object per pulse and echo.
+    """
+    buf = np.frombuffer(raw, np.uint8) if not isinstance(raw, np.ndarray) else raw
+    data = bytes(buf[: min(len(buf), 4096)])
+    try:
+        if cdr:
+            if len(data) < 4 or data[1] not in (0, 1):
+                raise MessageDecodeError("not a CDR message (bad encapsulation header)")
+            big = data[1] == 0
+            e = ">" if big else "<"
+            sec, nsec, slen = struct.unpack_from(e + "iII", data, 4)
+            frame = data[16 : 16 + slen].rstrip(b"\0").decode("utf-8")
+            pos = 16 + slen
+            pos += (-(pos - 4)) % 4  # CDR aligns to the field size, from after the header
+            seq = 0
+        else:
+            big, e = False, "<"
+            seq, sec, nsec, slen = struct.unpack_from("<IIII", data, 0)
+            frame = data[16 : 16 + slen].decode("utf-8")
+            pos = 16 + slen
+        if pos + 28 > len(buf):
+            raise MessageDecodeError("message ends inside its header")
+        head = struct.unpack_from(e + "7f", bytes(buf[pos : pos + 28]), 0)
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise MessageDecodeError(f"bad MultiEchoLaserScan header ({exc})") from None
+    angle_min, _angle_max, angle_inc, time_inc, _scan_time, range_min, range_max = head
+    pos += 28
+    counts, starts, end = _walk_echo_arrays(buf, pos, big)
+    if end < 0:
+        raise MessageDecodeError("MultiEchoLaserScan ranges are truncated")
+    icounts, istarts, iend = _walk_echo_arrays(buf, end, big)
+    if iend < 0:
+        raise MessageDecodeError("MultiEchoLaserScan intensities are truncated")
+    k = int(max(counts.max(initial=0), icounts.max(initial=0), 1))
+    ranges = _gather_echoes(buf, counts, starts, big, k)
+    if icounts.size == counts.size:
+        intens = _gather_echoes(buf, icounts, istarts, big, k)
+    else:
+        # Drivers that measure no intensity send an empty array.
+        intens = np.full_like(ranges, np.nan)
+    return MultiEchoLine(
+        stamp_ns=int(sec) * 1_000_000_000 + int(nsec),
+        frame_id=frame,
+        angle_min=float(angle_min),
+        angle_increment=float(angle_inc),
+        time_increment=float(time_inc),
+        range_min=float(range_min),
+        range_max=float(range_max),
+        ranges=ranges,
+        intensities=intens,
+        seq=int(seq),
+    )
+
+
+def stamp_of(header: Any) -> int:
+    """Nanoseconds of a std_msgs/Header stamp (rosbags and rclpy spell it the same)."""
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
