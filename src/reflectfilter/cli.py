@@ -285,6 +285,19 @@ def eval_cmd(
             tmp.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
 
 
+@app.command("demo")
+def demo_cmd(
+    out: Annotated[Path, typer.Option("--out", help="Folder for the pictures.")] = Path("demo-out"),
+    seed: Annotated[int, typer.Option("--seed", help="Random seed of the simulation.")] = 0,
+) -> None:
+    """The paper's two experiments: simulate, filter, compare with its table, draw pictures."""
+    from rich.console import Console
+
+    from reflectfilter.demo import run_demo
+
+    run_demo(out, seed=seed, console=Console(width=200))
+
+
 def _parse_seeds(text: str) -> list[int]:
     try:
         seeds = [int(s) for s in text.split(",") if s.strip()]

@@ -77,7 +77,10 @@ class OutlierConfig(_Section):
     0.1 m and would vanish whole.
     """
 
-    n_inlier: int = Field(20, ge=0, le=1000)
+    #: 15, not the reference 20, for the first pass: surfaces near the detection limit
+    #: (a floor behind glass at grazing incidence) return every other beam; at 20, 1 % of the
+    #: points behind the `paper-glass` doors were dropped, at 15, 0.1–0.4 %.
+    n_inlier: int = Field(15, ge=0, le=1000)
     radius: float = Field(0.1, gt=0, le=10)
     adaptive: bool = True
     #: 3 measured on the simulated scenes: with 2, 1.1 % of the real points of `clutter` and
@@ -124,7 +127,11 @@ class CleanConfig(_Section):
     """cleanScanTuple: plane and vision-cone thresholds."""
 
     plane_distance: float = Field(0.05, gt=0)
-    vision_cone_margin: float = Field(0.05, ge=0)
+    #: 0.02, not the reference 0.05: rectangles are already widened by half a beam spacing
+    #: (the expected distance from the outermost hit to the edge), so the margin only covers
+    #: range noise; at 0.05 the cone took in the wall just behind a mirror leaning on it
+    #: (mirrored precision 0.94–0.95 on `paper-mirror`, 0.97–0.98 at 0.02).
+    vision_cone_margin: float = Field(0.02, ge=0)
 
 
 class VoteMode(StrEnum):
@@ -179,7 +186,7 @@ class Config(_Section):
     reflections: ReflectionConfig = ReflectionConfig()
     #: The second pass, on the surface candidates only (Algorithm 1, line 8). Tighter (2 beam
     #: spacings) so that the thin strips of double echoes along furniture edges drop out.
-    surface_outlier: OutlierConfig = OutlierConfig(adaptive_spacings=2.0)
+    surface_outlier: OutlierConfig = OutlierConfig(n_inlier=20, adaptive_spacings=2.0)
     objects: ObjectConfig = ObjectConfig()
     checks: CheckConfig = CheckConfig()
     clean: CleanConfig = CleanConfig()

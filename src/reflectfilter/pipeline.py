@@ -47,6 +47,9 @@ class DetectedObject:
     n_surface: int
     n_behind: int
     checks: TypeChecks
+    #: Indices of the scan's points on the object and behind it in its vision cone.
+    surface: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, np.intp), repr=False)
+    behind: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, np.intp), repr=False)
 
     @property
     def width(self) -> float:
@@ -201,7 +204,14 @@ class PreFilter:
                     clean_scan_tuple(labels, corrected, xyz, found)
         objects = [
             DetectedObject(
-                i, f.type, f.rectangle, int(f.surface.size), int(f.behind.size), f.checks
+                i,
+                f.type,
+                f.rectangle,
+                int(f.surface.size),
+                int(f.behind.size),
+                f.checks,
+                f.surface,
+                f.behind,
             )
             for i, f in enumerate(found)
         ]

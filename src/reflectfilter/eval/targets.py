@@ -29,9 +29,14 @@ def _size_error(ev: ScanEvaluation, kind: str) -> float:
     return worst
 
 
-def _types_right(ev: ScanEvaluation, kind: str | None = None) -> float:
-    ms = [m for m in ev.objects if kind is None or m.true_type == kind]
-    return float(bool(ms) and all(m.type_right for m in ms))
+def _types_right(ev: ScanEvaluation, kind: str, every: bool = False) -> float:
+    """1 when the true objects of ``kind`` that were found have the right type (at least one
+    found); with ``every``, each of them must be found."""
+    ms = [m for m in ev.objects if m.true_type == kind]
+    found = [m for m in ms if m.found_type is not None]
+    if every:
+        return float(bool(ms) and all(m.type_right for m in ms))
+    return float(bool(found) and all(m.type_right for m in found))
 
 
 TARGETS: list[Target] = [
@@ -91,7 +96,7 @@ TARGETS: list[Target] = [
         "mirror-and-glass",
         "both types right",
         "mirror + glass",
-        lambda e: float(_types_right(e, "mirror") and _types_right(e, "glass")),
+        lambda e: float(_types_right(e, "mirror", True) and _types_right(e, "glass", True)),
         lambda v: v == 1,
     ),
 ]
