@@ -21,7 +21,7 @@ test: $(STAMP)
 	$(BIN)/ruff format --check src tests
 	$(BIN)/ruff check src tests
 	$(BIN)/mypy
-	$(BIN)/pytest src tests
+	$(BIN)/pytest src tests README.md
 
 lint: $(STAMP)
 	$(BIN)/ruff format src tests

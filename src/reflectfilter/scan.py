@@ -204,7 +204,9 @@ class ScanTuple:
 
     def local_xyz(self) -> FloatArray:
         """Points in the sensor frame (the inverse of the viewpoint applied)."""
-        return (self.xyz - self.origin) @ self.viewpoint.rotation_matrix()
+        with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf points stay NaN/inf
+            local: FloatArray = (self.xyz - self.origin) @ self.viewpoint.rotation_matrix()
+        return local
 
     def select(self, mask: NDArray[np.bool_] | NDArray[np.intp]) -> ScanTuple:
         """The sub-scan of the points a boolean mask or an index array picks."""

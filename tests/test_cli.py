@@ -1,0 +1,138 @@
+"""The command line: outputs as SPEC §2, and one line + exit 2 for every bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reflectfilter.cli import main
+from reflectfilter.io import read_scan, write_scan
+from reflectfilter.sim import load_scene, simulate
+
+
+@pytest.fixture(scope="module")
+def mirror_pcd(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("scans") / "mirror.pcd"
+    write_scan(path, simulate(load_scene("paper-mirror"), seed=0).scan)
+    return path
+
+
+def _one_error_line(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("reflectfilter: error: ")
+    return err[0]
+
+
+def test_filter_one_file(
+    mirror_pcd: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, objs = tmp_path / "out.pcd", tmp_path / "objects.json"
+    assert main(["filter", str(mirror_pcd), "-o", str(out), "--objects", str(objs)]) == 0
+    summary = capsys.readouterr().out
+    assert "mirror.pcd:" in summary and "1 objects (mirror" in summary
+    scan_in, scan_out = read_scan(mirror_pcd), read_scan(out)
+    assert len(scan_out) == len(scan_in)
+    assert np.array_equal(scan_out.xyz, scan_in.xyz)
+    assert {"label", "rx", "ry", "rz"} <= set(scan_out.fields)
+    assert scan_out.fields["label"].dtype == np.uint8
+    doc = json.loads(objs.read_text())
+    assert doc["objects"][0]["type"] == "mirror"
+    assert "total" in doc["timing_ms"] and "checks" in doc["config"]
+
+
+def test_filter_a_folder(mirror_pcd: Path, tmp_path: Path) -> None:
+    out = tmp_path / "outdir"
+    assert main(["filter", str(mirror_pcd.parent), "-o", str(out)]) == 0
+    assert (out / "mirror.pcd").exists() and (out / "mirror.objects.json").exists()
+
+
+def test_config_prints_loadable_yaml(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["config"]) == 0
+    path = tmp_path / "c.yaml"
+    path.write_text(capsys.readouterr().out)
+    assert main(["config", "--config", str(path)]) == 0
+
+
+@pytest.mark.parametrize(
+    ("content", "fragment"),
+    [
+        (b"", "bad.pcd"),
+        (
+            b"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+            b"WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2 3\n",
+            "intensity",
+        ),
+        (
+            b"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z intensity echo\nSIZE 4 4 4 4 1\n"
+            b"TYPE F F F F U\nCOUNT 1 1 1 1 1\nWIDTH 4\nHEIGHT 1\nPOINTS 4\nDATA binary\n\x00\x01",
+            "truncated",
+        ),
+    ],
+)
+def test_broken_inputs_give_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: bytes, fragment: str
+) -> None:
+    bad = tmp_path / "bad.pcd"
+    bad.write_bytes(content)
+    out = tmp_path / "out.pcd"
+    assert main(["filter", str(bad), "-o", str(out)]) == 2
+    assert fragment in _one_error_line(capsys)
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == [bad]  # no partial or temporary file left
+
+
+def test_bad_config_value(
+    mirror_pcd: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("outlier:\n  radius: -2\n")
+    out = tmp_path / "out.pcd"
+    assert main(["filter", str(mirror_pcd), "-o", str(out), "--config", str(cfg)]) == 2
+    line = _one_error_line(capsys)
+    assert "outlier.radius" in line and "bad.yaml" in line
+    assert not out.exists()
+
+
+def test_unwritable_output(
+    mirror_pcd: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "missing-dir" / "out.pcd"
+    assert main(["filter", str(mirror_pcd), "-o", str(out)]) == 2
+    assert "out.pcd" in _one_error_line(capsys)
+    assert not out.exists()
+
+
+def test_missing_input_and_bad_option(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["filter", str(tmp_path / "nope.pcd"), "-o", str(tmp_path / "o.pcd")]) == 2
+    assert "nope.pcd" in _one_error_line(capsys)
+    assert main(["filter", "--frobnicate"]) == 2
+    _one_error_line(capsys)
+    assert main(["config", "--profile", "no-such-sensor"]) == 2
+    assert "no-such-sensor" in _one_error_line(capsys)
+
+
+def test_empty_scan_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    empty = tmp_path / "empty.pcd"
+    empty.write_text(
+        "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z intensity echo\nSIZE 4 4 4 4 1\n"
+        "TYPE F F F F U\nCOUNT 1 1 1 1 1\nWIDTH 0\nHEIGHT 1\nPOINTS 0\nDATA ascii\n"
+    )
+    assert main(["filter", str(empty), "-o", str(tmp_path / "o.pcd")]) == 2
+    assert "empty.pcd" in _one_error_line(capsys)
+
+
+def test_scan_with_nan_coordinates(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    xyz = np.c_[rng.uniform(-2, 2, 3000), np.full(3000, 3.0), rng.uniform(0, 2, 3000)]
+    xyz[:10] = np.nan
+    from reflectfilter.scan import ScanTuple
+
+    path = tmp_path / "nan.pcd"
+    write_scan(path, ScanTuple.from_arrays(xyz, intensity=np.ones(3000), echo=np.ones(3000)))
+    out = tmp_path / "o.pcd"
+    assert main(["filter", str(path), "-o", str(out)]) == 0
+    assert (read_scan(out).fields["label"][:10] == 5).all()

@@ -1,0 +1,124 @@
+"""The whole pre-filter on simulated rooms (the simulator's truth is the answer)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from reflectfilter import Config, Label, Pose, PreFilter, ScanTuple
+from reflectfilter.errors import ScanDataError
+from reflectfilter.labels import ObjectType
+from reflectfilter.sim import SimulatedScan, TruthClass, load_scene, simulate
+
+SCENES = ("paper-mirror", "paper-glass", "clutter")
+
+
+@pytest.fixture(scope="module")
+def sims() -> dict[str, SimulatedScan]:
+    return {name: simulate(load_scene(name), seed=1) for name in SCENES}
+
+
+@pytest.fixture(scope="module")
+def results(sims: dict[str, SimulatedScan]) -> dict[str, object]:
+    return {name: PreFilter().process(sim.scan) for name, sim in sims.items()}
+
+
+def test_room_with_a_mirror(sims, results) -> None:  # type: ignore[no-untyped-def]
+    sim, res = sims["paper-mirror"], results["paper-mirror"]
+    assert [o.type for o in res.objects] == [ObjectType.MIRROR]
+    phantom = sim.truth.cls == TruthClass.PHANTOM
+    assert np.mean(res.labels[phantom] == Label.MIRRORED) > 0.95
+    # The corrected positions of the phantoms lie back on the real surfaces.
+    hit = phantom & (res.labels == Label.MIRRORED)
+    err = np.linalg.norm(res.corrected[hit] - sim.truth.true_xyz[hit], axis=1)
+    assert np.median(err) < 0.05
+    # Everything else keeps its position.
+    rest = res.labels != Label.MIRRORED
+    assert np.array_equal(res.corrected[rest], sim.scan.xyz[rest])
+    obj = res.objects[0]
+    assert (
+        abs(max(obj.width, obj.height) - 0.6) < 0.1 and abs(min(obj.width, obj.height) - 0.4) < 0.1
+    )
+
+
+def test_room_with_glass_doors(sims, results) -> None:  # type: ignore[no-untyped-def]
+    sim, res = sims["paper-glass"], results["paper-glass"]
+    assert res.objects and all(o.type is ObjectType.GLASS for o in res.objects)
+    behind = sim.truth.cls == TruthClass.BEHIND_GLASS
+    assert np.isin(res.labels[behind], [Label.VALID, Label.BEHIND_GLASS]).mean() > 0.99
+    assert (res.labels[behind] == Label.BEHIND_GLASS).sum() > 50
+    on_glass = sim.truth.cls == TruthClass.ON_GLASS
+    assert np.mean(res.labels[on_glass] == Label.GLASS_SURFACE) > 0.9
+    assert not (res.labels == Label.MIRRORED).any()
+
+
+def test_room_with_furniture_and_no_mirror(sims, results) -> None:  # type: ignore[no-untyped-def]
+    sim, res = sims["clutter"], results["clutter"]
+    # Furniture edges give double echoes; none of them may become an object.
+    assert (sim.truth.cls == TruthClass.EDGE).sum() > 100
+    assert res.objects == []
+    alarms = [Label.MIRROR_SURFACE, Label.GLASS_SURFACE, Label.MIRRORED, Label.UNRESOLVED]
+    assert not np.isin(res.labels, alarms).any()
+
+
+def test_output_is_aligned_with_input(sims, results) -> None:  # type: ignore[no-untyped-def]
+    sim, res = sims["paper-mirror"], results["paper-mirror"]
+    out = res.labelled_scan(sim.scan)
+    assert len(out) == len(sim.scan)
+    assert np.array_equal(out.fields["label"], res.labels)
+    assert out.fields["rx"].dtype == np.float32
+    doc = res.objects_json()
+    assert set(doc) == {"objects", "timing_ms", "config"}
+    obj = doc["objects"][0]
+    assert set(obj["checks"]) == {"mean_intensity_factor", "transformation", "intensity_variation"}
+    assert len(obj["corners"]) == 4 and len(obj["plane"]) == 4
+
+
+def test_another_frame_gives_the_same_labels(sims, results) -> None:  # type: ignore[no-untyped-def]
+    sim, res = sims["paper-mirror"], results["paper-mirror"]
+    pose = Pose(np.array([10.0, -3.0, 1.5]), np.array([0.9, 0.1, -0.2, 0.35]))
+    moved = PreFilter().process(sim.scan.transformed(pose))
+    assert np.array_equal(moved.labels, res.labels)
+
+
+@settings(
+    max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_shuffling_points_does_not_change_labels(sims, results, seed: int) -> None:  # type: ignore[no-untyped-def]
+    sim, res = sims["paper-mirror"], results["paper-mirror"]
+    perm = np.random.default_rng(seed).permutation(len(sim.scan))
+    shuffled = PreFilter().process(sim.scan.select(perm))
+    assert np.array_equal(shuffled.labels, res.labels[perm])
+
+
+def test_single_echo_scan_has_no_objects(sims) -> None:  # type: ignore[no-untyped-def]
+    scan = sims["paper-mirror"].scan
+    first = scan.select(scan.echo == 1)
+    res = PreFilter().process(first)
+    assert res.objects == []
+    assert set(np.unique(res.labels).tolist()) <= {Label.VALID, Label.FILTERED}
+
+
+def test_nan_and_inf_points_are_filtered_not_fatal() -> None:
+    rng = np.random.default_rng(0)
+    xyz = np.c_[rng.uniform(-2, 2, 2000), np.full(2000, 3.0), rng.uniform(0, 2, 2000)]
+    xyz[:5] = np.nan
+    xyz[5:8] = np.inf
+    scan = ScanTuple.from_arrays(xyz, intensity=np.ones(2000), echo=np.ones(2000))
+    res = PreFilter().process(scan)
+    assert (res.labels[:8] == Label.FILTERED).all()
+    assert (res.labels[8:] == Label.VALID).mean() > 0.9
+
+
+def test_empty_scan_is_an_error() -> None:
+    with pytest.raises(ScanDataError, match="no points"):
+        PreFilter().process(ScanTuple.from_arrays(np.zeros((0, 3))))
+
+
+def test_majority_vote_is_the_papers_rule(sims) -> None:  # type: ignore[no-untyped-def]
+    cfg = Config().updated(checks={"vote": "majority"})
+    res = PreFilter(cfg).process(sims["paper-glass"].scan)
+    assert res.objects and all(o.type is ObjectType.GLASS for o in res.objects)
