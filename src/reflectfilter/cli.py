@@ -274,7 +274,7 @@ def eval_cmd(
     names = scenes or list(builtin_scenes())
     evals = [evaluate_scene(s, seed, cfg) for s in names for seed in seed_list]
     rows = target_rows(evals)
-    console = Console()
+    console = Console(width=200)  # wide tables stay readable in files and CI logs
     console.print(point_table(evals))
     console.print(target_table(rows))
     if json_out is not None:
