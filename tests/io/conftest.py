@@ -9,12 +9,11 @@ line from 20° to 130° off the up axis; each step is fired ``TIME_INC`` after t
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
-
-import sys
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 import pytest
@@ -57,12 +56,13 @@ def cast(dirs: NDArray[np.float64], rng: np.random.Generator) -> tuple[NDArray[A
     hit = ok & (pm[:, 0] > MIRROR_X[0]) & (pm[:, 0] < MIRROR_X[1])
     hit &= (pm[:, 2] > MIRROR_Z[0]) & (pm[:, 2] < MIRROR_Z[1])
     r[:, 0] = np.where(hit, tm, wall)
-    inten[:, 0] = np.where(hit, 400.0, 5270.0 / wall**2 + 2020.0)
+    inten[:, 0] = np.where(hit, 6000.0, 5270.0 / wall**2 + 2020.0)
     refl = dirs.copy()
     refl[:, 1] = -refl[:, 1]  # mirror normal is y
     s = _room_hit(pm[hit], refl[hit])
     r[hit, 1] = tm[hit] + s
-    inten[hit, 1] = 5270.0 / (tm[hit] + s) ** 2 + 1800.0
+    # Mirrored intensities vary with what the reflected ray meets (Fig. 6 of the paper).
+    inten[hit, 1] = (5270.0 / (tm[hit] + s) ** 2 + 1800.0) * rng.uniform(0.3, 1.7, hit.sum())
     r += rng.normal(0.0, 0.003, r.shape)
     r = np.round(r, 3)  # integer mm, as the device reports
     inten = np.round(inten)
@@ -118,7 +118,9 @@ def make_sweep(index: int = 0, seed: int = 0, lines: int = LINES) -> Sweep:
     d = _directions(a, phi).reshape(-1, 3)
     r, inten = cast(d, np.random.default_rng(seed + index))
     times = START_NS + np.round(t * NS).astype(np.int64)
-    return Sweep(times, phi, r.reshape(lines, STEPS, 2), inten.reshape(lines, STEPS, 2), int(times[0, 0]))
+    return Sweep(
+        times, phi, r.reshape(lines, STEPS, 2), inten.reshape(lines, STEPS, 2), int(times[0, 0])
+    )
 
 
 @pytest.fixture(scope="session")
@@ -154,7 +156,8 @@ class BagMaker:
 
     def __init__(self, path: Path, fmt: str) -> None:
         from rosbags.rosbag1 import Writer as Writer1
-        from rosbags.rosbag2 import StoragePlugin, Writer as Writer2
+        from rosbags.rosbag2 import StoragePlugin
+        from rosbags.rosbag2 import Writer as Writer2
 
         self.fmt, self.ts = fmt, store_for(fmt)
         if fmt == "ros1":
@@ -269,7 +272,9 @@ class BagMaker:
             effort=np.zeros(1),
         )
 
-    def tf(self, stamp: int, parent: str, child: str, quat_wxyz: Any, trans: Any = (0, 0, 0)) -> Any:
+    def tf(
+        self, stamp: int, parent: str, child: str, quat_wxyz: Any, trans: Any = (0, 0, 0)
+    ) -> Any:
         T = self.ts.types
         g = "geometry_msgs/msg/"
         tr = T[g + "TransformStamped"](

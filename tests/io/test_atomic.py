@@ -100,8 +100,8 @@ def test_dispatch_by_suffix(tmp_path: Path) -> None:
         assert len(read_scan(tmp_path / name)) == 2
     with pytest.raises(ScanFormatError, match=r"scan\.xyz: unknown scan format '\.xyz'"):
         read_scan(tmp_path / "scan.xyz")
-    with pytest.raises(OutputError, match=r"scan\.las: unknown scan format '\.las'"):
-        write_scan(tmp_path / "scan.las", SCAN)
+    with pytest.raises(OutputError, match=r"scan\.xyz: unknown scan format '\.xyz'"):
+        write_scan(tmp_path / "scan.xyz", SCAN)
     with pytest.raises(OutputError, match="PLY has no DATA kind 'binary_compressed'"):
         write_scan(tmp_path / "c.ply", SCAN, data="binary_compressed")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.PCD", "b.Ply"]

@@ -57,7 +57,7 @@ BoolArray = NDArray[np.bool_]
 #: horizontal direction at azimuth 0; the turntable turns about the base's z axis.
 HOKUYO_ON_TURNTABLE = Pose(
     np.zeros(3),
-    np.array([0.5, 0.5, 0.5, 0.5]),  # columns (0,0,1), (1,0,0), (0,1,0)
+    np.array([0.5, -0.5, -0.5, -0.5]),  # columns (0,0,1), (1,0,0), (0,1,0)
 )
 
 
@@ -209,17 +209,24 @@ class JointStateMount:
         self._a.append(angle)
 
     def horizon(self, laser_frame: str) -> int | None:
-        return self._t[-1] + self.tolerance_ns if self._t else None
+        # Not the tolerance: a line waits for data past it rather than being extrapolated.
+        return self._t[-1] if self._t else None
 
     def angles(self, times: NDArray[np.int64]) -> tuple[FloatArray, BoolArray]:
         """Joint angle at each time, and which times lie within the known span (± tolerance)."""
         if not self._t:
             return np.zeros(times.size), np.zeros(times.size, np.bool_)
         t = np.asarray(self._t, np.int64)
+        a = np.asarray(self._a, np.float64)
         ok = (times >= t[0] - self.tolerance_ns) & (times <= t[-1] + self.tolerance_ns)
-        # Relative times keep float64 exact for nanosecond stamps of today's epoch.
-        a = np.interp((times - t[0]).astype(np.float64), (t - t[0]).astype(np.float64), self._a)
-        return a, ok
+        if t.size == 1:
+            return np.full(times.size, a[0]), ok
+        # Linear through the bracketing samples, extrapolated past the ends (within the
+        # tolerance); relative times keep float64 exact for nanosecond stamps.
+        hi = np.clip(np.searchsorted(t, times), 1, t.size - 1)
+        lo = hi - 1
+        f = (times - t[lo]).astype(np.float64) / np.maximum(t[hi] - t[lo], 1).astype(np.float64)
+        return a[lo] + f * (a[hi] - a[lo]), ok
 
     def poses(self, laser_frame: str, times: NDArray[np.int64]) -> tuple[FloatArray, BoolArray]:
         a, ok = self.angles(times)
@@ -322,7 +329,7 @@ class TfMount:
         dynamic = [e.t[-1] for e in chain if not e.static and e.t]
         if any(not e.static and not e.t for e in chain):
             return None
-        return min(dynamic) + self.tolerance_ns if dynamic else 2**62
+        return min(dynamic) if dynamic else 2**62
 
     def poses(self, laser_frame: str, times: NDArray[np.int64]) -> tuple[FloatArray, BoolArray]:
         n = times.size
@@ -344,7 +351,8 @@ class TfMount:
             ok &= (times >= t[0] - self.tolerance_ns) & (times <= t[-1] + self.tolerance_ns)
             hi = np.clip(np.searchsorted(t, times), 1, t.size - 1)
             lo = hi - 1
-            f = np.clip((times - t[lo]) / np.maximum(t[hi] - t[lo], 1), 0.0, 1.0)
+            # Past the ends (within the tolerance) slerp extrapolates the last motion.
+            f = (times - t[lo]).astype(np.float64) / np.maximum(t[hi] - t[lo], 1)
             rot = _quat_matrices(_slerp(q[lo], q[hi], f))
             trans = tr[lo] + f[:, None] * (tr[hi] - tr[lo])
             out = out @ _matrices(rot, trans)
