@@ -175,6 +175,42 @@ class CheckConfig(_Section):
     icp_weight: float = Field(3.0, ge=0)
 
 
+class PostFilterConfig(_Section):
+    """The Post-Filter (issue 7): the objects of many pre-filtered scans fused into one each.
+
+    Detections of different scans are associated when their planes agree within
+    ``associate_angle_deg`` and ``associate_offset`` and their rectangles lie within
+    ``associate_gap`` of each other. The fused extent is grown on a grid of ``cell`` on the
+    fused plane over the cells that rays pass through (points more than ``grow_depth`` behind
+    the plane), up to cells where an opaque surface lies on the plane (wall, frame).
+    """
+
+    associate_angle_deg: float = Field(10.0, ge=0, le=90)
+    associate_offset: float = Field(0.15, ge=0)
+    #: Generous: a pane is seen in separate spots of perpendicular incidence (one per pose);
+    #: the grid growth, not this gap, decides where one pane ends and the next begins.
+    associate_gap: float = Field(1.0, ge=0)
+    #: A fused object needs detections in at least this many scans (1 keeps single sightings).
+    min_observations: int = Field(2, ge=1)
+    grow: bool = True
+    cell: float = Field(0.04, gt=0, le=1)
+    grow_limit: float = Field(2.5, ge=0)
+    grow_depth: float = Field(0.1, gt=0)
+    #: A cell is opaque when at least this share of its evidence is single echoes on the plane.
+    blocked_fraction: float = Field(0.3, gt=0, le=1)
+    #: A ray through a mirror-typed plane counts only if its point, reflected back, lands
+    #: this close to a surface of the fused map (it is a phantom, not an opening).
+    explain_distance: float = Field(0.1, gt=0)
+    #: Trigger: an object is passed when the sensor is behind its plane, farther than
+    #: ``view_range`` from it, or ``pass_distance`` farther than at its closest approach.
+    view_range: float = Field(15.0, gt=0)
+    pass_distance: float = Field(1.0, gt=0)
+    #: Online: at most this many scans are held; a scan is given out earlier once no open
+    #: object concerns it and the sensor has moved ``release_distance`` from where it was taken.
+    max_history: int = Field(50, ge=1)
+    release_distance: float = Field(2.0, ge=0)
+
+
 class Config(_Section):
     """The whole pre-filter configuration."""
 
@@ -190,6 +226,7 @@ class Config(_Section):
     objects: ObjectConfig = ObjectConfig()
     checks: CheckConfig = CheckConfig()
     clean: CleanConfig = CleanConfig()
+    postfilter: PostFilterConfig = PostFilterConfig()
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "config") -> Config:
