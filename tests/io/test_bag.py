@@ -106,6 +106,7 @@ def test_filter_copies_every_message_and_adds_results(
         assert {"rx", "ry", "rz", "ring"} <= set(lab.fields)
     valid = _decode(dst, "/reflectfilter/valid")
     assert [v.width for v in valid] == [int(np.isin(w, (0, 4)).sum()) for w in cli_labels]
+    assert "label" not in {f.name for f in valid[0].fields}
     markers = _decode(dst, "/reflectfilter/objects")
     first = markers[0].markers
     assert first[0].action == 3  # DELETEALL, then an outline and a fill per object

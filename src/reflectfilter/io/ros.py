@@ -329,9 +329,14 @@ def encode_cloud(scan: ScanTuple, layout: tuple[int, int] | None = None) -> Clou
 
 def valid_cloud_scan(labelled: ScanTuple) -> ScanTuple:
     """The points a map should keep (:data:`KEPT_LABELS`: valid, and real surfaces seen
-    through glass), from a labelled scan."""
+    through glass), from a labelled scan, with the input's fields only (their ``rx ry rz``
+    equal ``x y z`` and the labelled cloud has the labels)."""
     labels = np.asarray(labelled.fields["label"])
-    return labelled.select(np.isin(labels, np.asarray(KEPT_LABELS, np.uint8)))
+    kept = labelled.select(np.isin(labels, np.asarray(KEPT_LABELS, np.uint8)))
+    fields = {k: v for k, v in kept.fields.items() if k not in ("label", "rx", "ry", "rz")}
+    return ScanTuple(
+        kept.xyz, kept.intensity, kept.echo, kept.beam, fields, kept.viewpoint, kept.aliases
+    )
 
 
 # --- objects -> markers ----------------------------------------------------------------------
