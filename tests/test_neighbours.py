@@ -1,7 +1,10 @@
 import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
-from reflectfilter.neighbours import count_neighbours
+from reflectfilter.neighbours import count_neighbours, count_neighbours_reference
 
 
 def test_counts_match_kdtree_fixed_radius() -> None:
@@ -26,3 +29,87 @@ def test_negative_coordinates_and_empty_inputs() -> None:
     assert count_neighbours(pts, pts, 0.2, 5).tolist() == [2, 2]
     assert count_neighbours(np.zeros((0, 3)), pts, 0.2, 5).shape == (0,)
     assert count_neighbours(pts, np.zeros((0, 3)), 0.2, 5).tolist() == [0, 0]
+    assert count_neighbours(pts, pts, 0.2, 0).tolist() == [0, 0]
+
+
+def _scan_like(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Points on a few walls around a sensor, denser near it, like one lidar scan."""
+    azimuth = rng.uniform(-np.pi, np.pi, n)
+    elevation = rng.uniform(-0.6, 0.6, n)
+    rng_m = rng.choice([1.5, 3.0, 7.0, 15.0], n) + rng.normal(0, 0.01, n)
+    d = np.c_[np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth)]
+    return np.c_[d * rng_m[:, None], np.sin(elevation) * rng_m] - 2.0
+
+
+def test_range_adaptive_radii_on_a_scan_like_cloud() -> None:
+    rng = np.random.default_rng(4)
+    pts = _scan_like(rng, 20_000)
+    radius = np.maximum(0.1, 0.08 * np.linalg.norm(pts + 2.0, axis=1))
+    for stop in (1, 6, 21, 10_000):
+        assert np.array_equal(
+            count_neighbours(pts, pts, radius, stop),
+            count_neighbours_reference(pts, pts, radius, stop),
+        )
+
+
+def test_parallel_and_serial_paths_agree(monkeypatch: pytest.MonkeyPatch) -> None:
+    from reflectfilter import neighbours
+
+    rng = np.random.default_rng(5)
+    pts = _scan_like(rng, 6000)
+    serial = count_neighbours(pts, pts, 0.3, 21)
+    monkeypatch.setattr(neighbours, "PARALLEL_MIN_QUERIES", 1)
+    assert np.array_equal(count_neighbours(pts, pts, 0.3, 21), serial)
+
+
+def test_separate_query_and_reference_sets() -> None:
+    rng = np.random.default_rng(6)
+    ref = rng.uniform(-1, 1, (2000, 3))
+    query = rng.uniform(-1.5, 1.5, (700, 3))  # partly outside the reference's box
+    radius = rng.uniform(0.05, 0.5, 700)
+    want = cKDTree(ref).query_ball_point(query, radius, return_length=True)
+    assert np.array_equal(count_neighbours(query, ref, radius, 10**6), want)
+
+
+def test_exact_at_the_radius_and_at_cell_boundaries() -> None:
+    # Points exactly one radius apart along an axis count (distance <= radius); so do points
+    # that straddle cell boundaries at every multiple of the cell size.
+    r = 0.25
+    line = np.c_[np.arange(-8, 9) * r, np.zeros(17), np.zeros(17)]
+    got = count_neighbours(line, line, r, 100)
+    assert got.tolist() == count_neighbours_reference(line, line, r, 100).tolist()
+    assert got[1:-1].tolist() == [3] * 15 and got[0] == got[-1] == 2
+
+
+def test_zero_radius_counts_duplicates_and_non_finite_points_have_none() -> None:
+    pts = np.array([[0.0, 0, 0], [0.0, 0, 0], [1.0, 0, 0], [np.nan, 0, 0], [np.inf, 0, 0]])
+    radius = np.array([0.0, 0.5, 0.0, 0.5, 0.5])
+    assert count_neighbours(pts, pts, radius, 10).tolist() == [2, 2, 1, 0, 0]
+    assert count_neighbours_reference(pts, pts, radius, 10).tolist() == [2, 2, 1, 0, 0]
+
+
+def test_negative_radius_is_an_error() -> None:
+    with pytest.raises(ValueError, match="non-negative"):
+        count_neighbours(np.zeros((1, 3)), np.zeros((1, 3)), -1.0, 3)
+
+
+def test_far_apart_points_fall_back_to_the_tree() -> None:
+    # 21 bits of 1 cm cells span 20 km: beyond that the tree answers, with the same counts.
+    pts = np.array([[0.0, 0, 0], [0.005, 0, 0], [5e4, 0, 0], [5e4 + 0.005, 0, 0]])
+    assert count_neighbours(pts, pts, 0.01, 10).tolist() == [2, 2, 2, 2]
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(1, 120),
+    seed=st.integers(0, 2**32 - 1),
+    scale=st.sampled_from([0.3, 3.0, 300.0]),
+    stop=st.integers(1, 30),
+)
+def test_matches_reference_on_random_clouds(n: int, seed: int, scale: float, stop: int) -> None:
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(0, scale, (n, 3)).round(2)  # rounding makes duplicates and ties
+    radius = rng.uniform(0.01, 1.0, n) * scale
+    assert np.array_equal(
+        count_neighbours(pts, pts, radius, stop), count_neighbours_reference(pts, pts, radius, stop)
+    )

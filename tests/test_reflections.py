@@ -25,3 +25,19 @@ def test_threshold_is_respected() -> None:
 def test_empty() -> None:
     r = identify_reflections(np.zeros(0, np.int64), np.zeros(0), ReflectionConfig())
     assert r.n_affected == 0 and r.surface.shape == (0,)
+
+
+def test_fast_path_equals_the_sort_based_reference() -> None:
+    from reflectfilter.reflections import identify_reflections_reference
+
+    rng = np.random.default_rng(0)
+    cfg = ReflectionConfig()
+    for pulse in (
+        rng.integers(0, 3000, 6000),  # dense ids, unsorted: per-pulse slots
+        rng.integers(-(2**62), 2**62, 6000) // 2**50,  # sparse ids: numbered first
+        np.repeat(np.arange(3000), 2),
+    ):
+        ranges = rng.choice([1.0, 1.02, 2.0, 2.0, 5.0, np.nan], pulse.size)  # ties and NaN
+        a = identify_reflections(pulse, ranges, cfg)
+        b = identify_reflections_reference(pulse, ranges, cfg)
+        assert np.array_equal(a.surface, b.surface) and np.array_equal(a.affected, b.affected)

@@ -1,9 +1,20 @@
-"""Radius neighbour counting on a voxel hash (numba): the kernel of the outlier filters.
+"""Radius neighbour counting on a compact cell hash (numba): the kernel of the outlier filters.
 
-Exact counts, stopped as soon as a point has enough neighbours: a point only needs
-to know whether it has ``n`` neighbours, not how many (NOTES §6: 26 ms for 120k points,
-10× scipy's ``query_ball_point``). Radii may differ per point (range-adaptive outlier
-test); points are then handled in radius bands, each with a hash of its own cell size.
+Exact counts, stopped as soon as a point has enough neighbours: a point only needs to know
+whether it has ``n`` neighbours, not how many (NOTES §6). How it stays fast:
+
+* one O(n) build per cell size: every occupied cell gets a dense id from an open-addressing
+  hash table, and a counting sort puts the points of each cell next to each other, so no
+  ``argsort`` and no binary search;
+* the query points are grouped by cell too, so the 27 neighbouring cells are looked up once
+  per occupied cell, not once per point, and the points a cell's queries read are contiguous;
+* the query's own cell is read first (it holds most neighbours), so dense points stop early;
+* the cells are shared out over the cores (``prange``).
+
+Radii may differ per point (range-adaptive outlier test): points are then handled in radius
+bands (largest radius at most twice the smallest), each with cells of its largest radius.
+:func:`count_neighbours_reference` is the plain k-d tree count the tests and the benchmark
+compare against.
 """
 
 from __future__ import annotations
@@ -12,82 +23,326 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-_OFFSET = 1 << 20  # cell coordinates are stored in 21 bits each
+_BITS = 21  # cell coordinates, relative to the lowest cell, are packed in 21 bits each
+_MAX_CELLS_PER_AXIS = (1 << _BITS) - 1
+# Cells a hair larger than the radius: floor(x / cell) of two points exactly one radius apart
+# then never differs by 2 through rounding, so the 27-cell search stays exact.
+_CELL_SLACK = 1.0 + 1e-9
+_BLOCK = 16
+#: Fewer queries than this are counted on one thread: waking the others costs more.
+PARALLEL_MIN_QUERIES = 30_000
+# Own cell first (most neighbours are there), then the 26 around it.
+_OFFSETS = np.array(
+    [(0, 0, 0)]
+    + [
+        (dx, dy, dz)
+        for dx in (-1, 0, 1)
+        for dy in (-1, 0, 1)
+        for dz in (-1, 0, 1)
+        if (dx, dy, dz) != (0, 0, 0)
+    ],
+    dtype=np.int64,
+)
 
 
 @nb.njit(cache=True)
-def _cell_keys(cells: NDArray[np.int64]) -> NDArray[np.int64]:
-    n = cells.shape[0]
-    keys = np.empty(n, np.int64)
+def _hash(key: np.int64, mask: np.int64) -> np.int64:
+    # Fibonacci hashing of the packed key; the high bits are the best mixed.
+    h = np.uint64(key) * np.uint64(0x9E3779B97F4A7C15)
+    return np.int64(np.int64(h >> np.uint64(32)) & mask)
+
+
+@nb.njit(cache=True)
+def _lookup(table: NDArray[np.int64], ids: NDArray[np.int64], key: np.int64) -> np.int64:
+    mask = np.int64(table.shape[0] - 1)
+    s = _hash(key, mask)
+    while table[s] != -1:
+        if table[s] == key:
+            return np.int64(ids[s])
+        s = (s + 1) & mask
+    return np.int64(-1)
+
+
+@nb.njit(cache=True)
+def _bands(
+    query: NDArray[np.float64], radius: NDArray[np.float64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The queries grouped by radius band: ``order[starts[b]:starts[b + 1]]`` is band ``b``.
+
+    Band b holds radii in [2^b, 2^(b+1)) × the smallest radius. Queries with a non-finite
+    coordinate or a zero radius are in no band (they are counted elsewhere, or are 0).
+    """
+    n = query.shape[0]
+    r_min = np.inf
+    valid = np.zeros(n, np.bool_)
     for i in range(n):
-        keys[i] = (
-            ((cells[i, 0] + _OFFSET) << 42)
-            | ((cells[i, 1] + _OFFSET) << 21)
-            | (cells[i, 2] + _OFFSET)
-        )
-    return keys
+        if (
+            np.isfinite(query[i, 0])
+            and np.isfinite(query[i, 1])
+            and np.isfinite(query[i, 2])
+            and radius[i] > 0
+        ):
+            valid[i] = True
+            r_min = min(r_min, radius[i])
+    band = np.full(n, -1, np.int64)
+    n_bands = 0
+    for i in range(n):
+        if valid[i]:
+            band[i] = np.int64(np.floor(np.log2(radius[i] / r_min)))
+            n_bands = max(n_bands, band[i] + 1)
+    starts = np.zeros(n_bands + 1, np.int64)
+    for i in range(n):
+        if band[i] >= 0:
+            starts[band[i] + 1] += 1
+    for b in range(n_bands):
+        starts[b + 1] += starts[b]
+    fill = starts[:-1].copy()
+    order = np.empty(starts[n_bands], np.int64)
+    for i in range(n):
+        if band[i] >= 0:
+            order[fill[band[i]]] = i
+            fill[band[i]] += 1
+    return order, starts
+
+
+@nb.njit(cache=True)
+def _box(
+    query: NDArray[np.float64], radius: NDArray[np.float64], sel: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """The box around the selected queries widened by their largest radius, and that radius."""
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    r_max = 0.0
+    for i in sel:
+        r_max = max(r_max, radius[i])
+        for a in range(3):
+            lo[a] = min(lo[a], query[i, a])
+            hi[a] = max(hi[a], query[i, a])
+    return lo - r_max, hi + r_max, r_max
+
+
+@nb.njit(cache=True)
+def _build(
+    ref: NDArray[np.float64],
+    query: NDArray[np.float64],
+    sel: NDArray[np.int64],
+    cell: float,
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+) -> tuple[
+    NDArray[np.int64],
+    NDArray[np.int64],
+    NDArray[np.int64],
+    NDArray[np.float64],
+    NDArray[np.int64],
+    NDArray[np.int64],
+    NDArray[np.int64],
+]:
+    """Cells of ``ref`` and of the queries ``sel``: hash table, per-cell ranges, sorted points.
+
+    ``ref`` points outside the box [lo, hi] cannot be neighbours of any query and are left
+    out, and so are non-finite ones. The queries ``sel`` are finite and inside the box.
+    """
+    nr, nq = ref.shape[0], sel.shape[0]
+    inv = 1.0 / cell  # a product rounds like the quotient; the cell slack covers either
+    base = np.empty(3, np.int64)
+    span = 1.0
+    for a in range(3):
+        base[a] = np.int64(np.floor(lo[a] * inv)) - 1
+        span *= np.floor(hi[a] * inv) - base[a] + 2
+    # At most one cell per point and per cell of the box; a half-full table probes little.
+    size = 16
+    while size < 2 * min(float(nr + nq), span):
+        size *= 2
+    mask = np.int64(size - 1)
+    table = np.full(size, -1, np.int64)
+    ids = np.empty(size, np.int64)
+    cell_key = np.empty(min(nr + nq, size), np.int64)
+    n_cells = 0
+    r_cell = np.full(nr, -1, np.int64)
+    q_cell = np.empty(nq, np.int64)
+    last_key, last_id = np.int64(-1), np.int64(-1)
+    for t in range(nq + nr):
+        if t < nq:
+            i = sel[t]
+            x, y, z = query[i, 0], query[i, 1], query[i, 2]
+        else:
+            i = t - nq
+            x, y, z = ref[i, 0], ref[i, 1], ref[i, 2]
+            # NaN fails every comparison, so it is left out here too.
+            if not (lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1] and lo[2] <= z <= hi[2]):
+                continue
+        cx = np.int64(np.floor(x * inv)) - base[0]
+        cy = np.int64(np.floor(y * inv)) - base[1]
+        cz = np.int64(np.floor(z * inv)) - base[2]
+        key = (cx << 42) | (cy << 21) | cz
+        if key != last_key:  # scan order is coherent: runs of points share a cell
+            s = _hash(key, mask)
+            while table[s] != -1 and table[s] != key:
+                s = (s + 1) & mask
+            if table[s] == -1:
+                table[s] = key
+                ids[s] = n_cells
+                cell_key[n_cells] = key
+                n_cells += 1
+            last_key, last_id = key, ids[s]
+        if t < nq:
+            q_cell[t] = last_id
+        else:
+            r_cell[i] = last_id
+    # Counting sort of both point sets by cell id.
+    r_start = np.zeros(n_cells + 1, np.int64)
+    q_start = np.zeros(n_cells + 1, np.int64)
+    for i in range(nr):
+        if r_cell[i] >= 0:
+            r_start[r_cell[i] + 1] += 1
+    for t in range(nq):
+        q_start[q_cell[t] + 1] += 1
+    for c in range(n_cells):
+        r_start[c + 1] += r_start[c]
+        q_start[c + 1] += q_start[c]
+    r_fill = r_start[:-1].copy()
+    # One row per axis (structure of arrays): the distance loop then runs in SIMD lanes.
+    ref_sorted = np.empty((3, r_start[n_cells]), np.float64)
+    for i in range(nr):
+        c = r_cell[i]
+        if c >= 0:
+            j = r_fill[c]
+            ref_sorted[0, j], ref_sorted[1, j], ref_sorted[2, j] = ref[i, 0], ref[i, 1], ref[i, 2]
+            r_fill[c] = j + 1
+    q_fill = q_start[:-1].copy()
+    q_order = np.empty(nq, np.int64)
+    for t in range(nq):
+        c = q_cell[t]
+        q_order[q_fill[c]] = sel[t]
+        q_fill[c] += 1
+    return table, ids, cell_key[:n_cells].copy(), ref_sorted, r_start, q_start, q_order
+
+
+@nb.njit(cache=True)
+def _count_cells(
+    c_first: int,
+    c_end: int,
+    query: NDArray[np.float64],
+    radius: NDArray[np.float64],
+    stop_at: int,
+    grid: tuple[
+        NDArray[np.int64],
+        NDArray[np.int64],
+        NDArray[np.int64],
+        NDArray[np.float64],
+        NDArray[np.int64],
+        NDArray[np.int64],
+        NDArray[np.int64],
+    ],
+    out: NDArray[np.int64],
+) -> None:
+    """Counts of the queries in cells ``c_first`` … ``c_end - 1``, written to ``out``."""
+    table, ids, cell_key, ref_sorted, r_start, q_start, q_order = grid
+    field = np.int64((1 << _BITS) - 1)
+    n_off = _OFFSETS.shape[0]
+    rx, ry, rz = ref_sorted[0], ref_sorted[1], ref_sorted[2]
+    lo = np.empty(n_off, np.int64)
+    hi = np.empty(n_off, np.int64)
+    for c in range(c_first, c_end):
+        if q_start[c + 1] == q_start[c]:
+            continue  # a cell of reference points only
+        key = cell_key[c]
+        cx, cy, cz = key >> 42, (key >> 21) & field, key & field
+        # The reference ranges of the 27 cells around this one, looked up once for its queries.
+        m = 0
+        for k in range(n_off):
+            nkey = (
+                ((cx + _OFFSETS[k, 0]) << 42)
+                | ((cy + _OFFSETS[k, 1]) << 21)
+                | (cz + _OFFSETS[k, 2])
+            )
+            nid = _lookup(table, ids, nkey)
+            if nid >= 0 and r_start[nid + 1] > r_start[nid]:
+                lo[m] = r_start[nid]
+                hi[m] = r_start[nid + 1]
+                m += 1
+        for t in range(q_start[c], q_start[c + 1]):
+            i = q_order[t]
+            x, y, z = query[i, 0], query[i, 1], query[i, 2]
+            r2 = radius[i] * radius[i]
+            count = 0
+            for k in range(m):
+                # Blocks of _BLOCK points without a branch inside (vectorised), the stop
+                # tested between blocks: the count is capped below, so overshoot is harmless.
+                j0 = lo[k]
+                while j0 < hi[k] and count < stop_at:
+                    j1 = min(j0 + _BLOCK, hi[k])
+                    for j in range(j0, j1):
+                        ex = rx[j] - x
+                        ey = ry[j] - y
+                        ez = rz[j] - z
+                        count += ex * ex + ey * ey + ez * ez <= r2
+                    j0 = j1
+                if count >= stop_at:
+                    break
+            out[i] = min(count, stop_at)
 
 
 @nb.njit(cache=True, parallel=True)
-def _count_kernel(
+def _count_cells_parallel(
+    chunks: NDArray[np.int64],
     query: NDArray[np.float64],
     radius: NDArray[np.float64],
-    ref_sorted: NDArray[np.float64],
-    uniq_keys: NDArray[np.int64],
-    starts: NDArray[np.int64],
-    cell: float,
     stop_at: int,
-) -> NDArray[np.int64]:
-    n = query.shape[0]
-    out = np.zeros(n, np.int64)
-    for i in nb.prange(n):
-        cx = np.int64(np.floor(query[i, 0] / cell))
-        cy = np.int64(np.floor(query[i, 1] / cell))
-        cz = np.int64(np.floor(query[i, 2] / cell))
-        r2 = radius[i] * radius[i]
-        count = 0
-        for dx in range(-1, 2):
-            for dy in range(-1, 2):
-                for dz in range(-1, 2):
-                    key = (
-                        ((cx + dx + _OFFSET) << 42)
-                        | ((cy + dy + _OFFSET) << 21)
-                        | (cz + dz + _OFFSET)
-                    )
-                    k = np.searchsorted(uniq_keys, key)
-                    if k >= uniq_keys.shape[0] or uniq_keys[k] != key:
-                        continue
-                    for j in range(starts[k], starts[k + 1]):
-                        ex = ref_sorted[j, 0] - query[i, 0]
-                        ey = ref_sorted[j, 1] - query[i, 1]
-                        ez = ref_sorted[j, 2] - query[i, 2]
-                        if ex * ex + ey * ey + ez * ez <= r2:
-                            count += 1
-                            if count >= stop_at:
-                                break
-                    if count >= stop_at:
-                        break
-                if count >= stop_at:
-                    break
-            if count >= stop_at:
-                break
-        out[i] = count
-    return out
+    grid: tuple[
+        NDArray[np.int64],
+        NDArray[np.int64],
+        NDArray[np.int64],
+        NDArray[np.float64],
+        NDArray[np.int64],
+        NDArray[np.int64],
+        NDArray[np.int64],
+    ],
+    out: NDArray[np.int64],
+) -> None:
+    for k in nb.prange(chunks.shape[0] - 1):
+        _count_cells(chunks[k], chunks[k + 1], query, radius, stop_at, grid, out)
 
 
-def _count_fixed_cell(
-    query: NDArray[np.float64], radius: NDArray[np.float64], ref: NDArray[np.float64], stop_at: int
-) -> NDArray[np.int64]:
-    cell = float(radius.max())
-    cells = np.floor(ref / cell).astype(np.int64)
-    keys = _cell_keys(cells)
-    order = np.argsort(keys, kind="stable")
-    keys = keys[order]
-    uniq, first = np.unique(keys, return_index=True)
-    starts = np.append(first, keys.shape[0]).astype(np.int64)
-    return _count_kernel(
-        query, radius, np.ascontiguousarray(ref[order]), uniq, starts, cell, stop_at
-    )
+def _count_band(
+    query: NDArray[np.float64],
+    radius: NDArray[np.float64],
+    sel: NDArray[np.int64],
+    ref: NDArray[np.float64],
+    stop_at: int,
+    out: NDArray[np.int64],
+) -> None:
+    """Counts of the queries ``sel`` (one radius band) on cells of their largest radius."""
+    lo, hi, r_max = _box(query, radius, sel)
+    cell = r_max * _CELL_SLACK
+    if float(np.max((hi - lo) / cell)) + 3 >= _MAX_CELLS_PER_AXIS:
+        # Wider than 21 bits of cells (kilometres at lidar radii): the k-d tree has no limit.
+        out[sel] = count_neighbours_reference(query[sel], ref, radius[sel], stop_at)
+        return
+    grid = _build(ref, query, sel, cell, lo, hi)
+    n_cells = grid[2].shape[0]
+    threads = nb.get_num_threads()
+    if threads > 1 and sel.shape[0] >= PARALLEL_MIN_QUERIES:
+        # Chunks of cells holding equal numbers of queries, a few per thread for balance.
+        q_start = grid[5]
+        want = np.linspace(0, q_start[-1], 4 * threads + 1)
+        chunks = np.unique(np.searchsorted(q_start, want).clip(0, n_cells))
+        chunks[0], chunks[-1] = 0, n_cells
+        _count_cells_parallel(chunks, query, radius, stop_at, grid, out)
+    else:
+        _count_cells(0, n_cells, query, radius, stop_at, grid, out)
+
+
+def _as_inputs(
+    query: NDArray[np.float64], ref: NDArray[np.float64], radius: float | NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    q = np.ascontiguousarray(query, dtype=np.float64).reshape(-1, 3)
+    p = np.ascontiguousarray(ref, dtype=np.float64).reshape(-1, 3)
+    r = np.ascontiguousarray(np.broadcast_to(np.asarray(radius, dtype=np.float64), q.shape[:1]))
+    if r.size and not (r >= 0).all():
+        raise ValueError("count_neighbours: radii must be non-negative numbers")
+    return q, p, r
 
 
 def count_neighbours(
@@ -98,29 +353,52 @@ def count_neighbours(
 ) -> NDArray[np.int64]:
     """For each query point, the number of ``ref`` points within its radius, capped at ``stop_at``.
 
-    A query point that is itself in ``ref`` counts itself. ``radius`` is one value or one per
-    query point; per-point radii are grouped in bands (each band's cell size is its largest
-    radius, at most twice its smallest) so the 27-cell search stays exact and small.
+    A query point that is itself in ``ref`` counts itself; distances equal to the radius
+    count. ``radius`` is one value or one per query point; per-point radii are grouped in
+    bands (each band's cell size is its largest radius, at most twice its smallest) so the
+    27-cell search stays exact and small. Non-finite points have no neighbours.
 
     >>> pts = np.array([[0.0, 0, 0], [0.05, 0, 0], [1.0, 0, 0]])
     >>> count_neighbours(pts, pts, 0.1, stop_at=10).tolist()
     [2, 2, 1]
     """
-    q = np.ascontiguousarray(query, dtype=np.float64)
-    ref = np.ascontiguousarray(ref, dtype=np.float64)
-    r = np.broadcast_to(np.asarray(radius, dtype=np.float64), (q.shape[0],))
+    q, ref, r = _as_inputs(query, ref, radius)
     out = np.zeros(q.shape[0], np.int64)
     if q.shape[0] == 0 or ref.shape[0] == 0 or stop_at <= 0:
         return out
-    if float(np.ptp(r)) == 0.0:
-        return _count_fixed_cell(q, np.ascontiguousarray(r), ref, stop_at)
-    band = np.floor(np.log2(r / r.min())).astype(np.int64)
-    for b in np.unique(band):
-        sel = np.flatnonzero(band == b)
-        rb = np.ascontiguousarray(r[sel])
-        # Only reference points near this band's query points can be neighbours.
-        lo = q[sel].min(axis=0) - rb.max()
-        hi = q[sel].max(axis=0) + rb.max()
-        near = np.all((ref >= lo) & (ref <= hi), axis=1)
-        out[sel] = _count_fixed_cell(q[sel], rb, ref[near], stop_at)
+    order, starts = _bands(q, r)
+    for b in range(starts.shape[0] - 1):
+        if starts[b + 1] > starts[b]:
+            _count_band(q, r, order[starts[b] : starts[b + 1]], ref, stop_at, out)
+    if not r.all():
+        # A zero radius holds only exact duplicates: no cell size fits it, the tree does.
+        zero = np.flatnonzero(r == 0)
+        out[zero] = count_neighbours_reference(q[zero], ref, r[zero], stop_at)
+    return out
+
+
+def count_neighbours_reference(
+    query: NDArray[np.float64],
+    ref: NDArray[np.float64],
+    radius: float | NDArray[np.float64],
+    stop_at: int,
+) -> NDArray[np.int64]:
+    """:func:`count_neighbours` by scipy's k-d tree: slow and plain, the one to compare with.
+
+    >>> pts = np.array([[0.0, 0, 0], [0.05, 0, 0], [1.0, 0, 0]])
+    >>> count_neighbours_reference(pts, pts, 0.1, stop_at=10).tolist()
+    [2, 2, 1]
+    """
+    from scipy.spatial import cKDTree
+
+    q, p, r = _as_inputs(query, ref, radius)
+    out = np.zeros(q.shape[0], np.int64)
+    if q.shape[0] == 0 or p.shape[0] == 0 or stop_at <= 0:
+        return out
+    q_ok = np.isfinite(q).all(axis=1)
+    p = p[np.isfinite(p).all(axis=1)]
+    if p.shape[0] == 0 or not q_ok.any():
+        return out
+    counts = cKDTree(p).query_ball_point(q[q_ok], r[q_ok], return_length=True)
+    out[q_ok] = np.minimum(np.asarray(counts, dtype=np.int64), stop_at)
     return out
