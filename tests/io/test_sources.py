@@ -190,3 +190,22 @@ def test_assembler_waits_for_late_joint_states_and_cuts_half_turns() -> None:
     assert asm.problems and "last scan dropped" in asm.problems[-1][1]
     first = scans[0].scan
     assert len(first) == 360 and first.beam is not None and first.beam.max() == 359
+
+
+@pytest.mark.parametrize("name", ["clouds.bag", "clouds"])
+def test_bag_scans_through_the_generic_readers(kit: ModuleType, tmp_path: Path, name: str) -> None:
+    pytest.importorskip("rosbags")
+    from reflectfilter.io import read_scan
+    from reflectfilter.io.bag import write_cloud_bag
+
+    scans = [kit.make_sweep(i, lines=8).scan() for i in range(3)]
+    stamps = [kit.START_NS + i * kit.NS for i in range(3)]
+    assert write_cloud_bag(tmp_path / name, list(zip(stamps, scans, strict=True))) == 3
+    got = list(iter_scans(tmp_path / name))
+    assert [k.stamp_ns for k, _ in got] == stamps and [k.index for k, _ in got] == [0, 1, 2]
+    for (_, back), scan in zip(got, scans, strict=True):
+        np.testing.assert_allclose(back.xyz, scan.xyz, atol=1e-5)
+        np.testing.assert_array_equal(back.beam, scan.beam)
+        np.testing.assert_allclose(back.fields["t"], scan.fields["t"])
+    first = read_scan(tmp_path / name)
+    np.testing.assert_array_equal(first.xyz, got[0][1].xyz)

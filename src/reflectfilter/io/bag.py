@@ -408,11 +408,13 @@ def _with_mount(
 
 @dataclass(frozen=True, slots=True)
 class Problem:
-    """A message that could not be used, or a line that could not be placed."""
+    """A message that could not be used (``kind`` "decode"), or a line, cloud or scan that
+    could not be placed, paired or filtered ("pose", "pair", "scan")."""
 
     topic: str
     time_ns: int
     reason: str
+    kind: Literal["decode", "pose", "pair", "scan"] = "decode"
 
     def __str__(self) -> str:
         return f"{self.topic} at {self.time_ns / _NS:.6f} s: {self.reason}"
@@ -479,7 +481,7 @@ class _DualDecoder(_Decoder):
         queue = self.waiting[other]
         while queue and queue[0][0] < stamp - self.tolerance_ns:
             old, _ = queue.popleft()
-            self.bag.problem(other, old, "no cloud of the other return with its stamp")
+            self.bag.problem(other, old, "no cloud of the other return with its stamp", "pair")
         if queue and abs(queue[0][0] - stamp) <= self.tolerance_ns:
             _, partner = queue.popleft()
             first, second = (msg, partner) if topic == self.first else (partner, msg)
@@ -490,13 +492,15 @@ class _DualDecoder(_Decoder):
         mine.append((stamp, msg))
         if len(mine) > self.keep:
             old, _ = mine.popleft()
-            self.bag.problem(topic, old, "no cloud of the other return with its stamp")
+            self.bag.problem(topic, old, "no cloud of the other return with its stamp", "pair")
         return []
 
     def finish(self) -> list[BagScan]:
         for topic, queue in self.waiting.items():
             for stamp, _ in queue:
-                self.bag.problem(topic, stamp, "no cloud of the other return with its stamp")
+                self.bag.problem(
+                    topic, stamp, "no cloud of the other return with its stamp", "pair"
+                )
             queue.clear()
         return []
 
@@ -552,7 +556,7 @@ class _MultiEchoDecoder(_Decoder):
 
     def _scans(self, done: list[AssembledScan]) -> list[BagScan]:
         for stamp, reason in self.assembler.problems:
-            self.bag.problem(self.line_topic, stamp, reason)
+            self.bag.problem(self.line_topic, stamp, reason, "pose")
         self.assembler.problems.clear()
         return [self.bag.make_scan(self.line_topic, a.scan, a.frame_id, a.end_ns) for a in done]
 
@@ -626,8 +630,14 @@ class BagScans:
         except Exception as exc:  # generated deserializers raise anything on garbage
             raise MessageDecodeError(f"cannot deserialize {msgtype} ({_reason(exc)})") from None
 
-    def problem(self, topic: str, time_ns: int, reason: str) -> None:
-        p = Problem(topic, time_ns, reason)
+    def problem(
+        self,
+        topic: str,
+        time_ns: int,
+        reason: str,
+        kind: Literal["decode", "pose", "pair", "scan"] = "decode",
+    ) -> None:
+        p = Problem(topic, time_ns, reason, kind)
         self.problems.append(p)
         if self.on_problem is not None:
             self.on_problem(p)
@@ -650,29 +660,24 @@ class BagScans:
         what the end of the stream completes."""
         wanted = self.decoder.topics
         last = 0
-        try:
-            for conn, t, raw in self.reader.messages():
-                last = t
-                scans: list[BagScan] = []
-                if conn.topic in wanted:
-                    try:
-                        scans = self.decoder.feed(conn.topic, conn.msgtype, t, raw)
-                    except MessageDecodeError as exc:
-                        self.problem(conn.topic, t, str(exc))
-                yield conn, t, raw, scans
-        except (ScanFormatError, OutputError, ConfigError):
-            raise
-        except Exception as exc:
-            if _is_reader_error(exc):
+        messages = iter(self.reader.messages())
+        while True:
+            try:
+                conn, t, raw = next(messages)
+            except StopIteration:
+                break
+            except Exception as exc:  # only the reader's own errors land here
                 raise ScanFormatError(f"{self.path}: bag is corrupt ({_reason(exc)})") from None
-            raise
+            last = t
+            scans: list[BagScan] = []
+            if conn.topic in wanted:
+                try:
+                    scans = self.decoder.feed(conn.topic, conn.msgtype, t, raw)
+                except MessageDecodeError as exc:
+                    self.problem(conn.topic, t, str(exc))
+            yield conn, t, raw, scans
         tail = self.decoder.finish()
         yield None, last, None, tail
-
-
-def _is_reader_error(exc: BaseException) -> bool:
-    module = type(exc).__module__ or ""
-    return module.startswith("rosbags") or isinstance(exc, (OSError, EOFError, ValueError))
 
 
 def iter_bag_scans(
@@ -830,15 +835,17 @@ def _make(store: Any, msgtype: str, **values: Any) -> Any:
 class _Publisher:
     """Builds and writes the three result messages of one scan."""
 
-    def __init__(self, out: _Writer, prefix: str) -> None:
+    def __init__(self, out: _Writer, prefix: str | None) -> None:
         self.out = out
-        base = prefix.rstrip("/") or ""
-        self.conns = {
-            "labelled": out.new(f"{base}/labelled", POINTCLOUD2),
-            "valid": out.new(f"{base}/valid", POINTCLOUD2),
-            "objects": out.new(f"{base}/objects", MARKERARRAY),
-        }
         self.seq = 0
+        self.conns: dict[str, Any] = {}
+        if prefix is not None:  # None: a writer of plain clouds (write_cloud_bag)
+            base = prefix.rstrip("/")
+            self.conns = {
+                "labelled": out.new(f"{base}/labelled", POINTCLOUD2),
+                "valid": out.new(f"{base}/valid", POINTCLOUD2),
+                "objects": out.new(f"{base}/objects", MARKERARRAY),
+            }
 
     def _header(self, stamp_ns: int, frame_id: str) -> Any:
         store = self.out.store
@@ -849,6 +856,12 @@ class _Publisher:
         if not self.out.fmt.is2:
             values["seq"] = self.seq
         return _make(store, "std_msgs/msg/Header", **values)
+
+    def cloud(self, stamp_ns: int, frame_id: str, scan: ScanTuple) -> bytes | memoryview:
+        """One serialized PointCloud2 of a scan."""
+        msg = self._cloud(self._header(stamp_ns, frame_id), scan, None)
+        self.seq += 1
+        return self.out.serialize(msg)
 
     def _cloud(self, header: Any, scan: ScanTuple, layout: tuple[int, int] | None) -> Any:
         store = self.out.store
@@ -947,13 +960,20 @@ class BagSummary:
     problems: list[Problem] = field(default_factory=list)
     seconds: float = 0.0
 
+    @property
+    def undecodable(self) -> int:
+        return sum(p.kind == "decode" for p in self.problems)
+
     def text(self) -> str:
         objs = ", ".join(f"{n} {k}" for k, n in sorted(self.objects.items())) or "no objects"
         rate = self.scans / self.seconds if self.seconds > 0 else 0.0
+        other = len(self.problems) - self.undecodable
         return (
             f"{self.output}: {self.format.value} bag, {self.messages} messages copied, "
             f"{self.scans} scans ({self.points} points, {objs}), "
-            f"{len(self.problems)} undecodable, {self.seconds:.1f} s ({rate:.1f} scans/s)"
+            f"{self.undecodable} undecodable"
+            + (f", {other} other problems" if other else "")
+            + f", {self.seconds:.1f} s ({rate:.1f} scans/s)"
         )
 
 
@@ -1064,7 +1084,7 @@ def _filter_one(
         result = process(item.scan)
     except ScanDataError as exc:
         # An empty or inconsistent scan is skipped like an undecodable message.
-        bag.problem(item.key.topic or "", item.stamp_ns, f"scan not filtered ({exc})")
+        bag.problem(item.key.topic or "", item.stamp_ns, f"scan not filtered ({exc})", "scan")
         return
     labelled = result.labelled_scan(item.scan)
     doc = result.objects_json()
@@ -1099,13 +1119,10 @@ def write_cloud_bag(
         out = _Writer(rb, fmt, tmp, store)
         try:
             out.open()
-            pub = _Publisher.__new__(_Publisher)
-            pub.out, pub.seq = out, 0
+            pub = _Publisher(out, None)
             conn = out.new(topic, POINTCLOUD2)
             for stamp, scan in scans:
-                msg = pub._cloud(pub._header(stamp, frame_id), scan, None)
-                out.write(conn, stamp, out.serialize(msg))
-                pub.seq += 1
+                out.write(conn, stamp, pub.cloud(stamp, frame_id, scan))
                 count += 1
             out.close()
         except BaseException:

@@ -475,7 +475,7 @@ class MultiEchoAssembler:
         while self._pending:
             line = self._pending[0]
             times = self._times(line)
-            end = int(times[-1]) if times.size else line.stamp_ns
+            end = int(times.max()) if times.size else line.stamp_ns
             horizon = self.mount.horizon(line.frame_id)
             waited_out = self._newest - line.stamp_ns > self.wait_ns
             if not final and not waited_out and (horizon is None or horizon < end):
