@@ -267,11 +267,11 @@ def eval_cmd(
 
     from reflectfilter.eval.report import point_table, target_rows, target_table
     from reflectfilter.eval.simulated import evaluate_scene
-    from reflectfilter.sim import builtin_scenes
+    from reflectfilter.eval.targets import TARGET_SCENES
 
     seed_list = _parse_seeds(seeds)
     cfg = load_config(config)
-    names = scenes or list(builtin_scenes())
+    names = scenes or list(TARGET_SCENES)
     evals = [evaluate_scene(s, seed, cfg) for s in names for seed in seed_list]
     rows = target_rows(evals)
     console = Console(width=200)  # wide tables stay readable in files and CI logs

@@ -102,5 +102,9 @@ TARGETS: list[Target] = [
 ]
 
 
+#: The single-scan scenes that have targets, in the order `reflectfilter eval` runs them.
+TARGET_SCENES = tuple(dict.fromkeys(t.scene for t in TARGETS))
+
+
 def targets_for(scene: str) -> list[Target]:
     return [t for t in TARGETS if t.scene == scene]
