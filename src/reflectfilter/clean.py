@@ -35,10 +35,13 @@ BEHIND_LABEL = {
 def on_surface(rect: Rectangle, points: FloatArray, cfg: CleanConfig) -> NDArray[np.bool_]:
     """Points on the object's plane inside its rectangle."""
     sd = rect.plane.signed_distance(points)
-    near = np.abs(sd) <= cfg.plane_distance
-    projected = rect.plane.project(points)
+    near = np.flatnonzero(np.abs(sd) <= cfg.plane_distance)
+    # Projected as Plane.project, but only the few points near the plane (speed).
+    projected = points[near] - sd[near, None] * rect.plane.normal
+    out = np.zeros(points.shape[0], np.bool_)
     # No margin here: the margin widens the cone only, so the wall around a mirror stays valid.
-    return near & rect.contains(projected)
+    out[near] = rect.contains(projected)
+    return out
 
 
 def in_vision_cone(

@@ -28,7 +28,7 @@ from reflectfilter.labels import Label, ObjectType
 from reflectfilter.objects import identify_objects
 from reflectfilter.outlier import outlier
 from reflectfilter.pulses import pulse_ids
-from reflectfilter.range_filter import box, distance_threshold
+from reflectfilter.range_filter import outside_box, scan_ranges
 from reflectfilter.reflections import identify_reflections
 from reflectfilter.scan import ScanTuple
 from reflectfilter.separate import FoundObject, separate_objects
@@ -152,13 +152,9 @@ class PreFilter:
         corrected = xyz.copy()
 
         with timer.stage("distance_threshold"):
-            finite = np.asarray(np.isfinite(xyz).all(axis=1), dtype=np.bool_)
-            ranges = np.where(finite, scan.ranges(), np.inf)
-            in_range = distance_threshold(ranges, cfg.range_filter)
+            ranges, in_range = scan_ranges(scan, cfg.range_filter)  # inf where not finite
         with timer.stage("box"):
-            in_range = in_range & box(
-                np.where(finite[:, None], scan.local_xyz(), np.inf), cfg.box_filter
-            )
+            in_range &= outside_box(xyz, scan.viewpoint, cfg.box_filter)
             candidates = np.flatnonzero(in_range)
         with timer.stage("outlier"):
             keep = outlier(xyz[candidates], ranges[candidates], cfg.outlier, cfg.sensor)
@@ -184,10 +180,9 @@ class PreFilter:
                     kept_mask = labels == Label.VALID
                     affected = np.zeros(n, np.bool_)
                     affected[kept[refl.affected]] = True
-                    target = IcpTarget(
-                        xyz[kept_mask & ~affected & ~np.isin(np.arange(n), surface)],
-                        cfg.checks.icp_target_voxel,
-                    )
+                    target_mask = kept_mask & ~affected
+                    target_mask[surface] = False
+                    target = IcpTarget(xyz[target_mask], cfg.checks.icp_target_voxel)
                     relabel = np.zeros(n, np.bool_)
                     relabel[candidates] = True
                     found = separate_objects(
