@@ -73,9 +73,19 @@ def in_vision_cone(
 def clean_scan_tuple(
     labels: NDArray[np.uint8], corrected: FloatArray, xyz: FloatArray, objects: list[FoundObject]
 ) -> None:
-    """Label the points of each object (in place); mirrored points move back across the mirror."""
+    """Label the points of each object (in place); mirrored points move back across the mirror.
+
+    With a per-point decision (issue 4, ``obj.phantom``) the points behind the plane are
+    mirrored or behind glass each on its own; without, all take the object's type.
+    """
     for obj in objects:
         labels[obj.surface] = SURFACE_LABEL[obj.type]
+        if obj.phantom is not None:
+            mirrored = obj.behind[obj.phantom]
+            labels[obj.behind] = Label.BEHIND_GLASS
+            labels[mirrored] = Label.MIRRORED
+            corrected[mirrored] = obj.rectangle.plane.reflect(xyz[mirrored])
+            continue
         labels[obj.behind] = BEHIND_LABEL[obj.type]
         if obj.type is ObjectType.MIRROR:
             corrected[obj.behind] = obj.rectangle.plane.reflect(xyz[obj.behind])

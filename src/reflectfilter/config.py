@@ -38,6 +38,9 @@ class SensorProfile(_Section):
     max_echoes: int = Field(3, ge=1, le=8)
     #: Intensity scale of the device (Hokuyo: 0..65535, Hesai: 0..255).
     intensity_max: float = Field(65535.0, gt=0)
+    #: Whether the intensity is a range-compensated reflectivity (Hesai), so that intensities
+    #: at different ranges compare; a raw echo amplitude falls with range (Hokuyo).
+    intensity_calibrated: bool = False
 
 
 class RangeFilterConfig(_Section):
@@ -211,6 +214,41 @@ class PostFilterConfig(_Section):
     release_distance: float = Field(2.0, ge=0)
 
 
+class BehindConfig(_Section):
+    """Beyond the paper (issue 4): a decision per point behind each detected plane.
+
+    Real glass both transmits and reflects, so behind one pane lie phantoms of the room and
+    real surfaces outside. With ``per_point`` each point behind a mirror or glass plane is
+    decided on its own evidence (:mod:`reflectfilter.behind`); the object's type and checks
+    stay the paper's. Off: every point behind a plane takes the object's type (the paper).
+    """
+
+    per_point: bool = True
+    #: A point reflected across the plane *lands* on the room when a valid point lies within
+    #: max(land_distance, land_spacings · beam spacing at the reflected point's range): the
+    #: room is sampled at one beam spacing, so its nearest sample can be that far away.
+    land_distance: float = Field(0.1, gt=0)
+    land_spacings: float = Field(1.0, ge=0)
+    #: Line of sight: the valid returns within ``sight_spacings`` beam spacings of the
+    #: reflected point's direction say whether the sensor saw through its place (free space:
+    #: no surface can have been there) or only up to a surface in front of it (occluded).
+    sight_spacings: float = Field(1.0, gt=0)
+    sight_neighbours: int = Field(16, ge=1, le=64)
+    #: Calibrated intensities only: a phantom is the reflection of a room surface and cannot
+    #: be brighter than it; brighter than ``brighter_factor`` × its source is evidence of a
+    #: real surface.
+    brighter_factor: float = Field(1.0, gt=0)
+    #: Weights of the evidence, summed with signs (phantom +, real −): geometry (lands on the
+    #: room / its place was seen free or hidden), the pulse's other echo behind the plane
+    #: (one pane splits a pulse into a reflected and a transmitted part), intensity, and the
+    #: object's prior (the share of its decided points that are phantoms) for the points
+    #: without evidence.
+    weight_geometry: float = Field(2.0, ge=0)
+    weight_pulse: float = Field(1.0, ge=0)
+    weight_intensity: float = Field(2.0, ge=0)
+    weight_prior: float = Field(0.5, ge=0)
+
+
 class Config(_Section):
     """The whole pre-filter configuration."""
 
@@ -226,6 +264,7 @@ class Config(_Section):
     objects: ObjectConfig = ObjectConfig()
     checks: CheckConfig = CheckConfig()
     clean: CleanConfig = CleanConfig()
+    behind: BehindConfig = BehindConfig()
     postfilter: PostFilterConfig = PostFilterConfig()
 
     @classmethod

@@ -2,8 +2,8 @@
 
 With a beam id, the echoes of one pulse share it. Without one (dual-return sensors that
 publish every return as its own point), echoes are paired by direction from the sensor:
-same ring and azimuth bin, where the bin width is read off the data; with no ring, the
-nearest direction within half the angular resolution.
+the first return of the same ring nearest in azimuth, within half the azimuth step read off
+the data; with no ring, the nearest direction within half the angular resolution.
 """
 
 from __future__ import annotations
@@ -47,11 +47,36 @@ def pulse_ids(scan: ScanTuple) -> NDArray[np.int64]:
         ring = np.asarray(scan.fields["ring"]).astype(np.int64).reshape(-1)
         first = scan.echo == scan.echo.min()
         step = azimuth_step(azimuth[first], ring[first])
-        nbins = int(np.ceil(2 * np.pi / step)) + 1
-        bins = np.floor((azimuth + np.pi) / step + 0.5).astype(np.int64) % nbins
-        ids: NDArray[np.int64] = (ring - ring.min()) * nbins + bins
-        return ids
+        return _pair_in_rings(azimuth, ring, first, step)
     return _pair_by_direction(scan)
+
+
+def _pair_in_rings(
+    azimuth: NDArray[np.float64], ring: NDArray[np.int64], first: NDArray[np.bool_], step: float
+) -> NDArray[np.int64]:
+    """Each first return is a pulse; a later return joins the first return of its ring
+    nearest in azimuth, within half the azimuth step.
+
+    Nearest rather than a fixed grid of bins: a lidar's channels fire at azimuth offsets of
+    their own that drift along a turn (3DRef QT64: the fractional part of azimuth / step
+    wanders over 0.6 of a step within one ring while consecutive firings stay 0.98–1.01
+    steps apart), so any fixed bin edge falls among some ring's azimuths. A grid of bins
+    put two first returns into one pulse 13–70 times per frame; the nearest never does.
+    """
+    ids = np.arange(azimuth.shape[0], dtype=np.int64)
+    heads, later = np.flatnonzero(first), np.flatnonzero(~first)
+    if heads.size == 0 or later.size == 0:
+        return ids
+    # Each ring on its own circle of one unit per azimuth step (so the seam at ±180° is no
+    # edge), the circles far enough apart that no search crosses between rings.
+    radius = 1.0 / step
+    coords = np.c_[
+        (ring - ring.min()) * 4.0 * radius, radius * np.cos(azimuth), radius * np.sin(azimuth)
+    ]
+    dist, nearest = cKDTree(coords[heads]).query(coords[later], k=1, distance_upper_bound=0.5)
+    ok = np.isfinite(dist)
+    ids[later[ok]] = heads[nearest[ok]]
+    return ids
 
 
 def _pair_by_direction(scan: ScanTuple) -> NDArray[np.int64]:

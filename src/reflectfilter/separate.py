@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from reflectfilter.behind import SightLines, decide_behind
 from reflectfilter.checks import (
     IcpTarget,
     TypeChecks,
@@ -26,6 +27,7 @@ from reflectfilter.config import Config
 from reflectfilter.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.labels import ObjectType
 from reflectfilter.objects import PlaneCandidate, grow_extent, plane_crossings
+from reflectfilter.pulses import pulse_ids
 from reflectfilter.scan import ScanTuple
 
 
@@ -38,6 +40,9 @@ class FoundObject:
     checks: TypeChecks
     surface: NDArray[np.intp]  #: points on the object's plane inside its rectangle
     behind: NDArray[np.intp]  #: points behind the plane inside its vision cone
+    #: Issue 4, per point behind the plane: a phantom (True) or a real surface seen through
+    #: (False); None: the paper's rule, every point behind takes the object's type.
+    phantom: NDArray[np.bool_] | None = None
 
 
 def analyze_object_type(
@@ -97,6 +102,7 @@ def separate_objects(
     claimed = np.zeros(len(scan), np.bool_)
     affected = affected.copy()
     found: list[FoundObject] = []
+    per_point = _PerPoint(scan, kept, target, cfg)
     for cand in planes:
         if int(affected.sum()) < cfg.objects.n_object:
             break
@@ -114,7 +120,10 @@ def separate_objects(
         claimed[split.surface] = True
         claimed[split.behind] = True
         affected[split.behind] = False
-        found.append(FoundObject(checks.type, rect, checks, split.surface, split.behind))
+        phantom = None
+        if cfg.behind.per_point and checks.type is not ObjectType.UNRESOLVED:  # issue 4
+            phantom = per_point.decide(rect, split.surface, split.behind, checks.type)
+        found.append(FoundObject(checks.type, rect, checks, split.surface, split.behind, phantom))
     return found
 
 
@@ -160,3 +169,44 @@ def _grow_mirror(
     explained = target.nearest_distance(plane.reflect(deep)) <= cfg.checks.icp_inlier_distance
     crossings = plane_crossings(plane, scan.origin, deep[explained])
     return grow_extent(rect, seeds, crossings, scan.origin, cfg.objects, cfg.sensor)
+
+
+class _PerPoint:
+    """Issue 4: the per-point decision behind a plane (:mod:`reflectfilter.behind`).
+
+    The scan's pulses and its returns by direction are built on first use, once per scan.
+    """
+
+    def __init__(
+        self, scan: ScanTuple, kept: NDArray[np.bool_], target: IcpTarget, cfg: Config
+    ) -> None:
+        self.scan, self.kept, self.target, self.cfg = scan, kept, target, cfg
+        self._pulse: NDArray[np.int64] | None = None
+        self._sight: SightLines | None = None
+
+    def decide(
+        self,
+        rect: Rectangle,
+        surface: NDArray[np.intp],
+        behind: NDArray[np.intp],
+        kind: ObjectType,
+    ) -> NDArray[np.bool_]:
+        scan, cfg = self.scan, self.cfg
+        if self._pulse is None or self._sight is None:
+            self._pulse = pulse_ids(scan)
+            k = self.kept
+            self._sight = SightLines(scan.xyz[k], scan.intensity[k], scan.origin, cfg.sensor)
+        decision = decide_behind(
+            rect.plane,
+            scan.origin,
+            scan.xyz[behind],
+            scan.intensity[behind],
+            self._pulse[behind],
+            self._pulse[surface],
+            self.target,
+            self._sight,
+            cfg.behind,
+            cfg.sensor,
+            kind,
+        )
+        return decision.phantom

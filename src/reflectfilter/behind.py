@@ -1,0 +1,215 @@
+"""Beyond the paper: a decision per point behind a detected plane (issue 4).
+
+The paper gives every point behind an object its object's type: all phantoms behind a mirror,
+all real behind glass. Real glass both transmits and reflects, so behind one pane lie phantoms
+of the room (the reflected part of the pulse) and real surfaces outside (the transmitted part).
+Each point behind the plane is decided here on its own evidence:
+
+- **geometry**: the point reflected back across the plane, ``q``, *lands* on the room when a
+  valid point lies near it (the phantom's source is there). Its place is *seen free* when the
+  sensor measured returns in the direction of ``q`` farther than ``q`` (no surface can have
+  been there), *hidden* when all returns in that direction lie in front of it (the sensor
+  cannot have seen a surface there, directly or by recognising it); neither without returns.
+- **pulse**: one pane splits a pulse into a reflected and a transmitted part, so of two
+  echoes of one pulse behind the plane, one is the phantom and the other real: the other
+  echo's geometric evidence counts against this one's. An echo of the pane itself says only
+  that the pulse met the pane.
+- **intensity** (calibrated sensors): a phantom is its source seen via a partial reflector,
+  never brighter than the source measured directly.
+- **prior**: points without evidence follow the share of phantoms among the points behind the
+  same plane that have geometric evidence (the object's type when none has).
+
+The evidence is summed with weights (phantom +, real −); a positive sum is a phantom.
+
+>>> import numpy as np
+>>> from reflectfilter.geometry import Plane
+>>> from reflectfilter.checks import IcpTarget
+>>> plane = Plane(np.array([-1.0, 0, 0]), 5.0)  # x = 5, the sensor at the origin in front
+>>> wall = np.array([[0.0, y, z] for y in np.arange(-1, 1, 0.05) for z in (-0.05, 0, 0.05)])
+>>> room = np.vstack([wall + [2.0, 0, 0], wall - [1.0, 0, 0]])  # walls at x = 2 and x = -1
+>>> behind = np.array([[8.0, 0.0, 0.0], [12.0, 0.0, 0.0]])  # reflected: x = 2 and x = -2
+>>> sight = SightLines(room, np.ones(len(room), np.float32), np.zeros(3), SensorProfile())
+>>> d = decide_behind(plane, np.zeros(3), behind, np.ones(2, np.float32), np.arange(2),
+...                   np.zeros(0, np.int64), IcpTarget(room, 0.01), sight,
+...                   BehindConfig(), SensorProfile(), ObjectType.MIRROR)
+>>> d.phantom.tolist(), d.geometry.tolist()  # on the wall at 2; hidden behind the one at -1
+([True, False], [1, -1])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from reflectfilter.checks import IcpTarget
+from reflectfilter.config import BehindConfig, SensorProfile
+from reflectfilter.geometry import FloatArray, Plane
+from reflectfilter.labels import ObjectType
+
+#: Evidence values: for a phantom, none, for a real surface.
+PHANTOM, NONE, REAL = 1, 0, -1
+
+
+def beam_step(sensor: SensorProfile) -> float:
+    """The coarsest angle between neighbouring beams, radians."""
+    return float(np.deg2rad(max(sensor.line_step_deg, sensor.angular_step_deg)))
+
+
+class SightLines:
+    """The measured returns of one scan by direction from the sensor.
+
+    Every return in a direction attests that the beam travelled straight up to the range of
+    the return or up to the first surface on its way that reflected it: in front of a plane,
+    every return behind the plane in that direction attests free space up to the plane.
+    """
+
+    def __init__(
+        self,
+        xyz: FloatArray,
+        intensity: NDArray[np.float32],
+        origin: FloatArray,
+        sensor: SensorProfile,
+    ) -> None:
+        rays = xyz - origin
+        ranges = np.linalg.norm(rays, axis=1)
+        ok = ranges > 0
+        self.origin = origin
+        self.ranges: FloatArray = ranges[ok]
+        self.intensity: NDArray[np.float32] = intensity[ok]
+        self.step = beam_step(sensor)
+        self.tree = cKDTree(rays[ok] / ranges[ok, None]) if ok.any() else None
+
+    def look(
+        self, points: FloatArray, spacings: float, k: int
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Per point: its range, and the ranges and intensities ``(n, k)`` of up to ``k``
+        returns within ``spacings`` beam spacings of its direction (NaN where none)."""
+        rays = points - self.origin
+        rng = np.linalg.norm(rays, axis=1)
+        n = points.shape[0]
+        nbr_r = np.full((n, k), np.nan)
+        nbr_i = np.full((n, k), np.nan)
+        if self.tree is not None and n:
+            dirs = rays / np.maximum(rng, 1e-12)[:, None]
+            # Chord of a small angle ≈ the angle.
+            dist, idx = self.tree.query(dirs, k=k, distance_upper_bound=spacings * self.step)
+            dist, idx = dist.reshape(n, k), idx.reshape(n, k)
+            hit = np.isfinite(dist)
+            safe = np.where(hit, idx, 0)
+            nbr_r = np.where(hit, self.ranges[safe], np.nan)
+            nbr_i = np.where(hit, self.intensity[safe].astype(np.float64), np.nan)
+        return rng, nbr_r, nbr_i
+
+
+@dataclass(frozen=True, slots=True)
+class BehindDecision:
+    """The per-point decision over the points behind one plane, and its evidence."""
+
+    phantom: NDArray[np.bool_]  #: reflected (a phantom) rather than a real surface behind
+    score: FloatArray  #: the weighted sum of the evidence (phantom > 0)
+    landing_distance: FloatArray  #: from the reflected point to the nearest valid point
+    geometry: NDArray[np.int8]  #: +1 lands on the room, −1 seen free or hidden, 0 neither
+    pulse: NDArray[np.int8]  #: +1 / −1 from the other echoes of its pulse behind the plane
+    intensity: NDArray[np.int8]  #: −1 brighter than the surface it would mirror
+    prior: float  #: share of phantoms among the points with geometric evidence
+
+    @property
+    def n_phantom(self) -> int:
+        return int(self.phantom.sum())
+
+
+def _type_sign(kind: ObjectType) -> float:
+    return {ObjectType.MIRROR: 1.0, ObjectType.GLASS: -1.0}.get(kind, 0.0)
+
+
+def pulse_evidence(pulse: NDArray[np.int64], geometry: NDArray[np.int8]) -> NDArray[np.int8]:
+    """Against each echo, the net geometric evidence of the other echoes of its pulse.
+
+    >>> pulse_evidence(np.array([4, 4, 7, 9, 9]), np.array([1, 0, 1, -1, 1], np.int8)).tolist()
+    [0, -1, 0, -1, 1]
+    """
+    if pulse.size == 0:
+        return np.zeros(0, np.int8)
+    _, inverse = np.unique(pulse, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    total = np.bincount(inverse, geometry.astype(np.float64))
+    others = total[inverse] - geometry
+    out: NDArray[np.int8] = (-np.sign(others)).astype(np.int8)
+    return out
+
+
+def decide_behind(
+    plane: Plane,
+    origin: FloatArray,
+    xyz: FloatArray,
+    intensity: NDArray[np.float32],
+    pulse: NDArray[np.int64],
+    pane_pulses: NDArray[np.int64],
+    target: IcpTarget,
+    sight: SightLines,
+    cfg: BehindConfig,
+    sensor: SensorProfile,
+    kind: ObjectType,
+) -> BehindDecision:
+    """Decide, for each point ``xyz`` behind ``plane``, phantom or real surface.
+
+    ``pulse``: the pulse id of each point; ``pane_pulses``: the pulses with an echo on the
+    plane itself (the pane's own echo carries no evidence either way, see the module text);
+    ``target``: the valid points (the room); ``sight``: the scan's returns by direction;
+    ``kind``: the object's type, the prior when no point has geometric evidence.
+    """
+    n = xyz.shape[0]
+    if n == 0:
+        empty_i = np.zeros(0, np.int8)
+        return BehindDecision(
+            np.zeros(0, np.bool_), np.zeros(0), np.zeros(0), empty_i, empty_i, empty_i, 0.5
+        )
+    q = plane.reflect(xyz)
+    rng, nbr_r, nbr_i = sight.look(q, cfg.sight_spacings, cfg.sight_neighbours)
+    # The room is sampled one beam spacing apart at the reflected point's range.
+    tol = np.maximum(cfg.land_distance, cfg.land_spacings * rng * sight.step)
+    landing = target.nearest_distance(q) if target.n_points else np.full(n, np.inf)
+    lands = landing <= tol
+    found = np.isfinite(nbr_r)
+    nearest = np.where(found, nbr_r, np.inf).min(axis=1)
+    farthest = np.where(found, nbr_r, -np.inf).max(axis=1)
+    seen: NDArray[np.bool_] = np.isfinite(nearest)
+    free = seen & (rng < nearest - tol)
+    hidden = seen & (rng > farthest + tol)
+    geometry = np.zeros(n, np.int8)
+    geometry[lands] = PHANTOM
+    # Seen free beats landing: a valid point may lie near the place the sensor saw through
+    # (beside an edge), but nothing stood where the beam passed.
+    geometry[free | (hidden & ~lands)] = REAL
+
+    pulse_cue = pulse_evidence(pulse, geometry)
+    # The pane's own echo: the other echo of the pulse is on the plane, no evidence.
+    pulse_cue[np.isin(pulse, pane_pulses) & (pulse_cue == 0)] = NONE
+
+    intensity_cue = np.zeros(n, np.int8)
+    if sensor.intensity_calibrated:
+        # The source: the return in the reflected point's direction nearest to it in range.
+        gap = np.abs(np.nan_to_num(nbr_r, nan=np.inf) - rng[:, None])
+        best = np.argmin(gap, axis=1)
+        src_gap = gap[np.arange(n), best]
+        src_i = nbr_i[np.arange(n), best]
+        known = lands & (src_gap <= tol) & np.isfinite(src_i)
+        brighter = known & (intensity > cfg.brighter_factor * np.nan_to_num(src_i, nan=np.inf))
+        intensity_cue[brighter] = REAL
+
+    decided = geometry != NONE
+    share = float(np.mean(geometry[decided] == PHANTOM)) if decided.any() else 0.5
+    prior = 2.0 * share - 1.0 if decided.any() else _type_sign(kind)
+    score = (
+        cfg.weight_geometry * geometry
+        + cfg.weight_pulse * pulse_cue
+        + cfg.weight_intensity * intensity_cue
+        + cfg.weight_prior * prior
+    ).astype(np.float64)
+    phantom = score > 0
+    if prior == 0.0:
+        phantom |= (score == 0) & (kind is ObjectType.MIRROR)
+    return BehindDecision(phantom, score, landing, geometry, pulse_cue, intensity_cue, share)
