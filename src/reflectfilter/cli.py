@@ -8,14 +8,10 @@ from __future__ import annotations
 
 import json
 import sys
-from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
-
-if TYPE_CHECKING:
-    from rich.console import Console
 
 from reflectfilter.config import Config
 from reflectfilter.errors import ConfigError, OutputError, ReflectFilterError, ScanFormatError
@@ -98,12 +94,18 @@ def filter_cmd(
         str | None, typer.Option("--storage", help="Bag: ROS 2 output storage, sqlite3 or mcap.")
     ] = None,
     # --- end issue 6 ---
+    # --- issue 5: batches ---
+    jobs: Annotated[
+        int, typer.Option("--jobs", "-j", help="Scans filtered at once, in worker processes.")
+    ] = 1,
+    scheduler: Annotated[
+        str | None,
+        typer.Option("--scheduler", help="Dask scheduler address: one task per scan there."),
+    ] = None,
+    # --- end issue 5 ---
 ) -> None:
     """Pre-filter scans: label every point, find mirrors and glass."""
-    from reflectfilter.io import read_scan
     from reflectfilter.io.bag import is_bag  # issue 6
-    from reflectfilter.pipeline import PreFilter
-    from reflectfilter.profiles import profile_for_scan
 
     # --- issue 6: a bag in, a bag out (every message copied, results added) ---
     if any(is_bag(p) for p in inputs):
@@ -116,15 +118,15 @@ def filter_cmd(
     many = len(files) > 1 or any(p.is_dir() for p in inputs)
     if many and objects is not None:
         raise OutputError("--objects takes one input; with many, each scan's JSON goes beside it")
-    base_cfg = load_config(config, None)
-    for path, out_path, json_path in _plan(files, output, objects, many):
-        scan = read_scan(path)
-        name = profile or profile_for_scan(scan)
-        cfg = load_config(config, name) if name else base_cfg
-        result = PreFilter(cfg).process(scan)
-        doc = result.objects_json()
-        _write_outputs(out_path, json_path, result.labelled_scan(scan), doc)
-        typer.echo(_summary(path.name, len(scan), doc["objects"], result.timing_ms["total"]))
+    load_config(config, None)  # a bad config fails before any scan is read
+    targets = _plan(files, output, objects, many)
+    from reflectfilter.batch import filter_scans, progress_bar  # issue 5
+
+    with progress_bar(many) as bar:
+        for line in filter_scans(
+            targets, config, profile, jobs=jobs, scheduler=scheduler, progress=bar
+        ):
+            typer.echo(line)
 
 
 # --- issue 6: bags ---------------------------------------------------------------------------
@@ -176,29 +178,17 @@ def info_cmd(
 
 def _plan(
     files: list[Path], output: Path, objects: Path | None, many: bool
-) -> Iterator[tuple[Path, Path, Path | None]]:
+) -> list[tuple[Path, Path, Path | None]]:
+    """(input, output scan, objects JSON) per scan; with many, the output folder is made."""
     if not many:
-        yield files[0], output, objects
-        return
+        return [(files[0], output, objects)]
     if output.exists() and not output.is_dir():
         raise OutputError(f"{output}: with many inputs the output must be a folder")
     try:
         output.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"{output}: cannot create folder ({exc.strerror})") from None
-    from rich.progress import Progress
-
-    with Progress(transient=True, console=_stderr_console()) as bar:
-        task = bar.add_task("filtering", total=len(files))
-        for f in files:
-            yield f, output / f.name, output / f"{f.stem}.objects.json"
-            bar.advance(task)
-
-
-def _stderr_console() -> Console:
-    from rich.console import Console
-
-    return Console(stderr=True)
+    return [(f, output / f.name, output / f"{f.stem}.objects.json") for f in files]
 
 
 def _write_outputs(

@@ -1,0 +1,188 @@
+"""Many scans: one after the other, over a pool of processes, or as tasks on a Dask cluster.
+
+Every scan is one independent task: read it, filter it, write its outputs, hand back a
+one-line summary. Nothing but paths and that line travel between processes, and at most a
+few tasks are in flight per worker, so memory stays that of a few scans however many the
+folder holds. In a process pool each worker runs its numba kernels on
+``cores // jobs`` threads, so the scans, not the threads, share the cores.
+
+>>> from pathlib import Path
+>>> list(filter_scans([], None, None))
+[]
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from contextlib import AbstractContextManager, nullcontext
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from reflectfilter.errors import ConfigError, MissingExtraError, ReflectFilterError
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
+
+    from reflectfilter.pipeline import PreFilter
+
+#: (input scan, output scan, objects JSON or None)
+Target = tuple[Path, Path, Path | None]
+#: Tasks kept in flight per worker: enough to keep it busy, few enough for constant memory.
+_IN_FLIGHT_PER_WORKER = 2
+
+_filters: dict[tuple[str | None, str | None], PreFilter] = {}
+
+
+def filter_one(target: Target, config: Path | None, profile: str | None) -> str:
+    """Filter one scan file and write its outputs; the summary line the CLI prints.
+
+    The pre-filter for each (config, profile) pair is made once per process and reused.
+    """
+    from reflectfilter.cli import _summary, _write_outputs, load_config
+    from reflectfilter.io import read_scan
+    from reflectfilter.pipeline import PreFilter
+    from reflectfilter.profiles import profile_for_scan
+
+    path, out_path, json_path = target
+    scan = read_scan(path)
+    name = profile or profile_for_scan(scan)
+    # Keyed by the YAML's text too, not its path alone: a file edited between two runs in
+    # one process (tests, a notebook) is read anew.
+    try:
+        text = None if config is None else config.read_text(encoding="utf-8")
+    except OSError:
+        load_config(config, name)  # raises the ConfigError that names the file
+        raise
+    key = (None if config is None else f"{config}\n{text}", name)
+    if key not in _filters:
+        _filters[key] = PreFilter(load_config(config, name))
+    result = _filters[key].process(scan)
+    doc = result.objects_json()
+    _write_outputs(out_path, json_path, result.labelled_scan(scan), doc)
+    return _summary(path.name, len(scan), doc["objects"], result.timing_ms["total"])
+
+
+def _task(target: Target, config: Path | None, profile: str | None) -> str:
+    """:func:`filter_one` in a worker; errors come back as plain ReflectFilterError (their
+    message is what the CLI prints, and every subclass then survives pickling)."""
+    try:
+        return filter_one(target, config, profile)
+    except ReflectFilterError as exc:
+        raise ReflectFilterError(str(exc)) from None
+
+
+def _init_worker(threads: int) -> None:
+    import numba
+
+    numba.set_num_threads(threads)
+
+
+def worker_threads(jobs: int) -> int:
+    """numba threads per worker when ``jobs`` scans run at once on this machine."""
+    return max(1, (os.cpu_count() or 1) // jobs)
+
+
+def filter_scans(
+    targets: Sequence[Target],
+    config: Path | None,
+    profile: str | None,
+    *,
+    jobs: int = 1,
+    scheduler: str | None = None,
+    progress: Progress | None = None,
+) -> Iterator[str]:
+    """Filter every target; yields each scan's summary line as it is done.
+
+    ``jobs`` > 1 runs that many worker processes; ``scheduler`` (a Dask scheduler address)
+    runs one task per scan on that cluster instead: the workers read and write the paths
+    themselves, so the output folder must be reachable from them. With ``progress``, a
+    rich progress bar advances per finished scan.
+    """
+    if jobs < 1:
+        raise ConfigError(f"--jobs: expected a number of processes >= 1, got {jobs}")
+    bar = _Bar(progress, len(targets))
+    if scheduler is not None:
+        yield from _on_dask(targets, config, profile, scheduler, bar)
+    elif jobs == 1 or len(targets) <= 1:
+        for target in targets:
+            yield filter_one(target, config, profile)
+            bar.advance()
+    else:
+        yield from _on_pool(targets, config, profile, jobs, bar)
+
+
+class _Bar:
+    def __init__(self, progress: Progress | None, total: int) -> None:
+        self.progress = progress
+        self.task = progress.add_task("filtering", total=total) if progress else None
+
+    def advance(self) -> None:
+        if self.progress is not None and self.task is not None:
+            self.progress.advance(self.task)
+
+
+def _on_pool(
+    targets: Sequence[Target], config: Path | None, profile: str | None, jobs: int, bar: _Bar
+) -> Iterator[str]:
+    import multiprocessing
+
+    # spawn: a forked child of a process that ran OpenMP threads (numba) can hang.
+    context = multiprocessing.get_context("spawn")
+    pending = iter(targets)
+    running: set[Future[str]] = set()
+    with ProcessPoolExecutor(
+        jobs, mp_context=context, initializer=_init_worker, initargs=(worker_threads(jobs),)
+    ) as pool:
+        try:
+            while True:
+                while len(running) < jobs * _IN_FLIGHT_PER_WORKER:
+                    target = next(pending, None)
+                    if target is None:
+                        break
+                    running.add(pool.submit(_task, target, config, profile))
+                if not running:
+                    return
+                done, running = wait(running, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    yield fut.result()
+                    bar.advance()
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+
+
+def _on_dask(
+    targets: Sequence[Target], config: Path | None, profile: str | None, address: str, bar: _Bar
+) -> Iterator[str]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise MissingExtraError("dask.distributed", "dask") from None
+    try:
+        client_cm: AbstractContextManager[Any] = Client(address, timeout="10s")  # type: ignore[no-untyped-call]
+    except OSError as exc:
+        raise ConfigError(
+            f"--scheduler: cannot reach the Dask scheduler at {address} ({exc})"
+        ) from None
+    with client_cm as client:
+        # One task per scan; the cluster's own scheduler balances them (pure=False: a
+        # scan written twice is filtered twice).
+        futures = client.map(_task, list(targets), config=config, profile=profile, pure=False)
+        try:
+            for fut in as_completed(futures):  # type: ignore[no-untyped-call]
+                yield fut.result()
+                bar.advance()
+        finally:
+            client.cancel(futures)
+
+
+def progress_bar(enabled: bool) -> AbstractContextManager[Progress | None]:
+    """A transient rich progress bar on stderr, or nothing."""
+    if not enabled:
+        return nullcontext(None)
+    from rich.console import Console
+    from rich.progress import Progress
+
+    return Progress(transient=True, console=Console(stderr=True))

@@ -1,0 +1,110 @@
+"""Folders of scans: one process, a process pool, a Dask cluster; the same files either way."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reflectfilter.cli import main
+from reflectfilter.io import read_scan, write_scan
+from reflectfilter.sim import load_scene, simulate
+
+N_SCANS = 4
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A few different, smallish scans (every 3rd point of the mirror scene, shifted)."""
+    root = tmp_path_factory.mktemp("batch")
+    scan = simulate(load_scene("paper-mirror"), seed=0).scan
+    for i in range(N_SCANS):
+        write_scan(root / f"scan{i}.pcd", scan.select(np.arange(i, len(scan), 3)))
+    return root
+
+
+@pytest.fixture(scope="module")
+def serial_out(folder: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("serial")
+    assert main(["filter", str(folder), "-o", str(out)]) == 0
+    return out
+
+
+def _same_outputs(a: Path, b: Path) -> None:
+    names = sorted(p.name for p in a.iterdir())
+    assert names == sorted(p.name for p in b.iterdir())
+    assert len([n for n in names if n.endswith(".pcd")]) == N_SCANS
+    for name in names:
+        if name.endswith(".pcd"):
+            sa, sb = read_scan(a / name), read_scan(b / name)
+            assert np.array_equal(sa.fields["label"], sb.fields["label"])
+            assert np.array_equal(sa.xyz, sb.xyz)
+
+
+def _summary_names(text: str) -> list[str]:
+    return sorted(line.split(":")[0] for line in text.splitlines() if line.strip())
+
+
+def test_serial_folder_writes_every_scan(serial_out: Path) -> None:
+    assert sorted(p.name for p in serial_out.glob("*.objects.json")) == [
+        f"scan{i}.objects.json" for i in range(N_SCANS)
+    ]
+
+
+def test_process_pool_gives_the_same_files(
+    folder: Path, serial_out: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "pool"
+    assert main(["filter", str(folder), "-o", str(out), "--jobs", "2"]) == 0
+    assert _summary_names(capsys.readouterr().out) == [f"scan{i}.pcd" for i in range(N_SCANS)]
+    _same_outputs(serial_out, out)
+
+
+def test_a_broken_scan_in_the_pool_is_one_error_line(
+    folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "in"
+    bad.mkdir()
+    (bad / "a.pcd").write_bytes((folder / "scan0.pcd").read_bytes())
+    (bad / "b.pcd").write_text("not a pcd file\n")
+    assert main(["filter", str(bad), "-o", str(tmp_path / "out"), "-j", "2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("reflectfilter: error: ") and "b.pcd" in err[0]
+
+
+def test_jobs_must_be_positive(
+    folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["filter", str(folder), "-o", str(tmp_path / "o"), "--jobs", "0"]) == 2
+    assert "--jobs" in capsys.readouterr().err
+
+
+def test_dask_without_the_extra_names_it(
+    folder: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import fails as if not installed
+    args = ["filter", str(folder), "-o", str(tmp_path / "o"), "--scheduler", "tcp://127.0.0.1:1"]
+    assert main(args) == 2
+    assert "reflectfilter[dask]" in capsys.readouterr().err
+
+
+def test_dask_local_cluster_one_task_per_scan(
+    folder: Path, serial_out: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    distributed = pytest.importorskip(
+        "distributed", reason="Dask is an optional extra: pip install 'reflectfilter[dask]'"
+    )
+    out = tmp_path / "dask"
+    # Threads in this process: starts in a second; the tasks are the same as on a cluster.
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+    ) as cluster:
+        args = ["filter", str(folder), "-o", str(out), "--scheduler", cluster.scheduler_address]
+        assert main(args) == 0
+    assert _summary_names(capsys.readouterr().out) == [f"scan{i}.pcd" for i in range(N_SCANS)]
+    _same_outputs(serial_out, out)
