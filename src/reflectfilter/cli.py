@@ -275,6 +275,29 @@ def eval_cmd(
             tmp.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
 
 
+@app.command(
+    "bench",
+    context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
+    add_help_option=False,
+)
+def bench_cmd(ctx: typer.Context) -> None:
+    """Speed: stage timings beside an Open3D-built reference, cold start, batches (issue 5).
+
+    The options are those of `python -m benchmarks` (see `reflectfilter bench --help`).
+    """
+    root = Path(__file__).resolve().parents[2]  # src layout: the checkout holds benchmarks/
+    if (root / "benchmarks" / "__init__.py").is_file():
+        # First on the path: some installed packages ship a top-level `benchmarks` of theirs.
+        sys.path.insert(0, str(root))
+    try:
+        from benchmarks.cli import main as bench_main
+    except ImportError:
+        raise ReflectFilterError(
+            "the benchmark lives in the source tree (benchmarks/): run it from a checkout"
+        ) from None
+    raise typer.Exit(bench_main(list(ctx.args)))
+
+
 @app.command("demo")
 def demo_cmd(
     out: Annotated[Path, typer.Option("--out", help="Folder for the pictures.")] = Path("demo-out"),

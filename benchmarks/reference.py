@@ -1,0 +1,219 @@
+"""The two paths the benchmark compares ours with, both the real pipeline with parts swapped.
+
+* :func:`unoptimised`: every kernel the speed work replaced, in its plain form (k-d tree
+  radius counts, sort-based echo grouping, numpy range and box masks, the whole-cloud
+  ``on_surface``). The labels and corrected points must equal ours to the bit.
+* :func:`open3d_primitives`: the stages built from Open3D as a user would write them —
+  ``remove_radius_outlier`` (or, for per-point radii, Open3D's batched multi-radius search),
+  ``segment_plane`` for the plane RANSAC, ``voxel_down_sample`` + ``registration_icp`` and
+  Open3D's nearest-neighbour search for the ICP check — with the same inputs and parameters.
+  Its labels need not equal ours (another RANSAC, another voxel grid); the bench reports
+  how many differ.
+
+Both patch module attributes for the time of a ``with`` block only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+from types import SimpleNamespace
+from typing import Any
+from unittest import mock
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.config import BoxFilterConfig, CleanConfig, RangeFilterConfig
+from reflectfilter.errors import MissingExtraError
+from reflectfilter.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.neighbours import count_neighbours_reference
+from reflectfilter.range_filter import box, distance_threshold
+from reflectfilter.reflections import identify_reflections_reference
+from reflectfilter.scan import Pose, ScanTuple
+
+
+def _ranges_unoptimised(
+    scan: ScanTuple, cfg: RangeFilterConfig
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    finite = np.asarray(np.isfinite(scan.xyz).all(axis=1), dtype=np.bool_)
+    ranges = np.where(finite, scan.ranges(), np.inf)
+    return ranges, distance_threshold(ranges, cfg)
+
+
+def _outside_box_unoptimised(
+    xyz: FloatArray, viewpoint: Pose, cfg: BoxFilterConfig
+) -> NDArray[np.bool_]:
+    finite = np.asarray(np.isfinite(xyz).all(axis=1), dtype=np.bool_)
+    local = (xyz - viewpoint.translation) @ viewpoint.rotation_matrix()
+    return box(np.where(finite[:, None], local, np.inf), cfg)
+
+
+def _on_surface_unoptimised(
+    rect: Rectangle, points: FloatArray, cfg: CleanConfig
+) -> NDArray[np.bool_]:
+    near = np.abs(rect.plane.signed_distance(points)) <= cfg.plane_distance
+    inside: NDArray[np.bool_] = near & rect.contains(rect.plane.project(points))
+    return inside
+
+
+def _patches(stack: ExitStack, patches: dict[str, Any]) -> None:
+    for target, new in patches.items():
+        stack.enter_context(mock.patch(target, new))
+
+
+@contextmanager
+def unoptimised() -> Iterator[None]:
+    """The pipeline with the plain forms of every optimised kernel."""
+    with ExitStack() as stack:
+        _patches(
+            stack,
+            {
+                "reflectfilter.pipeline.scan_ranges": _ranges_unoptimised,
+                "reflectfilter.pipeline.outside_box": _outside_box_unoptimised,
+                "reflectfilter.outlier.count_neighbours": count_neighbours_reference,
+                "reflectfilter.pipeline.identify_reflections": identify_reflections_reference,
+                "reflectfilter.separate.on_surface": _on_surface_unoptimised,
+            },
+        )
+        yield
+
+
+# --- Open3D ------------------------------------------------------------------------------
+
+
+def import_open3d() -> Any:
+    """Open3D, or :class:`MissingExtraError` naming the extra (and the Debian package)."""
+    try:
+        import open3d
+    except ImportError as exc:
+        err = MissingExtraError("open3d", "open3d")
+        if "libusb" in str(exc):
+            err.args = (f"{err} (and Debian's libusb-1.0-0: apt-get install libusb-1.0-0)",)
+        raise err from None
+    return open3d
+
+
+def _cloud(o3d: Any, points: FloatArray) -> Any:
+    return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points)))
+
+
+def _count_open3d(
+    query: FloatArray, ref: FloatArray, radius: float | FloatArray, stop_at: int
+) -> NDArray[np.int64]:
+    """``count_neighbours`` as the outlier filter uses it (``counts >= stop_at``), by Open3D."""
+    o3d = import_open3d()
+    r = np.broadcast_to(np.asarray(radius, dtype=np.float64), (query.shape[0],))
+    out = np.zeros(query.shape[0], np.int64)
+    if query.shape[0] == 0 or ref.shape[0] == 0:
+        return out
+    if query is ref and float(np.ptp(r)) == 0.0:
+        # The primitive: a point stays with more than nb_points neighbours, itself included.
+        _, kept = _cloud(o3d, ref).remove_radius_outlier(nb_points=stop_at - 1, radius=r[0])
+        out[np.asarray(kept, dtype=np.int64)] = stop_at  # only the comparison is used
+        return out
+    # Per-point radii: Open3D's batched multi-radius search (all neighbours, in chunks).
+    nns = o3d.core.nns.NearestNeighborSearch(o3d.core.Tensor(np.ascontiguousarray(ref)))
+    nns.multi_radius_index()
+    q = np.ascontiguousarray(query)
+    for c0 in range(0, q.shape[0], 20_000):
+        c1 = min(c0 + 20_000, q.shape[0])
+        _, _, splits = nns.multi_radius_search(
+            o3d.core.Tensor(q[c0:c1]), o3d.core.Tensor(np.ascontiguousarray(r[c0:c1]))
+        )
+        out[c0:c1] = np.minimum(np.diff(splits.numpy()), stop_at)
+    return out
+
+
+def _ransac_open3d(
+    points: FloatArray,
+    distance: float,
+    iterations: int,
+    rng: np.random.Generator,
+    refine_distance: float | None = None,
+) -> tuple[Plane, NDArray[np.bool_]] | None:
+    """``objects.ransac_plane`` with Open3D's ``segment_plane`` finding the plane."""
+    o3d = import_open3d()
+    if points.shape[0] < 3:
+        return None
+    _, inl = _cloud(o3d, points).segment_plane(
+        distance_threshold=distance, ransac_n=3, num_iterations=iterations
+    )
+    inliers = np.zeros(points.shape[0], np.bool_)
+    inliers[np.asarray(inl, dtype=np.int64)] = True
+    if inliers.sum() < 3:
+        return None
+    plane = Plane.fit(points[inliers])  # refitted as ours: same refinement, other sampler
+    if refine_distance is not None:
+        close = np.abs(plane.signed_distance(points)) <= refine_distance
+        if close.sum() >= 3:
+            plane = Plane.fit(points[close])
+    return plane, np.abs(plane.signed_distance(points)) <= distance
+
+
+class _Open3dTarget:
+    """The ICP target as Open3D builds it: voxel_down_sample, its own neighbour search."""
+
+    def __init__(self, points: FloatArray, voxel: float) -> None:
+        o3d = import_open3d()
+        self.n_points = int(points.shape[0])
+        cloud = _cloud(o3d, points)
+        self.cloud = cloud.voxel_down_sample(voxel) if self.n_points else cloud
+        self._nns = o3d.core.nns.NearestNeighborSearch(
+            o3d.core.Tensor(np.asarray(self.cloud.points))
+        )
+        self._nns.knn_index()
+        self.tree = None
+
+    def nearest_distance(self, points: FloatArray) -> FloatArray:
+        o3d = import_open3d()
+        if points.shape[0] == 0:
+            return np.zeros(0)
+        _, sq = self._nns.knn_search(o3d.core.Tensor(np.ascontiguousarray(points)), 1)
+        dist: FloatArray = np.sqrt(sq.numpy()[:, 0].astype(np.float64))
+        return dist
+
+
+def _align_open3d(
+    target: Any,
+    source: Any,
+    tree: Any = None,
+    *,
+    max_correspondence_distance: float,
+    max_iterations: int,
+    **_: Any,
+) -> SimpleNamespace:
+    """``small_gicp.align`` replaced by Open3D's point-to-point ``registration_icp``."""
+    o3d = import_open3d()
+    reg = o3d.pipelines.registration
+    src = _cloud(o3d, np.asarray(source.points())[:, :3])
+    result = reg.registration_icp(
+        src,
+        target,
+        max_correspondence_distance,
+        np.eye(4),
+        reg.TransformationEstimationPointToPoint(),
+        reg.ICPConvergenceCriteria(max_iteration=max_iterations),
+    )
+    # Open3D reports no convergence flag: a registration with correspondences counts.
+    return SimpleNamespace(
+        T_target_source=np.asarray(result.transformation), converged=result.fitness > 0
+    )
+
+
+@contextmanager
+def open3d_primitives(seed: int = 0) -> Iterator[None]:
+    """The pipeline with its neighbour counts, plane RANSAC and ICP built from Open3D."""
+    o3d = import_open3d()
+    o3d.utility.random.seed(seed)
+    with unoptimised(), ExitStack() as stack:
+        _patches(
+            stack,
+            {
+                "reflectfilter.outlier.count_neighbours": _count_open3d,
+                "reflectfilter.objects.ransac_plane": _ransac_open3d,
+                "reflectfilter.pipeline.IcpTarget": _Open3dTarget,
+                "small_gicp.align": _align_open3d,
+            },
+        )
+        yield

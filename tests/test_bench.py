@@ -1,0 +1,63 @@
+"""The benchmark runs end to end on a small budget (its figures are shown, not asserted)."""
+
+from __future__ import annotations
+
+import io
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # benchmarks/ lives in the checkout (and dash ships its own)
+
+from benchmarks.cli import parse, print_report  # noqa: E402
+from benchmarks.run import BenchScan, Options, bench_open3d, benchmark, ratios  # noqa: E402
+
+from reflectfilter.cli import main  # noqa: E402
+from reflectfilter.config import Config  # noqa: E402
+from reflectfilter.sim import load_scene, simulate  # noqa: E402
+
+QUICK = Options(
+    repeat=2, ref_repeat=1, warmup=0, open3d=False, real=False, cold_runs=0, batch_scans=0
+)
+
+
+def test_in_process_bench_checks_labels_and_prints_a_table() -> None:
+    from rich.console import Console
+
+    doc = benchmark(QUICK)
+    scan = doc["scans"][0]
+    assert scan["points"] > 100_000
+    assert scan["ours"]["labels_equal_unoptimised"] is True
+    assert {"outlier", "total"} <= set(scan["ours"]["stages"])
+    assert scan["ours"]["wall_ms"]["n"] == 2
+    assert doc["targets"][0]["target"].startswith("warm")
+    out = io.StringIO()
+    print_report(doc, Console(file=out, width=200))
+    assert "wall (whole call)" in out.getvalue() and "targets" in out.getvalue()
+
+
+def test_options_and_help(capsys: pytest.CaptureFixture[str]) -> None:
+    opts, json_out = parse(["--repeat", "3", "--batch-jobs", "1,2", "--json"])
+    assert opts.repeat == 3 and opts.batch_jobs == [1, 2] and json_out == "-"
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", "--help"])
+    assert exc.value.code == 0
+    assert "--ref-repeat" in capsys.readouterr().out
+
+
+def test_open3d_reference_runs_the_same_stages() -> None:
+    pytest.importorskip("open3d", reason="Open3D is an optional extra: reflectfilter[open3d]")
+    full = simulate(load_scene("paper-mirror"), seed=0).scan
+    small = BenchScan("quarter", full.select(np.arange(0, len(full), 4)), Config())
+    from reflectfilter.pipeline import PreFilter
+
+    ours_result = PreFilter(small.config).process(small.scan)
+    ref = bench_open3d(small, QUICK, ours_result.labels)
+    assert {"outlier", "total"} <= set(ref["stages"])
+    ours = {"stages": {k: {"median": v} for k, v in ours_result.timing_ms.items()}}
+    ours["wall_ms"] = {"median": ours_result.timing_ms["total"]}
+    r = ratios(ours, ref)
+    assert r["outlier"]["times_faster"] > 0 and "wall" in r
