@@ -58,6 +58,35 @@ def beam_step(sensor: SensorProfile) -> float:
     return float(np.deg2rad(max(sensor.line_step_deg, sensor.angular_step_deg)))
 
 
+def landing_tolerance(ranges: FloatArray, cfg: BehindConfig, sensor: SensorProfile) -> FloatArray:
+    """How near a valid point must lie to a reflected point at these ranges for it to land.
+
+    The room is sampled one beam spacing apart at the reflected point's range, so its
+    nearest sample can be that far away (3DRef, reflected across the fitted glass plane: the
+    phantoms land a median 0.14 m from a valid point, at 5–10 m, where the QT64's beams lie
+    0.15–0.3 m apart).
+    """
+    out: FloatArray = np.maximum(cfg.land_distance, cfg.land_spacings * ranges * beam_step(sensor))
+    return out
+
+
+def lands_on_room(
+    plane: Plane,
+    origin: FloatArray,
+    xyz: FloatArray,
+    target: IcpTarget,
+    cfg: BehindConfig,
+    sensor: SensorProfile,
+) -> NDArray[np.bool_]:
+    """Whether each point, reflected across the plane, lands on a valid point."""
+    if xyz.shape[0] == 0 or target.n_points == 0:
+        return np.zeros(xyz.shape[0], np.bool_)
+    q = plane.reflect(xyz)
+    tol = landing_tolerance(np.linalg.norm(q - origin, axis=1), cfg, sensor)
+    out: NDArray[np.bool_] = target.nearest_distance(q) <= tol
+    return out
+
+
 class SightLines:
     """The measured returns of one scan by direction from the sensor.
 
@@ -169,8 +198,7 @@ def decide_behind(
         )
     q = plane.reflect(xyz)
     rng, nbr_r, nbr_i = sight.look(q, cfg.sight_spacings, cfg.sight_neighbours)
-    # The room is sampled one beam spacing apart at the reflected point's range.
-    tol = np.maximum(cfg.land_distance, cfg.land_spacings * rng * sight.step)
+    tol = landing_tolerance(rng, cfg, sensor)
     landing = target.nearest_distance(q) if target.n_points else np.full(n, np.inf)
     lands = landing <= tol
     found = np.isfinite(nbr_r)
@@ -178,7 +206,10 @@ def decide_behind(
     farthest = np.where(found, nbr_r, -np.inf).max(axis=1)
     seen: NDArray[np.bool_] = np.isfinite(nearest)
     free = seen & (rng < nearest - tol)
-    hidden = seen & (rng > farthest + tol)
+    # A near miss is no evidence of a real surface: the room may be sampled sparser than one
+    # beam spacing there (a floor at grazing incidence), and the plane is known to a degree.
+    near_miss = landing <= cfg.miss_factor * tol
+    hidden = seen & (rng > farthest + cfg.miss_factor * tol) & ~near_miss
     geometry = np.zeros(n, np.int8)
     geometry[lands] = PHANTOM
     # Seen free beats landing: a valid point may lie near the place the sensor saw through

@@ -234,6 +234,12 @@ class BehindConfig(_Section):
     #: no surface can have been there) or only up to a surface in front of it (occluded).
     sight_spacings: float = Field(1.0, gt=0)
     sight_neighbours: int = Field(16, ge=1, le=64)
+    #: A reflected point hidden behind the room's surface in its direction is evidence of a
+    #: real surface only if it misses the room by more than this many landing tolerances.
+    #: 3DRef: the hidden phantoms miss by a median 0.25 m (the real points hidden: 12 m);
+    #: recall of the phantoms 0.855 at 1, 0.897 at 2, 0.900 at 3; real points kept 0.826,
+    #: 0.796, 0.790.
+    miss_factor: float = Field(2.0, ge=1)
     #: Calibrated intensities only: a phantom is the reflection of a room surface and cannot
     #: be brighter than it; brighter than ``brighter_factor`` × its source is evidence of a
     #: real surface.
@@ -243,6 +249,16 @@ class BehindConfig(_Section):
     #: (one pane splits a pulse into a reflected and a transmitted part), intensity, and the
     #: object's prior (the share of its decided points that are phantoms) for the points
     #: without evidence.
+    #: The growth of a pane over its phantoms is repeated until it stops (at most this often).
+    grow_passes: int = Field(16, ge=1)
+    #: Look for further panes on the plane of each found one (a glass front of several panes
+    #: between pillars): where rays cross the plane outside the found rectangles.
+    coplanar_panes: bool = True
+    #: Calibrated intensities only: a single echo on the plane brighter than this many times
+    #: the pane's own echoes is an opaque part of the front (frame, mullion), not the pane.
+    #: 4: glass returns a few per cent, diffuse paint or metal tens of per cent; on 3DRef any
+    #: factor from 2 to 6 kept 80–90 % of the frames off the glass and 93–97 % of the glass on.
+    opaque_factor: float = Field(4.0, ge=0)
     weight_geometry: float = Field(2.0, ge=0)
     weight_pulse: float = Field(1.0, ge=0)
     weight_intensity: float = Field(2.0, ge=0)

@@ -8,12 +8,13 @@ ends; points already claimed by an object are not claimed again.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.behind import SightLines, decide_behind
+from reflectfilter.behind import BehindDecision, SightLines, decide_behind, lands_on_room
 from reflectfilter.checks import (
     IcpTarget,
     TypeChecks,
@@ -26,7 +27,7 @@ from reflectfilter.clean import in_vision_cone, on_surface
 from reflectfilter.config import Config
 from reflectfilter.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.labels import ObjectType
-from reflectfilter.objects import PlaneCandidate, grow_extent, plane_crossings
+from reflectfilter.objects import PlaneCandidate, cluster, grow_extent, plane_crossings
 from reflectfilter.pulses import pulse_ids
 from reflectfilter.scan import ScanTuple
 
@@ -113,17 +114,23 @@ def separate_objects(
         if not affected[split.behind].any():
             continue
         checks = analyze_object_type(scan, rect, split.surface, split.behind_measured, target, cfg)
-        if checks.type is ObjectType.MIRROR:
+        # Issue 4: with the per-point decision a glass pane grows over its phantoms too (real
+        # glass reflects), landing judged at the room's beam spacing (behind.lands_on_room).
+        explain = per_point.explain if cfg.behind.per_point else None
+        if checks.type is ObjectType.MIRROR or (explain and checks.type is ObjectType.GLASS):
             seeds = surface_xyz[cand.inliers]
-            rect = _grow_mirror(rect, scan, pool, seeds, checks, target, cfg)
+            rect = _grow_mirror(rect, scan, pool, seeds, checks, target, cfg, explain)
             split = _Split(rect, scan, pool, measured, cfg)
-        claimed[split.surface] = True
+        surface, phantom = split.surface, None
+        if cfg.behind.per_point and checks.type is not ObjectType.UNRESOLVED:  # issue 4
+            surface = per_point.pane_surface(surface, split.behind)
+            phantom = per_point.decide(rect, surface, split.behind, checks.type)
+        claimed[surface] = True
         claimed[split.behind] = True
         affected[split.behind] = False
-        phantom = None
-        if cfg.behind.per_point and checks.type is not ObjectType.UNRESOLVED:  # issue 4
-            phantom = per_point.decide(rect, split.surface, split.behind, checks.type)
-        found.append(FoundObject(checks.type, rect, checks, split.surface, split.behind, phantom))
+        found.append(FoundObject(checks.type, rect, checks, surface, split.behind, phantom))
+    if cfg.behind.per_point and cfg.behind.coplanar_panes:  # issue 4
+        found.extend(_coplanar_panes(scan, found, relabel, kept, claimed, target, per_point, cfg))
     return found
 
 
@@ -152,13 +159,15 @@ def _grow_mirror(
     checks: TypeChecks,
     target: IcpTarget,
     cfg: Config,
+    explain: _Explain | None = None,
 ) -> Rectangle:
     """A mirror's rectangle on its refined plane, grown over its single-echo phantoms.
 
     Most of a mirror's phantoms come without a surface echo in their pulse. A point deep
     behind the plane whose reflection lands on the room is such a phantom; its ray crosses
     the plane where the mirror is. Isolated (outlier-dropped) points count too: a phantom
-    of a far, sparsely seen surface is isolated but still evidence.
+    of a far, sparsely seen surface is isolated but still evidence. ``explain`` (issue 4)
+    says which deep points land; by default, within ``icp_inlier_distance``.
     """
     plane = refine_mirror_plane(rect, checks, cfg)
     rect = Rectangle.from_points(plane, seeds, sampled=True)
@@ -166,9 +175,107 @@ def _grow_mirror(
         return rect
     pts = scan.xyz[candidates]
     deep = pts[plane.signed_distance(pts) < -cfg.objects.grow_depth]
-    explained = target.nearest_distance(plane.reflect(deep)) <= cfg.checks.icp_inlier_distance
-    crossings = plane_crossings(plane, scan.origin, deep[explained])
-    return grow_extent(rect, seeds, crossings, scan.origin, cfg.objects, cfg.sensor)
+    if explain is None:
+        explained = target.nearest_distance(plane.reflect(deep)) <= cfg.checks.icp_inlier_distance
+        crossings = plane_crossings(plane, scan.origin, deep[explained])
+        return grow_extent(rect, seeds, crossings, scan.origin, cfg.objects, cfg.sensor)
+    crossings = plane_crossings(plane, scan.origin, deep[explain(plane, deep)])
+    return _grow_until_stable(rect, seeds, crossings, scan.origin, cfg)
+
+
+# --- issue 4: per-point decision, panes of one front --------------------------------------
+
+_Explain = Callable[[Plane, FloatArray], NDArray[np.bool_]]
+
+
+def _grow_until_stable(
+    rect: Rectangle, seeds: FloatArray, crossings: FloatArray, origin: FloatArray, cfg: Config
+) -> Rectangle:
+    """``grow_extent`` repeated from its own result until the rectangle stops growing.
+
+    One pass reaches ``grow_limit`` beyond the rectangle; a pane wider than that (the 3DRef
+    glass front: 8.6 m where the glass's own echoes cover 3.4 m) needs several.
+    """
+    for _ in range(cfg.behind.grow_passes):
+        grown = grow_extent(rect, seeds, crossings, origin, cfg.objects, cfg.sensor)
+        if grown.width * grown.height <= rect.width * rect.height * (1 + 1e-6):
+            return grown
+        rect = grown
+    return rect
+
+
+def _coplanar_panes(
+    scan: ScanTuple,
+    found: list[FoundObject],
+    relabel: NDArray[np.bool_],
+    kept: NDArray[np.bool_],
+    claimed: NDArray[np.bool_],
+    target: IcpTarget,
+    per_point: _PerPoint,
+    cfg: Config,
+) -> list[FoundObject]:
+    """Further panes on the plane of a found object: a glass front of several panes.
+
+    Between the panes of one front stand pillars and frames, wider than the growth bridges
+    (3DRef: 0.7–2 m), and the phantoms of a pane may mirror a part of the room the sensor
+    did not see (3DRef: 60 % of those beside the first pane), so they cannot be explained.
+    So here every point deep behind the plane counts: its ray passed the plane there. The
+    crossings outside the found rectangles, within ``grow_limit`` of one, are clustered on
+    the plane as the growth does; a cluster of at least ``n_object`` with at least
+    ``checks.min_points`` echoes of its own on the plane (the nearer echo of a pulse with an
+    echo deep behind: an opening in a wall has none) is a pane, with its own checks and
+    per-point decision.
+    """
+    out: list[FoundObject] = []
+    queue = list(found)
+    wide = cfg.objects.model_copy(update={"cluster_spacings": cfg.objects.grow_spacings})
+    while queue and len(found) + len(out) < cfg.objects.max_objects:
+        parent = queue.pop(0)
+        if parent.type is ObjectType.UNRESOLVED:
+            continue
+        plane = parent.rectangle.plane
+        pool = np.flatnonzero(relabel & ~claimed)
+        sd = plane.signed_distance(scan.xyz[pool])
+        deep = pool[sd < -cfg.objects.grow_depth]
+        crossings = plane_crossings(plane, scan.origin, scan.xyz[deep])
+        near = parent.rectangle.contains(crossings, cfg.objects.grow_limit)
+        if int(near.sum()) < cfg.objects.n_object:
+            continue
+        joinable = crossings[near]
+        labels = cluster(joinable, np.linalg.norm(joinable - scan.origin, axis=1), wide, cfg.sensor)
+        sizes = np.bincount(labels)
+        for c in np.argsort(-sizes, kind="stable"):
+            if sizes[c] < cfg.objects.n_object:
+                break
+            seeds = joinable[labels == c]
+            rect = Rectangle.from_points(plane, seeds, sampled=True)
+            if min(rect.width, rect.height) < cfg.objects.min_extent:
+                continue
+            rect = _grow_until_stable(rect, seeds, crossings, scan.origin, cfg)
+            split = _Split(rect, scan, pool, kept[pool], cfg)
+            own = per_point.pane_echoes(split.surface, deep)
+            if own.size < cfg.checks.min_points:
+                continue
+            checks = analyze_object_type(
+                scan, rect, split.surface, split.behind_measured, target, cfg
+            )
+            if checks.type is ObjectType.UNRESOLVED:
+                continue
+            surface = per_point.pane_surface(split.surface, split.behind)
+            decision = per_point.decision(rect, surface, split.behind, checks.type)
+            if decision.prior < 0.5:
+                # Most of what can be decided behind it is real: no reflective pane but glass
+                # that only lets the room beyond through (or an opening), whose continuing
+                # walls and floor reflect onto the room's own by symmetry (the simulated
+                # `paper-glass` doors: 20 % of the stairwell "lands"). Not a pane of a front.
+                continue
+            claimed[surface] = True
+            claimed[split.behind] = True
+            pane = FoundObject(checks.type, rect, checks, surface, split.behind, decision.phantom)
+            out.append(pane)
+            queue.extend([pane, parent])  # the parent's plane may hold more panes
+            break
+    return out
 
 
 class _PerPoint:
@@ -184,6 +291,11 @@ class _PerPoint:
         self._pulse: NDArray[np.int64] | None = None
         self._sight: SightLines | None = None
 
+    def _pulses(self) -> NDArray[np.int64]:
+        if self._pulse is None:
+            self._pulse = pulse_ids(self.scan)
+        return self._pulse
+
     def decide(
         self,
         rect: Rectangle,
@@ -191,22 +303,63 @@ class _PerPoint:
         behind: NDArray[np.intp],
         kind: ObjectType,
     ) -> NDArray[np.bool_]:
+        return self.decision(rect, surface, behind, kind).phantom
+
+    def decision(
+        self,
+        rect: Rectangle,
+        surface: NDArray[np.intp],
+        behind: NDArray[np.intp],
+        kind: ObjectType,
+    ) -> BehindDecision:
         scan, cfg = self.scan, self.cfg
-        if self._pulse is None or self._sight is None:
-            self._pulse = pulse_ids(scan)
+        pulse = self._pulses()
+        if self._sight is None:
             k = self.kept
             self._sight = SightLines(scan.xyz[k], scan.intensity[k], scan.origin, cfg.sensor)
-        decision = decide_behind(
+        return decide_behind(
             rect.plane,
             scan.origin,
             scan.xyz[behind],
             scan.intensity[behind],
-            self._pulse[behind],
-            self._pulse[surface],
+            pulse[behind],
+            pulse[surface],
             self.target,
             self._sight,
             cfg.behind,
             cfg.sensor,
             kind,
         )
-        return decision.phantom
+
+    def pane_surface(
+        self, on_plane: NDArray[np.intp], behind: NDArray[np.intp]
+    ) -> NDArray[np.intp]:
+        """The points on the plane that are the pane, not an opaque part of the front.
+
+        With calibrated intensities, a single echo on the plane brighter than
+        ``opaque_factor`` × the median of the pane's own echoes (those with an echo behind
+        the plane in their pulse) is a frame, mullion or pillar: glass returns a few per
+        cent, a diffuse surface tens of per cent (3DRef: the glass's echoes a median 25,
+        the frames and walls on the plane 170–230). It stays valid.
+        """
+        cfg = self.cfg
+        if not cfg.sensor.intensity_calibrated or cfg.behind.opaque_factor <= 0:
+            return on_plane
+        own = np.isin(self._pulses()[on_plane], self._pulses()[behind])
+        if int(own.sum()) < cfg.checks.min_points:
+            return on_plane
+        intensity = self.scan.intensity[on_plane]
+        limit = cfg.behind.opaque_factor * float(np.median(intensity[own]))
+        out: NDArray[np.intp] = on_plane[own | (intensity <= limit)]
+        return out
+
+    def pane_echoes(self, on_plane: NDArray[np.intp], deep: NDArray[np.intp]) -> NDArray[np.intp]:
+        """The points on the plane whose pulse has an echo among ``deep``."""
+        pulse = self._pulses()
+        out: NDArray[np.intp] = on_plane[np.isin(pulse[on_plane], pulse[deep])]
+        return out
+
+    def explain(self, plane: Plane, xyz: FloatArray) -> NDArray[np.bool_]:
+        """Which points, reflected across the plane, land on the room."""
+        cfg = self.cfg
+        return lands_on_room(plane, self.scan.origin, xyz, self.target, cfg.behind, cfg.sensor)
