@@ -113,3 +113,30 @@ def test_matches_reference_on_random_clouds(n: int, seed: int, scale: float, sto
     assert np.array_equal(
         count_neighbours(pts, pts, radius, stop), count_neighbours_reference(pts, pts, radius, stop)
     )
+
+
+def test_clusters_equal_the_all_pairs_form() -> None:
+    from reflectfilter.neighbours import connected_within, connected_within_reference
+
+    rng = np.random.default_rng(7)
+    pts = _scan_like(rng, 4000)
+    tol = np.maximum(0.05, 0.06 * np.linalg.norm(pts + 2.0, axis=1))  # reach too wide: tree
+    assert np.array_equal(connected_within(pts, tol), connected_within_reference(pts, tol))
+    plane = np.c_[rng.uniform(0, 1, (3000, 2)), np.zeros(3000)] + [3.0, -1.0, 0.5]
+    plane = np.vstack([plane, plane[:500] + [2.0, 0, 0]])  # two patches, one pair of clusters
+    for spread in (0.0, 0.5, 1.5):  # equal, mixed and widely mixed tolerances
+        tol = 0.02 * (1 + spread * rng.uniform(0, 1, plane.shape[0]))
+        got = connected_within(plane, tol)
+        assert np.array_equal(got, connected_within_reference(plane, tol))
+    assert connected_within(np.zeros((0, 3)), np.zeros(0)).shape == (0,)
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 150), seed=st.integers(0, 2**32 - 1), wide=st.booleans())
+def test_clusters_match_reference_on_random_clouds(n: int, seed: int, wide: bool) -> None:
+    from reflectfilter.neighbours import connected_within, connected_within_reference
+
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(0, 1, (n, 3)).round(2)  # duplicates and exact ties
+    tol = rng.uniform(0.05, 1.0 if wide else 0.1, n).round(2)
+    assert np.array_equal(connected_within(pts, tol), connected_within_reference(pts, tol))

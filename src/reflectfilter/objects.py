@@ -13,12 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from reflectfilter.config import ObjectConfig, SensorProfile
 from reflectfilter.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.neighbours import connected_within
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,14 +44,9 @@ def cluster(
         return np.zeros(0, np.int64)
     step = np.deg2rad(max(sensor.line_step_deg, sensor.angular_step_deg))
     tol = np.maximum(cfg.cluster_tolerance, cfg.cluster_spacings * ranges * step)
-    pairs = cKDTree(points).query_pairs(float(tol.max()), output_type="ndarray")
-    if pairs.size:
-        dist = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
-        pairs = pairs[dist <= np.minimum(tol[pairs[:, 0]], tol[pairs[:, 1]])]
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
-    out: NDArray[np.int64] = labels.astype(np.int64)
-    return out
+    # Same clusters and numbering as all pairs within tolerance + connected components
+    # (connected_within_reference), found cell by cell (issue 5: speed).
+    return connected_within(points, tol)
 
 
 def ransac_plane(
