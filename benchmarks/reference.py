@@ -2,7 +2,8 @@
 
 * :func:`unoptimised`: every kernel the speed work replaced, in its plain form (k-d tree
   radius counts, sort-based echo grouping, numpy range and box masks, the whole-cloud
-  ``on_surface``, Euclidean clusters from all pairs and scipy's connected components). The labels and corrected points must equal ours to the bit.
+  ``on_surface``, Euclidean clusters from all pairs and scipy's connected components).
+  The labels and corrected points must equal ours to the bit.
 * :func:`open3d_primitives`: the stages built from Open3D as a user would write them —
   ``remove_radius_outlier`` (or, for per-point radii, Open3D's batched multi-radius search),
   ``segment_plane`` for the plane RANSAC, ``voxel_down_sample`` + ``registration_icp`` and
