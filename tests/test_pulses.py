@@ -46,3 +46,26 @@ def test_beam_id_wins() -> None:
 def test_azimuth_step() -> None:
     az = np.deg2rad(np.arange(0, 360, 0.2))
     assert np.isclose(np.rad2deg(azimuth_step(az, np.zeros(az.size, np.int64))), 0.2)
+
+
+def test_pairing_follows_a_firing_phase_that_drifts_along_the_ring() -> None:
+    # Issue 4: a channel's azimuths drift against any fixed grid of bins (3DRef QT64: over
+    # 0.6 of a step within one ring) while consecutive firings stay one step apart. Here the
+    # phase drifts by 0.9 step over the turn; each second return lies within 0.2 step of its
+    # first return.
+    step = np.deg2rad(0.6)
+    k = np.arange(600)
+    az = -np.pi + (k + 0.9 * k / 600) * step * (600 / 600.9)
+    ring = np.zeros(600)
+    dirs = np.c_[np.cos(az), np.sin(az), np.zeros(600)]
+    later = k[::7]
+    jitter = 0.2 * step * np.sin(later)
+    dirs2 = np.c_[np.cos(az[later] + jitter), np.sin(az[later] + jitter), np.zeros(later.size)]
+    scan = ScanTuple.from_arrays(
+        np.vstack([dirs * 3.0, dirs2 * 6.0]),
+        echo=np.r_[np.ones(600), np.full(later.size, 2)],
+        fields={"ring": np.r_[ring, np.zeros(later.size)]},
+    )
+    ids = pulse_ids(scan)
+    assert np.unique(ids[:600]).size == 600  # no two first returns in one pulse
+    assert (ids[600:] == ids[later]).all()

@@ -10,16 +10,21 @@ Each point behind the plane is decided here on its own evidence:
   sensor measured returns in the direction of ``q`` farther than ``q`` (no surface can have
   been there), *hidden* when all returns in that direction lie in front of it (the sensor
   cannot have seen a surface there, directly or by recognising it); neither without returns.
-- **pulse**: one pane splits a pulse into a reflected and a transmitted part, so of two
-  echoes of one pulse behind the plane, one is the phantom and the other real: the other
-  echo's geometric evidence counts against this one's. An echo of the pane itself says only
-  that the pulse met the pane.
+- **pulse**: one pane splits a pulse into a reflected and a transmitted part, so an echo
+  whose pulse has another echo behind the plane that is real (the transmitted part) is the
+  reflected part; one whose other echo is a phantom is the transmitted part as likely as the
+  pane transmits (a mirror's two echoes behind it are both phantoms). An echo of the pane
+  itself in the pulse says only that the pulse met the pane (3DRef: such points are
+  phantoms as often as the others).
 - **intensity** (calibrated sensors): a phantom is its source seen via a partial reflector,
   never brighter than the source measured directly.
-- **prior**: points without evidence follow the share of phantoms among the points behind the
-  same plane that have geometric evidence (the object's type when none has).
+- **prior**: the share of phantoms among the points behind the same plane that have
+  geometric evidence (the object's type when none has): it decides the points without
+  evidence and tips weak evidence, e.g. a landing behind plain glass whose walls continue
+  through it (they reflect onto themselves).
 
-The evidence is summed with weights (phantom +, real −); a positive sum is a phantom.
+The evidence is summed as log-odds of a phantom (weights in :class:`BehindConfig`); a
+positive sum is a phantom.
 
 >>> import numpy as np
 >>> from reflectfilter.geometry import Plane
@@ -30,8 +35,8 @@ The evidence is summed with weights (phantom +, real −); a positive sum is a p
 >>> behind = np.array([[8.0, 0.0, 0.0], [12.0, 0.0, 0.0]])  # reflected: x = 2 and x = -2
 >>> sight = SightLines(room, np.ones(len(room), np.float32), np.zeros(3), SensorProfile())
 >>> d = decide_behind(plane, np.zeros(3), behind, np.ones(2, np.float32), np.arange(2),
-...                   np.zeros(0, np.int64), IcpTarget(room, 0.01), sight,
-...                   BehindConfig(), SensorProfile(), ObjectType.MIRROR)
+...                   IcpTarget(room, 0.01), sight, BehindConfig(), SensorProfile(),
+...                   ObjectType.MIRROR)
 >>> d.phantom.tolist(), d.geometry.tolist()  # on the wall at 2; hidden behind the one at -1
 ([True, False], [1, -1])
 """
@@ -155,7 +160,12 @@ def _type_sign(kind: ObjectType) -> float:
 
 
 def pulse_evidence(pulse: NDArray[np.int64], geometry: NDArray[np.int8]) -> NDArray[np.int8]:
-    """Against each echo, the net geometric evidence of the other echoes of its pulse.
+    """Per echo, what the geometry of the other echoes of its pulse behind the plane says.
+
+    A pane splits a pulse into a transmitted and a reflected part. If another echo of the
+    pulse is real (the transmitted part), this one is the reflected part: +1. If another is
+    a phantom, this one may be the transmitted part (glass) or a phantom too (the reflected
+    beam split at an edge, all a mirror gives): −1, weighed by how much the pane transmits.
 
     >>> pulse_evidence(np.array([4, 4, 7, 9, 9]), np.array([1, 0, 1, -1, 1], np.int8)).tolist()
     [0, -1, 0, -1, 1]
@@ -176,7 +186,6 @@ def decide_behind(
     xyz: FloatArray,
     intensity: NDArray[np.float32],
     pulse: NDArray[np.int64],
-    pane_pulses: NDArray[np.int64],
     target: IcpTarget,
     sight: SightLines,
     cfg: BehindConfig,
@@ -185,8 +194,8 @@ def decide_behind(
 ) -> BehindDecision:
     """Decide, for each point ``xyz`` behind ``plane``, phantom or real surface.
 
-    ``pulse``: the pulse id of each point; ``pane_pulses``: the pulses with an echo on the
-    plane itself (the pane's own echo carries no evidence either way, see the module text);
+    ``pulse``: the pulse id of each point (an echo of the pane itself in the same pulse
+    carries no evidence either way, see the module text);
     ``target``: the valid points (the room); ``sight``: the scan's returns by direction;
     ``kind``: the object's type, the prior when no point has geometric evidence.
     """
@@ -217,8 +226,6 @@ def decide_behind(
     geometry[free | (hidden & ~lands)] = REAL
 
     pulse_cue = pulse_evidence(pulse, geometry)
-    # The pane's own echo: the other echo of the pulse is on the plane, no evidence.
-    pulse_cue[np.isin(pulse, pane_pulses) & (pulse_cue == 0)] = NONE
 
     intensity_cue = np.zeros(n, np.int8)
     if sensor.intensity_calibrated:
@@ -233,10 +240,20 @@ def decide_behind(
 
     decided = geometry != NONE
     share = float(np.mean(geometry[decided] == PHANTOM)) if decided.any() else 0.5
-    prior = 2.0 * share - 1.0 if decided.any() else _type_sign(kind)
+    if decided.any():
+        # Log-odds of a phantom behind this pane, from the share of its decided points
+        # (kept off 0 and 1: a few points must not make it certain).
+        p = min(max(share, cfg.prior_clip), 1.0 - cfg.prior_clip)
+        prior = float(np.log(p / (1.0 - p)))
+    else:
+        prior = _type_sign(kind)
+    # The partner is a phantom: this echo is the transmitted part as likely as the pane
+    # transmits (the share of real points among those decided behind it; ~0 for a mirror).
+    pulse_weight = np.where(pulse_cue < 0, 1.0 - share, 1.0) * cfg.weight_pulse
+    geometry_weight = np.where(geometry > 0, cfg.weight_lands, cfg.weight_real)
     score = (
-        cfg.weight_geometry * geometry
-        + cfg.weight_pulse * pulse_cue
+        geometry_weight * geometry
+        + pulse_weight * pulse_cue
         + cfg.weight_intensity * intensity_cue
         + cfg.weight_prior * prior
     ).astype(np.float64)

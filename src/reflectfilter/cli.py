@@ -35,8 +35,17 @@ def load_config(path: Path | None, profile: str | None = None) -> Config:
     """The configuration: defaults, a sensor profile, then the user's YAML on top."""
     from reflectfilter.profiles import apply_profile
 
-    cfg = Config.load(path) if path else Config()
-    return apply_profile(cfg, profile) if profile else cfg
+    cfg = apply_profile(Config(), profile) if profile else Config()
+    if path is None:
+        return cfg
+    user = Config.load(path)  # validated on its own first: errors name the file
+    if not profile:
+        return user
+    # Only what the file sets overrides the profile (issue 4: the profile used to win).
+    import yaml
+
+    data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    return cfg.updated(**data)
 
 
 def expand_inputs(inputs: list[Path]) -> list[Path]:
@@ -244,16 +253,33 @@ def simulate_cmd(
 @app.command("eval")
 def eval_cmd(
     scenes: Annotated[
-        list[str] | None, typer.Argument(help="Built-in scene names or scene YAML files.")
+        list[str] | None,
+        typer.Argument(
+            help="Built-in scene names or scene YAML files; or labelled scan files or folders "
+            "(real data, see --mapping)."
+        ),
     ] = None,
     seeds: Annotated[str, typer.Option("--seeds", help="Comma-separated seeds.")] = "0,1,2",
     config: Annotated[Path | None, typer.Option("--config", help="YAML configuration.")] = None,
     json_out: Annotated[
         Path | None, typer.Option("--json", help="Write the figures as JSON.")
     ] = None,
+    # --- issue 4: labelled real scans ---
+    mapping: Annotated[
+        str, typer.Option("--mapping", help="Label mapping of labelled real scans (3dref).")
+    ] = "3dref",
+    profile: Annotated[
+        str | None,
+        typer.Option("--profile", help="Sensor profile of real scans (default: from the layout)."),
+    ] = None,
+    # --- end issue 4 ---
 ) -> None:
-    """Simulate scenes, filter them and print the metrics and targets against the truth."""
+    """Simulate scenes (or read labelled real scans), filter them, print metrics and targets."""
     from rich.console import Console
+
+    if scenes and _are_scan_paths(scenes):  # issue 4: labelled real data
+        _eval_real([Path(s) for s in scenes], mapping, config, profile, json_out)
+        return
 
     from reflectfilter.eval.report import point_table, target_rows, target_table
     from reflectfilter.eval.simulated import evaluate_scene
@@ -309,6 +335,69 @@ def demo_cmd(
     from reflectfilter.demo import run_demo
 
     run_demo(out, seed=seed, console=Console(width=200))
+
+
+# --- issue 4: labelled real scans ---------------------------------------------------------
+
+
+def _are_scan_paths(args: list[str]) -> bool:
+    """Whether the arguments name scans (folders, or files other than scene YAML)."""
+    real = [
+        Path(a).is_dir() or (Path(a).is_file() and not a.endswith((".yaml", ".yml"))) for a in args
+    ]
+    if any(real) and not all(real):
+        raise ConfigError("eval: give either scene names or scan files and folders, not both")
+    return all(real)
+
+
+def _eval_real(
+    inputs: list[Path],
+    mapping: str,
+    config: Path | None,
+    profile: str | None,
+    json_out: Path | None,
+) -> None:
+    """Evaluate labelled real scans per frame and pooled, under both rules (issue 4)."""
+    from rich.console import Console
+
+    from reflectfilter.eval.real import (
+        FrameEvaluation,
+        evaluate_scan,
+        frame_table,
+        mapping_named,
+        pooled,
+        target_rows,
+        target_table,
+    )
+    from reflectfilter.io import read_scan
+    from reflectfilter.profiles import profile_for_scan
+
+    labels = mapping_named(mapping)
+    frames: list[FrameEvaluation] = []
+    for path in expand_inputs(inputs):
+        scan = read_scan(path)
+        name = profile or profile_for_scan(scan)
+        cfg = load_config(config, name)
+        frames.append(evaluate_scan(scan, cfg, labels, path.name, name or cfg.sensor.name))
+    total = pooled(frames)
+    rows = target_rows(total)
+    console = Console(width=200)
+    console.print(frame_table(frames, total))
+    console.print(target_table(rows))
+    if json_out is not None:
+        from reflectfilter.io import atomic_write
+
+        doc = {
+            "mapping": mapping,
+            "frames": [f.as_dict() for f in frames],
+            "total": {rule: figs.as_dict() for rule, figs in total.items()},
+            "targets": rows,
+        }
+        with atomic_write(json_out) as tmp:
+            tmp.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
+
+
+# --- end issue 4 ----------------------------------------------------------------------------
 
 
 def _parse_seeds(text: str) -> list[int]:

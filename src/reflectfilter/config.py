@@ -244,11 +244,6 @@ class BehindConfig(_Section):
     #: be brighter than it; brighter than ``brighter_factor`` × its source is evidence of a
     #: real surface.
     brighter_factor: float = Field(1.0, gt=0)
-    #: Weights of the evidence, summed with signs (phantom +, real −): geometry (lands on the
-    #: room / its place was seen free or hidden), the pulse's other echo behind the plane
-    #: (one pane splits a pulse into a reflected and a transmitted part), intensity, and the
-    #: object's prior (the share of its decided points that are phantoms) for the points
-    #: without evidence.
     #: The growth of a pane over its phantoms is repeated until it stops (at most this often).
     grow_passes: int = Field(16, ge=1)
     #: Look for further panes on the plane of each found one (a glass front of several panes
@@ -259,10 +254,26 @@ class BehindConfig(_Section):
     #: 4: glass returns a few per cent, diffuse paint or metal tens of per cent; on 3DRef any
     #: factor from 2 to 6 kept 80–90 % of the frames off the glass and 93–97 % of the glass on.
     opaque_factor: float = Field(4.0, ge=0)
-    weight_geometry: float = Field(2.0, ge=0)
+    #: The evidence is summed as log-odds of a phantom (phantom +, real −). Geometry: a
+    #: landing is weaker evidence than seen free space or a hidden place, for a surface that
+    #: continues through the pane perpendicular to it reflects onto itself (a floor, a
+    #: corridor's walls: every point behind lands). Measured on 3DRef with the fitted glass
+    #: plane: 65 % of the phantoms land and 20 % of the real points (ratio ≈ 3, ln 3 ≈ 1.1);
+    #: 7 % of the phantoms and 75 % of the real points are seen free or hidden (≈ 1/10,
+    #: ln 10 ≈ 2.3).
+    weight_lands: float = Field(1.1, ge=0)
+    weight_real: float = Field(2.3, ge=0)
+    #: The pulse's other echo behind the plane (one pane splits a pulse into a reflected and
+    #: a transmitted part) and a phantom brighter than its source (calibrated intensities).
     weight_pulse: float = Field(1.0, ge=0)
     weight_intensity: float = Field(2.0, ge=0)
-    weight_prior: float = Field(0.5, ge=0)
+    #: The prior: the log-odds of the share of phantoms among the points behind the same
+    #: plane that have geometric evidence, kept within [prior_clip, 1 − prior_clip]. It
+    #: decides the points without evidence and tips the weak ones: behind a mirror (share
+    #: ≈ 1) a phantom seen "free" at a grazing table top stays a phantom, behind plain glass
+    #: (the simulated corridor doors: share 0.17) a point that lands by symmetry stays real.
+    weight_prior: float = Field(1.0, ge=0)
+    prior_clip: float = Field(0.02, gt=0, lt=0.5)
 
 
 class Config(_Section):

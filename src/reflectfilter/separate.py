@@ -323,7 +323,6 @@ class _PerPoint:
             scan.xyz[behind],
             scan.intensity[behind],
             pulse[behind],
-            pulse[surface],
             self.target,
             self._sight,
             cfg.behind,

@@ -1,0 +1,203 @@
+"""The per-point decision behind a plane (issue 4) on small synthetic scenes with known answers.
+
+The scene: the sensor at the origin, a glass plane x = 5 facing it, and a room in front made
+of walls sampled on a grid (a wall at x = 2 straight ahead and one at x = -1 behind the
+sensor). A point behind the plane is a phantom when its reflection lands on a wall.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from reflectfilter.behind import (
+    NONE,
+    PHANTOM,
+    REAL,
+    BehindDecision,
+    SightLines,
+    decide_behind,
+    landing_tolerance,
+    lands_on_room,
+    pulse_evidence,
+)
+from reflectfilter.checks import IcpTarget
+from reflectfilter.clean import clean_scan_tuple
+from reflectfilter.config import BehindConfig, SensorProfile
+from reflectfilter.geometry import Plane, Rectangle
+from reflectfilter.labels import Label, ObjectType
+from reflectfilter.separate import FoundObject
+
+PLANE = Plane(np.array([-1.0, 0.0, 0.0]), 5.0)  # x = 5, normal towards the sensor
+ORIGIN = np.zeros(3)
+SENSOR = SensorProfile()  # rotating Hokuyo: raw intensities
+CALIBRATED = SensorProfile(intensity_calibrated=True)
+CFG = BehindConfig()
+
+
+def _wall(x: float, half: float = 1.0, step: float = 0.02) -> np.ndarray:
+    g = np.arange(-half, half + 1e-9, step)
+    yy, zz = np.meshgrid(g, g)
+    return np.c_[np.full(yy.size, x), yy.ravel(), zz.ravel()]
+
+
+ROOM = np.vstack([_wall(2.0), _wall(-1.0)])
+ROOM_I = np.full(len(ROOM), 100.0, np.float32)
+
+
+def _decide(
+    behind: np.ndarray,
+    intensity: np.ndarray | None = None,
+    pulse: np.ndarray | None = None,
+    sensor: SensorProfile = SENSOR,
+    kind: ObjectType = ObjectType.GLASS,
+    room: np.ndarray = ROOM,
+    room_i: np.ndarray = ROOM_I,
+) -> BehindDecision:
+    n = len(behind)
+    return decide_behind(
+        PLANE,
+        ORIGIN,
+        behind,
+        np.full(n, 10.0, np.float32) if intensity is None else intensity.astype(np.float32),
+        np.arange(n) if pulse is None else pulse,
+        IcpTarget(room, 0.01),
+        SightLines(room, room_i, ORIGIN, sensor),
+        CFG,
+        sensor,
+        kind,
+    )
+
+
+def test_reflection_landing_on_the_room_is_a_phantom() -> None:
+    # x = 8 reflects to x = 2 (the wall ahead); y, z inside the wall.
+    d = _decide(np.array([[8.0, 0.1, 0.0], [8.0, -0.2, 0.1]]))
+    assert d.geometry.tolist() == [PHANTOM, PHANTOM]
+    assert d.phantom.all()
+    assert (d.landing_distance < 0.02).all()
+
+
+def test_reflection_in_seen_free_space_is_real() -> None:
+    # x = 9.5 reflects to x = 0.5: in front of the wall at x = 2 in the same direction, where
+    # the sensor's beams passed on their way to the wall (free space).
+    d = _decide(np.array([[9.5, 0.05, 0.0]]))
+    assert d.geometry.tolist() == [REAL]
+    assert not d.phantom.any()
+
+
+def test_reflection_hidden_far_behind_the_room_is_real() -> None:
+    # x = 12 reflects to x = -2, 1 m behind the wall at x = -1 in its direction.
+    d = _decide(np.array([[12.0, 0.0, 0.0]]))
+    assert d.geometry.tolist() == [REAL]
+    assert not d.phantom.any()
+
+
+def test_near_miss_is_no_evidence() -> None:
+    # x = 7.88 reflects to x = 2.12: 12 cm behind the wall ahead, beyond the landing tolerance
+    # (0.1 m at this range) but within miss_factor of it: neither phantom nor real evidence.
+    tol = float(landing_tolerance(np.array([2.12]), CFG, SENSOR)[0])
+    assert tol < 0.12 < CFG.miss_factor * tol
+    d = _decide(np.array([[7.88, 0.0, 0.0], [8.0, 0.3, 0.0]]))
+    assert d.geometry.tolist() == [NONE, PHANTOM]
+
+
+def test_unseen_points_follow_the_prior_of_the_decided_ones() -> None:
+    # Reflected into a direction without any return (far up): no geometric evidence. Two of
+    # the three decided points are phantoms -> prior > 0 -> the unseen point is a phantom.
+    behind = np.array([[8.0, 0.0, 0.0], [8.0, 0.5, 0.5], [12.0, 0.0, 0.0], [8.0, 0.0, 9.0]])
+    d = _decide(behind)
+    assert d.geometry.tolist() == [PHANTOM, PHANTOM, REAL, NONE]
+    assert d.prior == pytest.approx(2 / 3)
+    assert d.phantom.tolist() == [True, True, False, True]
+    # Mostly real around it: the unseen point is real.
+    behind = np.array([[12.0, 0.0, 0.0], [12.0, 0.3, 0.0], [8.0, 0.0, 0.0], [8.0, 0.0, 9.0]])
+    assert _decide(behind).phantom.tolist() == [False, False, True, False]
+
+
+def test_nothing_decided_falls_back_on_the_object_type() -> None:
+    up = np.array([[8.0, 0.0, 9.0]])  # reflected where the sensor saw nothing
+    assert _decide(up, kind=ObjectType.MIRROR).phantom.tolist() == [True]
+    assert _decide(up, kind=ObjectType.GLASS).phantom.tolist() == [False]
+
+
+def test_pulse_partner_decides_the_undecided_echo() -> None:
+    # Behind a pane that lets most through (2 of the 3 decided points are real), an echo
+    # without geometric evidence would be real; but the other echo of its pulse is real (the
+    # transmitted part), so it is the reflected part: a phantom.
+    behind = np.array([[12.0, 0.0, 0.0], [12.0, 0.3, 0.0], [8.0, 0.3, 0.0], [8.0, 0.0, 9.0]])
+    paired = _decide(behind, pulse=np.array([7, 8, 9, 7]))
+    assert paired.geometry.tolist() == [REAL, REAL, PHANTOM, NONE]
+    assert paired.pulse[3] == PHANTOM
+    assert paired.phantom.tolist() == [False, False, True, True]
+    alone = _decide(behind, pulse=np.array([7, 8, 9, 10]))
+    assert alone.phantom.tolist() == [False, False, True, False]
+
+
+def test_two_echoes_behind_a_mirror_are_both_phantoms() -> None:
+    # Behind a pane where everything decided is a phantom (a mirror), an echo whose partner
+    # lands is no transmitted part: the partner's evidence weighs nothing, the prior decides.
+    behind = np.array([[8.0, 0.0, 0.0], [8.0, 0.3, 0.0], [8.0, 0.0, 9.0]])
+    d = _decide(behind, pulse=np.array([7, 8, 7]), kind=ObjectType.MIRROR)
+    assert d.pulse[2] == REAL and d.prior == 1.0
+    assert d.phantom.tolist() == [True, True, True]
+
+
+def test_pulse_evidence() -> None:
+    geometry = np.array([1, 0, 1, -1, 1, 0], np.int8)
+    assert pulse_evidence(np.array([4, 4, 7, 9, 9, 11]), geometry).tolist() == [0, -1, 0, -1, 1, 0]
+
+
+def test_brighter_than_its_source_is_real_with_calibrated_intensities() -> None:
+    # Both land on the wall (reflectivity 100 there); a phantom is 100 x R at most.
+    behind = np.array([[8.0, 0.0, 0.0], [8.0, 0.3, 0.0], [12.0, 0.0, 0.0]])
+    intensity = np.array([10.0, 250.0, 10.0])
+    d = _decide(behind, intensity, sensor=CALIBRATED)
+    assert d.intensity.tolist() == [0, REAL, 0]
+    # Geometry (+2) and intensity (-2) cancel; the prior (2 of the 3 decided points are
+    # phantoms) decides: still a phantom, but only just.
+    assert d.score[1] < d.score[0]
+    # Raw intensities (Hokuyo) fall with range and are not compared.
+    assert _decide(behind, intensity).intensity.tolist() == [0, 0, 0]
+
+
+def test_landing_tolerance_grows_with_range() -> None:
+    tol = landing_tolerance(np.array([1.0, 10.0, 20.0]), CFG, SENSOR)
+    step = np.deg2rad(SENSOR.line_step_deg)
+    assert tol[0] == CFG.land_distance
+    assert tol[1:] == pytest.approx([10 * step, 20 * step])
+
+
+def test_lands_on_room() -> None:
+    pts = np.array([[8.0, 0.0, 0.0], [12.0, 0.0, 0.0]])
+    target = IcpTarget(ROOM, 0.01)
+    assert lands_on_room(PLANE, ORIGIN, pts, target, CFG, SENSOR).tolist() == [True, False]
+    assert lands_on_room(PLANE, ORIGIN, pts[:0], target, CFG, SENSOR).size == 0
+
+
+def test_empty_behind_set() -> None:
+    d = _decide(np.zeros((0, 3)))
+    assert d.phantom.size == 0 and d.n_phantom == 0
+
+
+def test_clean_scan_tuple_labels_per_point() -> None:
+    xyz = np.array([[5.0, 0.0, 0.0], [8.0, 0.0, 0.0], [12.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    rect = Rectangle(PLANE, np.array([5.0, 0, 0]), np.eye(3)[[1, 2]], np.array([1.0, 1.0]))
+    obj = FoundObject(
+        ObjectType.GLASS,
+        rect,
+        None,  # type: ignore[arg-type]  # the checks are not read when labelling
+        np.array([0]),
+        np.array([1, 2]),
+        np.array([True, False]),
+    )
+    labels = np.zeros(4, np.uint8)
+    corrected = xyz.copy()
+    clean_scan_tuple(labels, corrected, xyz, [obj])
+    assert labels.tolist() == [Label.GLASS_SURFACE, Label.MIRRORED, Label.BEHIND_GLASS, 0]
+    assert corrected[1].tolist() == [2.0, 0.0, 0.0]  # reflected back onto the wall
+    assert corrected[2].tolist() == xyz[2].tolist()
+    # Without the per-point mask: the paper's rule, every point behind takes the type.
+    paper = FoundObject(ObjectType.GLASS, rect, None, np.array([0]), np.array([1, 2]))  # type: ignore[arg-type]
+    labels[:] = 0
+    clean_scan_tuple(labels, xyz.copy(), xyz, [paper])
+    assert labels.tolist() == [Label.GLASS_SURFACE, Label.BEHIND_GLASS, Label.BEHIND_GLASS, 0]
