@@ -7,7 +7,9 @@ from reflectfilter.errors import ConfigError
 def test_defaults_are_the_reference_values() -> None:
     cfg = Config()
     assert (cfg.range_filter.d_min, cfg.range_filter.d_max) == (0.3, 30.0)
-    assert (cfg.outlier.n_inlier, cfg.outlier.radius) == (20, 0.1)
+    # First pass 15, not 20: measured reason in config.py (surfaces at the detection limit).
+    assert (cfg.outlier.n_inlier, cfg.outlier.radius) == (15, 0.1)
+    assert (cfg.surface_outlier.n_inlier, cfg.surface_outlier.radius) == (20, 0.1)
     assert cfg.reflections.echo_distance == 0.05
     # n_object 50, not 100: measured reason in config.py (the paper's glass patch is ~90 points).
     assert (cfg.objects.n_object, cfg.objects.ransac_distance) == (50, 0.1)
