@@ -264,6 +264,22 @@ def eval_cmd(
     json_out: Annotated[
         Path | None, typer.Option("--json", help="Write the figures as JSON.")
     ] = None,
+    # --- issue 7: post-filter ---
+    trajectory: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--trajectory", help="Post-filter a simulated trajectory (a name, a YAML, or 'all')."
+        ),
+    ] = None,
+    sequence: Annotated[
+        list[Path] | None,
+        typer.Option("--sequence", help="Post-filter labelled real scans (files or a folder)."),
+    ] = None,
+    poses: Annotated[
+        Path | None,
+        typer.Option("--poses", help="With --sequence: pose file 't x y z qx qy qz qw'."),
+    ] = None,
+    # --- end issue 7 ---
     # --- issue 4: labelled real scans ---
     mapping: Annotated[
         str, typer.Option("--mapping", help="Label mapping of labelled real scans (3dref).")
@@ -287,6 +303,31 @@ def eval_cmd(
 
     seed_list = _parse_seeds(seeds)
     cfg = load_config(config)
+    # --- issue 7: post-filter ---
+    if trajectory or sequence:
+        from reflectfilter.postfilter.command import run_postfilter_eval
+        from reflectfilter.profiles import profile_for_scan
+
+        def cfg_for(scan: object) -> Config:
+            from reflectfilter.scan import ScanTuple
+
+            assert isinstance(scan, ScanTuple)
+            return load_config(config, profile or profile_for_scan(scan))
+
+        files = expand_inputs(sequence) if sequence else []
+        run_postfilter_eval(
+            trajectory or [],
+            seed_list,
+            cfg,
+            files,
+            poses,
+            cfg_for,
+            mapping,
+            json_out,
+            Console(width=200),
+        )
+        return
+    # --- end issue 7 ---
     names = scenes or list(TARGET_SCENES)
     evals = [evaluate_scene(s, seed, cfg) for s in names for seed in seed_list]
     rows = target_rows(evals)
@@ -299,6 +340,69 @@ def eval_cmd(
         doc = {"scans": [e.as_dict() for e in evals], "targets": rows}
         with atomic_write(json_out) as tmp:
             tmp.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
+
+
+# --- issue 7: post-filter -------------------------------------------------------------------
+
+
+@app.command("postfilter")
+def postfilter_cmd(
+    inputs: Annotated[
+        list[Path], typer.Argument(help="Scans in order (files with VIEWPOINT, folders, a bag).")
+    ],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Output folder.")],
+    poses: Annotated[
+        Path | None,
+        typer.Option("--poses", help="Pose file 't x y z qx qy qz qw'; a scan's name is its t."),
+    ] = None,
+    config: Annotated[Path | None, typer.Option("--config", help="YAML configuration.")] = None,
+    profile: Annotated[
+        str | None, typer.Option("--profile", help="Sensor profile (see `reflectfilter profiles`).")
+    ] = None,
+    phantoms: Annotated[
+        str, typer.Option("--phantoms", help="In the map: 'restore' (to rx ry rz) or 'remove'.")
+    ] = "restore",
+    map_name: Annotated[str, typer.Option("--map", help="File name of the fused map.")] = "map.pcd",
+    topic: Annotated[
+        list[str] | None, typer.Option("--topic", "-t", help="Bag: scan topic(s).")
+    ] = None,
+    frame: Annotated[
+        str | None, typer.Option("--frame", help="Bag: fixed frame (tf) of the scans.")
+    ] = None,
+) -> None:
+    """Post-filter a sequence: fuse the objects of all scans, re-label every scan, build a map.
+
+    Writes OUT/<scan> (re-labelled, in its input frame), OUT/objects.json (fused objects, the
+    scans each was seen in) and OUT/map.pcd (all scans in the common frame, phantoms moved
+    back or removed, glass kept as an obstacle).
+    """
+    from reflectfilter.postfilter.command import read_inputs, run_postfilter
+    from reflectfilter.postfilter.output import Phantoms
+    from reflectfilter.profiles import profile_for_scan
+
+    try:
+        mode = Phantoms(phantoms)
+    except ValueError:
+        raise ConfigError(f"--phantoms: expected 'restore' or 'remove', got '{phantoms}'") from None
+    files = [q for p in inputs for q in ([p] if _is_bag_path(p) else expand_inputs([p]))]
+    scans = read_inputs(files, poses, topic or (), frame)
+
+    def cfg_for(scan: object) -> Config:
+        from reflectfilter.scan import ScanTuple
+
+        assert isinstance(scan, ScanTuple)
+        return load_config(config, profile or profile_for_scan(scan))
+
+    run_postfilter(scans, output, cfg_for, mode, map_name, typer.echo, _echo_err)
+
+
+def _is_bag_path(path: Path) -> bool:
+    from reflectfilter.io.bag import is_bag
+
+    return bool(is_bag(path))
+
+
+# --- end issue 7 ---
 
 
 @app.command(

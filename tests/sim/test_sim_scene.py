@@ -12,7 +12,14 @@ from reflectfilter.sim import Scene, builtin_scenes, load_scene
 
 
 def test_builtin_scenes_load() -> None:
-    assert builtin_scenes() == ["clutter", "mirror-and-glass", "paper-glass", "paper-mirror"]
+    assert builtin_scenes() == [
+        "clutter",
+        "corridor-glass-doors",  # issue 7: for the trajectories of sim/trajectory.py
+        "mirror-and-glass",
+        "mirror-pass",  # issue 7
+        "paper-glass",
+        "paper-mirror",
+    ]
     for name in builtin_scenes():
         scene = load_scene(name)
         assert scene.name == name

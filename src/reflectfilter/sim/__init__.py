@@ -16,6 +16,12 @@ Typical use::
 from reflectfilter.sim.raycast import simulate
 from reflectfilter.sim.scene import Scene, builtin_scenes, load_scene
 from reflectfilter.sim.sensor import SensorModel
+from reflectfilter.sim.trajectory import (  # issue 7
+    Trajectory,
+    builtin_trajectories,
+    load_trajectory,
+    simulate_trajectory,
+)
 from reflectfilter.sim.truth import (
     GroundTruth,
     SimulatedScan,
@@ -30,11 +36,15 @@ __all__ = [
     "Scene",
     "SensorModel",
     "SimulatedScan",
+    "Trajectory",
     "TrueObject",
     "TruthClass",
     "builtin_scenes",
+    "builtin_trajectories",
     "load_scene",
+    "load_trajectory",
     "load_truth",
     "save_truth",
     "simulate",
+    "simulate_trajectory",
 ]

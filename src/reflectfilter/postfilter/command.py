@@ -1,0 +1,219 @@
+"""The work behind ``reflectfilter postfilter`` and ``reflectfilter eval --trajectory``.
+
+The CLI module only declares the options; reading, running and writing live here.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reflectfilter.config import Config
+from reflectfilter.errors import OutputError, ScanDataError, ScanFormatError
+from reflectfilter.geometry import FloatArray
+from reflectfilter.pipeline import PreFilter, Result
+from reflectfilter.postfilter.history import PostFilterRun, postfilter_sequence
+from reflectfilter.postfilter.output import Phantoms, fused_map, objects_json
+from reflectfilter.postfilter.poses import PoseTable
+from reflectfilter.scan import Pose, ScanTuple
+
+#: Suffixes a re-labelled scan keeps; anything else is written as PCD.
+_WRITABLE = (".pcd", ".ply")
+
+
+@dataclass(frozen=True, slots=True)
+class InputScan:
+    """A scan as read (its own frame), its pose into the common frame, and a name."""
+
+    name: str
+    suffix: str
+    scan: ScanTuple
+    pose: Pose  #: input frame → common frame (identity when the points are already there)
+
+    def world(self) -> ScanTuple:
+        return self.scan if self.pose.is_identity() else self.scan.transformed(self.pose)
+
+    def to_input_frame(self, points: FloatArray) -> FloatArray:
+        if self.pose.is_identity():
+            return points
+        out: FloatArray = (points - self.pose.translation) @ self.pose.rotation_matrix()
+        return out
+
+
+def read_inputs(
+    paths: Sequence[Path],
+    poses: Path | None,
+    topics: Sequence[str] = (),
+    frame: str | None = None,
+) -> list[InputScan]:
+    """Scan files (with VIEWPOINT, or a pose file by timestamp), or the scans of a bag."""
+    from reflectfilter.io import read_scan
+
+    table = PoseTable.read(poses) if poses is not None else None
+    out: list[InputScan] = []
+    for p in paths:
+        if _is_bag(p):
+            out.extend(_bag_inputs(p, table, topics, frame))
+            continue
+        scan = read_scan(p)
+        pose = table.lookup(p.stem) if table is not None else Pose()
+        out.append(InputScan(p.stem, p.suffix.lower(), scan, pose))
+    names = [s.name for s in out]
+    if len(set(names)) != len(names):
+        raise ScanDataError("post-filter: two input scans have the same name; outputs would clash")
+    return out
+
+
+def _is_bag(path: Path) -> bool:
+    try:
+        from reflectfilter.io.bag import is_bag
+    except ImportError:  # the bag reader is optional
+        return False
+    return bool(is_bag(path))
+
+
+def _bag_inputs(
+    path: Path, table: PoseTable | None, topics: Sequence[str], frame: str | None
+) -> list[InputScan]:
+    """The scans of a bag: in its fixed frame with their tf poses as viewpoints, or posed by
+    the pose file at their stamps."""
+    from reflectfilter.io.bag import iter_bag_scans
+
+    out = []
+    for k, (key, scan) in enumerate(iter_bag_scans(path, topics=topics, fixed_frame=frame)):
+        stamp = float(getattr(key, "stamp_ns", 0)) * 1e-9
+        pose = table.pose_at(stamp) if table is not None else Pose()
+        out.append(InputScan(f"{path.stem}_{k:05d}", ".pcd", scan, pose))
+    if not out:
+        raise ScanFormatError(f"{path}: the bag holds no scan")
+    return out
+
+
+def run_postfilter(
+    inputs: Sequence[InputScan],
+    output: Path,
+    cfg_for: Callable[[ScanTuple], Config],
+    phantoms: Phantoms,
+    map_name: str,
+    echo: Callable[[str], None],
+    warn: Callable[[str], None],
+) -> PostFilterRun:
+    """Pre- and post-filter ``inputs``; write the re-labelled scans, objects.json and the map."""
+    if not inputs:
+        raise ScanDataError("post-filter: no scans")
+    if len(inputs) > 1 and all(s.world().viewpoint.is_identity() for s in inputs):
+        warn(
+            "reflectfilter: warning: no scan has a pose (VIEWPOINT or --poses); "
+            "they are fused as if all were taken from one place"
+        )
+    cfg = cfg_for(inputs[0].scan)
+    worlds = [s.world() for s in inputs]
+    t0 = time.perf_counter()
+    pre = PreFilter(cfg)
+    results = [pre.process(w) for w in worlds]
+    t1 = time.perf_counter()
+    run = postfilter_sequence(worlds, cfg, [s.name for s in inputs], results)
+    t2 = time.perf_counter()
+    timing = {"prefilter": (t1 - t0) * 1e3, "postfilter": (t2 - t1) * 1e3}
+    # Everything is computed before the first file is written: a bad input leaves nothing.
+    _write(inputs, run, output, phantoms, map_name, timing)
+    for s, f in zip(inputs, run.scans, strict=True):
+        before = int(np.count_nonzero(f.labels != f.prefilter.labels))
+        echo(f"{s.name}: {len(s.scan)} points, {before} labels changed by the post-filter")
+    for o in run.objects:
+        echo(
+            f"object {o.id}: {o.type.value} {o.rectangle.width:.2f} x {o.rectangle.height:.2f} m, "
+            f"seen in {o.observations} scans"
+        )
+    echo(f"{output}: {len(run.scans)} scans, objects.json, {map_name}")
+    return run
+
+
+def _write(
+    inputs: Sequence[InputScan],
+    run: PostFilterRun,
+    output: Path,
+    phantoms: Phantoms,
+    map_name: str,
+    timing: dict[str, float],
+) -> None:
+    from reflectfilter.io import atomic_write, write_scan
+
+    if output.exists() and not output.is_dir():
+        raise OutputError(f"{output}: the post-filter writes a folder; this is a file")
+    try:
+        output.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{output}: cannot create folder ({exc.strerror})") from None
+    names = {f"{s.name}{s.suffix if s.suffix in _WRITABLE else '.pcd'}" for s in inputs}
+    if map_name in names or map_name == "objects.json":
+        raise OutputError(f"{output / map_name}: the map would overwrite a scan or objects.json")
+    for s, f in zip(inputs, run.scans, strict=True):
+        corrected = s.to_input_frame(f.corrected)
+        r = Result(f.labels, corrected, [], {}, run.config)
+        suffix = s.suffix if s.suffix in _WRITABLE else ".pcd"
+        write_scan(output / f"{s.name}{suffix}", r.labelled_scan(s.scan))
+    write_scan(output / map_name, fused_map(run.scans, phantoms))
+    with atomic_write(output / "objects.json") as tmp:
+        tmp.write_text(json.dumps(objects_json(run, timing), indent=2), encoding="utf-8")
+
+
+# --- evaluation ------------------------------------------------------------------------------
+
+
+def run_postfilter_eval(
+    trajectories: Sequence[str],
+    seeds: Sequence[int],
+    cfg: Config,
+    sequence: Sequence[Path],
+    poses: Path | None,
+    cfg_for: Callable[[ScanTuple], Config],
+    mapping: str,
+    json_out: Path | None,
+    console: Any,
+) -> None:
+    """``reflectfilter eval --trajectory ... / --sequence ... --poses ...``: print the figures
+    of the post-filter beside the single scans' and its targets.
+
+    ``cfg``: the configuration of the simulated trajectories; ``cfg_for``: that of a real
+    sequence, from its first scan (the sensor profile its layout implies, the user's YAML on
+    top); ``mapping``: the label mapping of the real scans.
+    """
+    from reflectfilter.eval.postfilter import (
+        builtin_or_all,
+        evaluate_real_sequence,
+        evaluate_trajectory,
+        real_table,
+        trajectory_table,
+        trajectory_target_rows,
+        trajectory_target_table,
+    )
+
+    doc: dict[str, Any] = {}
+    if trajectories:
+        evals = [
+            evaluate_trajectory(n, s, cfg) for n in builtin_or_all(trajectories) for s in seeds
+        ]
+        rows = trajectory_target_rows(evals)
+        console.print(trajectory_table(evals))
+        console.print(trajectory_target_table(rows))
+        doc["trajectories"] = [e.as_dict() for e in evals]
+        doc["targets"] = rows
+    if sequence:
+        if poses is None:
+            raise ScanDataError("--sequence needs --poses (the sensor pose of each scan)")
+        real = evaluate_real_sequence(sequence, poses, cfg_for, mapping)
+        console.print(real_table(real))
+        doc["sequence"] = real.as_dict()
+        doc["sequence_no_worse"] = real.no_worse()
+    if json_out is not None:
+        from reflectfilter.io import atomic_write
+
+        with atomic_write(json_out) as tmp:
+            tmp.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")

@@ -1,0 +1,151 @@
+"""Re-labelling a scan of the history against the fused objects.
+
+The pre-filter's object labels of the scan are undone first (its objects are replaced by the
+fused ones, and an object the fusion dropped leaves its points valid); then each fused object
+claims, nearest first, the points on its plane inside its rectangle (surface) and the points
+behind its plane inside this scan's own vision cone of it. Behind the plane a point is a
+phantom (``mirrored``, ``rx ry rz`` reflected back across the fused plane) or a real surface
+seen through (``behind_glass``):
+
+- where this scan's pre-filter already decided the point, point by point (issue 4), behind an
+  object of the same type that is part of the fused one, its decision stands: it was made on
+  the scan's own geometry, which pose errors cannot spoil; the fusion widens an object and
+  settles its type, it does not overrule a scan on its own points;
+- elsewhere, behind a mirror: with ``behind.per_point``, decided point by point by
+  :func:`reflectfilter.behind.decide_behind` on the fused plane, "lands on the room" asking
+  the valid points of *every* scan of the history; without, all phantoms (the paper);
+- elsewhere, behind glass: real (the paper). The landing test cannot tell a real floor,
+  ceiling or side wall behind a vertical pane from its reflection (both lie where the other
+  would), and behind glass such surfaces are real far more often than not. Measured on the
+  simulated corridor, deciding point by point over the whole fused cone kept 83 % of the
+  points behind the doors, the object's type 99 %.
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.behind import SightLines, decide_behind
+from reflectfilter.checks import IcpTarget
+from reflectfilter.clean import BEHIND_LABEL, SURFACE_LABEL, in_vision_cone, on_surface
+from reflectfilter.config import Config
+from reflectfilter.geometry import FloatArray
+from reflectfilter.labels import Label, ObjectType
+from reflectfilter.postfilter.detections import ScanEntry
+from reflectfilter.postfilter.evidence import pane_echoes
+from reflectfilter.postfilter.fusion import FusedObject
+
+#: Earlier forms of the per-point decision took the pulses of the pane's own echoes apart;
+#: the current one reads them off ``pulse``. Either is called right.
+_TAKES_PANE_PULSES = "pane_pulses" in inspect.signature(decide_behind).parameters
+
+#: Labels that an object gives; undone before the fused objects label the scan again.
+OBJECT_LABELS = np.array(
+    sorted({int(v) for v in (*SURFACE_LABEL.values(), *BEHIND_LABEL.values())}), np.uint8
+)
+
+
+def room_target(entries: Sequence[ScanEntry], obj: FusedObject, cfg: Config) -> IcpTarget:
+    """The room in front of a fused object: the valid points of all scans on its front side."""
+    parts = []
+    plane = obj.plane
+    for e in entries:
+        pts = e.scan.xyz[e.result.labels == Label.VALID]
+        parts.append(pts[plane.signed_distance(pts) > cfg.clean.plane_distance])
+    pts = np.vstack(parts) if parts else np.zeros((0, 3))
+    return IcpTarget(pts, cfg.checks.icp_target_voxel)
+
+
+def relabel(
+    entry: ScanEntry,
+    objects: Sequence[FusedObject],
+    cfg: Config,
+    rooms: dict[int, IcpTarget] | None = None,
+) -> tuple[NDArray[np.uint8], FloatArray, dict[int, tuple[int, int]]]:
+    """Labels and corrected positions of one scan, and per object id (n_surface, n_behind).
+
+    ``rooms``: per object id, the room its per-point decision lands reflected points on
+    (:func:`room_target`); without one, this scan's own valid points.
+    """
+    xyz = entry.scan.xyz
+    before = entry.result.labels
+    labels = before.copy()
+    corrected = entry.result.corrected.copy()
+    undo = np.isin(labels, OBJECT_LABELS)
+    labels[undo] = Label.VALID
+    corrected[undo] = xyz[undo]
+    measured = before != Label.FILTERED
+    pool = entry.pool(cfg)
+    claimed = np.zeros(len(xyz), np.bool_)
+    origin = entry.origin
+    counts: dict[int, tuple[int, int]] = {}
+    sight: SightLines | None = None
+    own_room: IcpTarget | None = None
+
+    def distance(o: FusedObject) -> float:
+        return float(np.linalg.norm(o.rectangle.centre - origin))
+
+    for obj in sorted(objects, key=distance):
+        rect = obj.rectangle
+        if float(rect.plane.signed_distance(origin[None, :])[0]) <= cfg.clean.plane_distance:
+            continue  # this scan sees the object's back, or sees it edge-on: not its front
+        idx = np.flatnonzero(pool & ~claimed)
+        pts = xyz[idx]
+        on = on_surface(rect, pts, cfg.clean) & measured[idx]
+        on[on] = obj.in_region(rect.plane.project(pts[on]))
+        behind = idx[in_vision_cone(rect, origin, pts, cfg.clean)]
+        surface = idx[on]
+        if cfg.sensor.intensity_calibrated:
+            # A bright single echo on the plane is a frame or mullion, not the pane.
+            split = np.isin(entry.pulse()[surface], entry.pulse()[behind])
+            inten = entry.scan.intensity
+            split[~split] = pane_echoes(inten[surface[~split]], inten[surface[split]], cfg)
+            surface = surface[split]
+        labels[surface] = SURFACE_LABEL[obj.type]
+        labels[behind] = BEHIND_LABEL[obj.type]
+        # The points this scan's pre-filter decided one by one behind its own part of obj.
+        own = np.zeros(behind.size, np.bool_)
+        if cfg.behind.per_point and obj.type is not ObjectType.UNRESOLVED:
+            for d in obj.detections:
+                if d.scan == entry.index and d.object.type is not ObjectType.UNRESOLVED:
+                    own |= in_vision_cone(d.rectangle, origin, xyz[behind], cfg.clean)
+            own &= np.isin(before[behind], (Label.MIRRORED, Label.BEHIND_GLASS))
+            labels[behind[own]] = before[behind[own]]
+        rest = behind[~own]
+        if obj.type is ObjectType.MIRROR and cfg.behind.per_point and rest.size:
+            if sight is None:
+                sight = SightLines(
+                    xyz[measured], entry.scan.intensity[measured], origin, cfg.sensor
+                )
+            room = (rooms or {}).get(obj.id)
+            if room is None:
+                if own_room is None:
+                    own_room = IcpTarget(xyz[before == Label.VALID], cfg.checks.icp_target_voxel)
+                room = own_room
+            pulse = entry.pulse()
+            extra = {"pane_pulses": pulse[surface]} if _TAKES_PANE_PULSES else {}
+            decision = decide_behind(
+                plane=rect.plane,
+                origin=origin,
+                xyz=xyz[behind],
+                intensity=entry.scan.intensity[behind],
+                pulse=pulse[behind],
+                target=room,
+                sight=sight,
+                cfg=cfg.behind,
+                sensor=cfg.sensor,
+                kind=obj.type,
+                **extra,
+            )
+            real = behind[~own & ~decision.phantom]
+            labels[real] = Label.BEHIND_GLASS
+        mirrored = behind[labels[behind] == Label.MIRRORED]
+        corrected[mirrored] = rect.plane.reflect(xyz[mirrored])
+        claimed[surface] = True
+        claimed[behind] = True
+        counts[obj.id] = (int(surface.size), int(behind.size))
+    return labels, corrected, counts
