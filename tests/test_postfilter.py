@@ -459,3 +459,40 @@ def test_real_frames_with_poses(shared_data: Path) -> None:
     ev = evaluate_real_sequence(sorted(folder.glob("*.ply")), folder / "hesai_pose.txt")
     assert all(ev.no_worse().values()), (ev.single_total, ev.fused_total)
     assert ev.objects and all(o["seen_in"] == [0, 1, 2] for o in ev.objects)
+
+
+def test_cli_postfilter_bag_with_pose_file(
+    mirror_pass: tuple[list[SimulatedScan], list[Result], PostFilterRun], tmp_path: Path
+) -> None:
+    """Scans in the sensor frame in a bag, placed by a pose file at their stamps: the same
+    fused object as from the posed files."""
+    pytest.importorskip("rosbags")
+    from reflectfilter.io.bag import write_cloud_bag
+
+    sims, _, run = mirror_pass
+    local, lines = [], []
+    for i, s in enumerate(sims):
+        v = s.scan.viewpoint
+        local.append(
+            ((i + 1) * 10**9, s.scan.transformed(Pose.from_matrix(np.linalg.inv(v.matrix()))))
+        )
+        (x, y, z), (w, qx, qy, qz) = v.translation, v.rotation
+        lines.append(f"{i + 1}.0 {x} {y} {z} {qx} {qy} {qz} {w}")
+    poses = tmp_path / "poses.txt"
+    poses.write_text("\n".join(lines) + "\n")
+    bag = tmp_path / "run.bag"
+    write_cloud_bag(bag, local)
+    cfg = tmp_path / "low.yaml"
+    cfg.write_text(_low_config().to_yaml())
+    out = tmp_path / "out"
+    assert (
+        main(["postfilter", str(bag), "--poses", str(poses), "-o", str(out), "--config", str(cfg)])
+        == 0
+    )
+    (obj,) = json.loads((out / "objects.json").read_text())["objects"]
+    want = run.objects[0]
+    assert obj["type"] == "mirror" and obj["seen_in"] == want.seen_in
+    assert np.allclose(obj["corners"], want.rectangle.corners(), atol=0.02)
+    # The re-labelled scans are written in their input (sensor) frame.
+    first = read_scan(out / "run_00000.pcd")
+    assert np.allclose(first.xyz, local[0][1].xyz, atol=1e-4)

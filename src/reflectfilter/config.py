@@ -199,8 +199,11 @@ class PostFilterConfig(_Section):
     cell: float = Field(0.04, gt=0, le=1)
     grow_limit: float = Field(2.5, ge=0)
     grow_depth: float = Field(0.1, gt=0)
-    #: A cell is opaque when at least this share of its evidence is single echoes on the plane.
-    blocked_fraction: float = Field(0.3, gt=0, le=1)
+    #: A cell is opaque when single echoes on the plane make up this share of its opaque
+    #: echoes and crossing rays. Simulated corridor (3 seeds): 0.2 and 0.3 cover the doors
+    #: alike (≥ 94.5 %), real points labelled glass surface (the mullion) 0.01–0.02 % at 0.2,
+    #: 0.03–0.06 % at 0.3; at 0.5 the mullion no longer parts the two doors. 3DRef: the same.
+    blocked_fraction: float = Field(0.2, gt=0, le=1)
     #: A ray through a mirror-typed plane counts only if its point, reflected back, lands
     #: this close to a surface of the fused map (it is a phantom, not an opening).
     explain_distance: float = Field(0.1, gt=0)

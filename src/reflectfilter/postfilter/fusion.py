@@ -34,6 +34,9 @@ from reflectfilter.postfilter.evidence import (
     scan_evidence,
 )
 
+#: Share of a view's cells (in grown regions) that makes it a view of a region.
+SHARED_VIEW = 0.25
+
 
 def _sign(vote: Vote) -> int:
     return 1 if vote is Vote.MIRROR else -1 if vote is Vote.GLASS else 0
@@ -181,8 +184,10 @@ def fuse(
     members: dict[int, list[Detection]] = {}
     for d, c in zip(detections, covers, strict=True):
         hits = np.bincount(labels[c], minlength=n + 1)[1:]
-        if hits.size and hits.max() > 0:
-            members.setdefault(int(np.argmax(hits)) + 1, []).append(d)
+        # A view whose rectangle spans two panes (grown across a mullion by its pre-filter)
+        # saw both: it counts for every region holding a quarter of its cells in regions.
+        for k in np.flatnonzero((hits > 0) & (hits >= SHARED_VIEW * hits.sum())).tolist():
+            members.setdefault(k + 1, []).append(d)
     out: list[FusedObject] = []
     for region in sorted(members):
         dets = members[region]
