@@ -114,7 +114,9 @@ class SightLines:
         self.ranges: FloatArray = ranges[ok]
         self.intensity: NDArray[np.float32] = intensity[ok]
         self.step = beam_step(sensor)
-        self.tree = cKDTree(rays[ok] / ranges[ok, None]) if ok.any() else None
+        # Unbalanced, uncompacted: builds in half the time, and queries are few.
+        dirs = rays[ok] / ranges[ok, None]
+        self.tree = cKDTree(dirs, balanced_tree=False, compact_nodes=False) if ok.any() else None
 
     def look(
         self, points: FloatArray, spacings: float, k: int

@@ -98,6 +98,7 @@ class IcpTarget:
         import small_gicp
 
         self.n_points = int(points.shape[0])
+        self.voxel = voxel
         cloud = small_gicp.PointCloud(np.ascontiguousarray(points, dtype=np.float64))
         self.cloud = small_gicp.voxelgrid_sampling(cloud, voxel) if self.n_points else cloud
         self.tree = small_gicp.KdTree(self.cloud)
@@ -122,10 +123,18 @@ def transformation_check(
         return TransformationResult(None, Vote.ABSTAIN)
     import small_gicp
 
-    source = plane.reflect(behind)
+    source = np.ascontiguousarray(plane.reflect(behind), dtype=np.float64)
+    cloud = small_gicp.PointCloud(source)
+    if source.shape[0] > cfg.icp_max_points:
+        # A pane seen through can put thousands of points behind its plane; the registration
+        # needs their shape, not every hit: the target's voxel grid, then every k-th voxel
+        # (the grid's order does not depend on the input's order).
+        source = np.asarray(small_gicp.voxelgrid_sampling(cloud, target.voxel).points())[:, :3]
+        source = np.ascontiguousarray(source[:: -(-source.shape[0] // cfg.icp_max_points)])
+        cloud = small_gicp.PointCloud(source)
     result = small_gicp.align(
         target.cloud,
-        small_gicp.PointCloud(np.ascontiguousarray(source, dtype=np.float64)),
+        cloud,
         target.tree,
         registration_type="ICP",
         max_correspondence_distance=cfg.icp_max_correspondence,

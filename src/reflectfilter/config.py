@@ -150,7 +150,11 @@ class CheckConfig(_Section):
     #: Read but unused in the authors' code; here it is applied (radians → degrees: 10°).
     icp_max_rotation_deg: float = Field(10.0, gt=0, le=180)
     icp_max_correspondence: float = Field(0.5, gt=0)
-    icp_max_iterations: int = Field(50, ge=1)
+    #: 30: a mirror's registration converges in under 15 iterations on every simulated and
+    #: real scene here; one that has not after 30 is no mirror (and each costs 3–12 ms).
+    icp_max_iterations: int = Field(30, ge=1)
+    #: At most this many reflected points (on the target's voxel grid) go into the ICP.
+    icp_max_points: int = Field(1000, ge=10)
     icp_min_points: int = Field(10, ge=3)
     #: A reflected point is explained by the room when a valid point lies this close after ICP.
     icp_inlier_distance: float = Field(0.1, gt=0)

@@ -67,6 +67,11 @@ class Plane:
         c = abs(float(self.normal @ other.normal))
         return float(np.degrees(np.arccos(min(1.0, c))))
 
+    def transformed(self, rotation: FloatArray, translation: FloatArray) -> Plane:
+        """The plane moved by the rigid motion x ↦ R x + t."""
+        n = rotation @ self.normal
+        return Plane(n, float(self.d - n @ translation))
+
     def project(self, points: FloatArray) -> FloatArray:
         """The feet of the perpendiculars from the points onto the plane."""
         foot: FloatArray = points - self.signed_distance(points)[:, None] * self.normal
@@ -115,6 +120,15 @@ class Rectangle:
             lo, hi = lo - pad, hi + pad
         centre = mean + ((lo + hi) / 2) @ axes
         return cls(plane, centre, axes, (hi - lo) / 2)
+
+    def transformed(self, rotation: FloatArray, translation: FloatArray) -> Rectangle:
+        """The rectangle moved by the rigid motion x ↦ R x + t."""
+        return Rectangle(
+            self.plane.transformed(rotation, translation),
+            rotation @ self.centre + translation,
+            self.axes @ rotation.T,
+            self.half,
+        )
 
     @property
     def width(self) -> float:

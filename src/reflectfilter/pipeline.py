@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -141,7 +141,27 @@ class PreFilter:
         self.config = config or Config()
 
     def process(self, scan: ScanTuple) -> Result:
-        """Label every point of ``scan`` and find its mirrors and glass panes."""
+        """Label every point of ``scan`` and find its mirrors and glass panes.
+
+        The work is done in the sensor frame, so that a scan gives the same labels in any
+        frame (voxel grids and hashes are not rotation invariant); corrected positions and
+        objects come back in the frame of the points. ICP matrices stay in the sensor frame.
+        """
+        if len(scan) == 0:
+            raise ScanDataError("scan has no points")
+        if scan.viewpoint.is_identity():
+            return self._process(scan)
+        result = self._process(scan.in_sensor_frame())
+        rot, trans = scan.viewpoint.rotation_matrix(), scan.viewpoint.translation
+        corrected = scan.xyz.copy()
+        moved = result.labels == Label.MIRRORED
+        corrected[moved] = result.corrected[moved] @ rot.T + trans
+        objects = [
+            replace(o, rectangle=o.rectangle.transformed(rot, trans)) for o in result.objects
+        ]
+        return Result(result.labels, corrected, objects, result.timing_ms, result.config)
+
+    def _process(self, scan: ScanTuple) -> Result:
         cfg = self.config
         timer = _Timer()
         n = len(scan)

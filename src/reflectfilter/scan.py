@@ -220,6 +220,10 @@ class ScanTuple:
             self.aliases,
         )
 
+    def in_sensor_frame(self) -> ScanTuple:
+        """The same scan with its points in the sensor frame (identity viewpoint)."""
+        return replace(self, xyz=self.local_xyz(), viewpoint=Pose())
+
     def transformed(self, pose: Pose) -> ScanTuple:
         """The same scan expressed in another frame: points and viewpoint moved by ``pose``."""
         r = pose.rotation_matrix()
