@@ -150,15 +150,23 @@ def transformation_check(
     worst_t = max(abs(v) for v in trans) / cfg.icp_max_translation
     worst_r = max(abs(a) for a in angles) / cfg.icp_max_rotation_deg
     is_mirror = converged and worst_t <= 1 and worst_r <= 1 and fitness >= cfg.icp_min_fitness
-    # Margin of a glass vote: how far past a limit the registration ended.
     if is_mirror:
         margin = fitness  # how much of the image the room explains is the proof
     else:
-        margin = min(1.0, max(max(worst_t, worst_r) - 1, cfg.icp_min_fitness - fitness))
+        # A glass vote. When the room explains too little of the image, the shortfall: the
+        # reflected points may land where the sensor never looked (a mirror facing away), so
+        # this is weak evidence. When it explains enough, how far past a limit the motion
+        # ended; one that did not settle within the iterations is evidence too, since a
+        # mirror image snaps onto the room.
+        if fitness < cfg.icp_min_fitness:
+            margin = min(1.0, cfg.icp_min_fitness - fitness)
+        else:
+            excess = max(worst_t, worst_r) - 1
+            margin = min(1.0, max(excess, 0.0 if converged else 0.5))
     return TransformationResult(
         float(np.linalg.norm(t[:3, 3])),
         Vote.MIRROR if is_mirror else Vote.GLASS,
-        abs(margin) if converged else 0.0,
+        abs(margin),
         angles,
         trans,
         fitness,
