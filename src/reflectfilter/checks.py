@@ -101,7 +101,8 @@ class IcpTarget:
         self.voxel = voxel
         cloud = small_gicp.PointCloud(np.ascontiguousarray(points, dtype=np.float64))
         self.cloud = small_gicp.voxelgrid_sampling(cloud, voxel) if self.n_points else cloud
-        self.tree = small_gicp.KdTree(self.cloud)
+        # Two threads: a k-d tree answers exact nearest neighbours however it was built.
+        self.tree = small_gicp.KdTree(self.cloud, num_threads=2)
 
     def nearest_distance(self, points: FloatArray) -> FloatArray:
         _, sq = self.tree.batch_nearest_neighbor_search(np.ascontiguousarray(points))

@@ -214,6 +214,7 @@ class PreFilter:
                         affected,
                         target,
                         cfg,
+                        pulse,
                     )
                 with timer.stage("clean_scan_tuple"):
                     clean_scan_tuple(labels, corrected, xyz, found)

@@ -92,8 +92,11 @@ def separate_objects(
     affected: NDArray[np.bool_],
     target: IcpTarget,
     cfg: Config,
+    pulse: NDArray[np.int64] | None = None,
 ) -> list[FoundObject]:
     """Algorithm 2 over the planes found among the surface candidates ``surface_xyz``.
+
+    ``pulse``: the pulse id of every point, if the caller has it (else derived when needed).
 
     ``kept``: the points that passed the filters (they are measured and checked);
     ``relabel``: the points an object may claim (``kept`` plus outlier-dropped ones: a
@@ -103,7 +106,7 @@ def separate_objects(
     claimed = np.zeros(len(scan), np.bool_)
     affected = affected.copy()
     found: list[FoundObject] = []
-    per_point = _PerPoint(scan, kept, target, cfg)
+    per_point = _PerPoint(scan, kept, target, cfg, pulse)
     for cand in planes:
         if int(affected.sum()) < cfg.objects.n_object:
             break
@@ -285,10 +288,15 @@ class _PerPoint:
     """
 
     def __init__(
-        self, scan: ScanTuple, kept: NDArray[np.bool_], target: IcpTarget, cfg: Config
+        self,
+        scan: ScanTuple,
+        kept: NDArray[np.bool_],
+        target: IcpTarget,
+        cfg: Config,
+        pulse: NDArray[np.int64] | None = None,
     ) -> None:
         self.scan, self.kept, self.target, self.cfg = scan, kept, target, cfg
-        self._pulse: NDArray[np.int64] | None = None
+        self._pulse: NDArray[np.int64] | None = pulse
         self._sight: SightLines | None = None
 
     def _pulses(self) -> NDArray[np.int64]:
