@@ -219,6 +219,19 @@ def _build(
     return table, ids, cell_key[:n_cells].copy(), ref_sorted, r_start, q_start, q_order
 
 
+#: A built cell grid: hash table, cell ids, cell keys, sorted reference coordinates (3, n),
+#: reference start per cell, query start per cell, query order.
+_Grid = tuple[
+    NDArray[np.int64],
+    NDArray[np.int64],
+    NDArray[np.int64],
+    NDArray[np.float64],
+    NDArray[np.int64],
+    NDArray[np.int64],
+    NDArray[np.int64],
+]
+
+
 @nb.njit(cache=True)
 def _count_cells(
     c_first: int,
@@ -226,15 +239,7 @@ def _count_cells(
     query: NDArray[np.float64],
     radius: NDArray[np.float64],
     stop_at: int,
-    grid: tuple[
-        NDArray[np.int64],
-        NDArray[np.int64],
-        NDArray[np.int64],
-        NDArray[np.float64],
-        NDArray[np.int64],
-        NDArray[np.int64],
-        NDArray[np.int64],
-    ],
+    grid: _Grid,
     out: NDArray[np.int64],
 ) -> None:
     """Counts of the queries in cells ``c_first`` … ``c_end - 1``, written to ``out``."""
@@ -290,15 +295,7 @@ def _count_cells_parallel(
     query: NDArray[np.float64],
     radius: NDArray[np.float64],
     stop_at: int,
-    grid: tuple[
-        NDArray[np.int64],
-        NDArray[np.int64],
-        NDArray[np.int64],
-        NDArray[np.float64],
-        NDArray[np.int64],
-        NDArray[np.int64],
-        NDArray[np.int64],
-    ],
+    grid: _Grid,
     out: NDArray[np.int64],
 ) -> None:
     for k in nb.prange(chunks.shape[0] - 1):
