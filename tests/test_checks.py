@@ -94,3 +94,9 @@ def test_vote_majority_and_weighted() -> None:
     sure_m = CheckResult(1.0, Vote.MIRROR, 1.0)
     assert vote([g, sure_m, g], VoteMode.WEIGHTED, (1.0, 3.0, 1.0)) is ObjectType.MIRROR
     assert vote([g, sure_m, g], VoteMode.WEIGHTED) is ObjectType.GLASS
+
+
+def test_intensity_checks_abstain_without_intensities() -> None:
+    zeros = np.zeros(100, np.float32)
+    assert intensity_variation(zeros, CFG).vote is Vote.ABSTAIN
+    assert mean_intensity_factor(zeros, zeros, CFG).vote is Vote.ABSTAIN

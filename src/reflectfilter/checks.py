@@ -77,6 +77,8 @@ def intensity_variation(behind: NDArray[np.float32], cfg: CheckConfig) -> CheckR
     if behind.size < cfg.min_points // 2 or behind.size == 0:
         return CheckResult(None, Vote.ABSTAIN)
     med = float(np.median(behind))
+    if med <= 0:  # a sensor without intensities (all zero) says nothing here
+        return CheckResult(None, Vote.ABSTAIN)
     close = np.abs(behind - med) < cfg.similar * med
     fraction = float(close.mean())
     margin = abs(fraction - cfg.vary) / cfg.vary
