@@ -165,8 +165,6 @@ class PreFilter:
         cfg = self.config
         timer = _Timer()
         n = len(scan)
-        if n == 0:
-            raise ScanDataError("scan has no points")
         xyz, origin = scan.xyz, scan.origin
         labels = np.full(n, Label.FILTERED, np.uint8)
         corrected = xyz.copy()
