@@ -26,7 +26,7 @@ from rich.table import Table
 from reflectfilter.config import Config
 from reflectfilter.errors import ScanFormatError
 from reflectfilter.eval.metrics import PointReport, point_report
-from reflectfilter.eval.report import fmt
+from reflectfilter.eval.report import fmt, target_table
 from reflectfilter.eval.simulated import truth_labels
 from reflectfilter.geometry import FloatArray, Rectangle
 from reflectfilter.pipeline import PreFilter, Result
@@ -317,18 +317,7 @@ def trajectory_table(evals: Sequence[TrajectoryEvaluation]) -> Table:
 
 
 def trajectory_target_table(rows: Sequence[dict[str, Any]]) -> Table:
-    table = Table(title="Post-filter targets (every seed must pass)", title_justify="left")
-    for col in ("trajectory", "target", "goal", "values per seed", "met"):
-        table.add_column(col)
-    for r in rows:
-        table.add_row(
-            r["trajectory"],
-            r["target"],
-            r["goal"],
-            " ".join(fmt(v) for v in r["values"]),
-            ("yes" if r["met"] else "NO") + f" ({r['seeds_passed']}/{len(r['values'])})",
-        )
-    return table
+    return target_table(rows, "trajectory", "Post-filter targets (every seed must pass)")
 
 
 # --- real sequences --------------------------------------------------------------------------

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from collections.abc import Sequence
 from typing import Any
 
 from rich.table import Table
@@ -84,18 +85,22 @@ def target_rows(evals: list[ScanEvaluation]) -> list[dict[str, Any]]:
     return rows
 
 
-def target_table(rows: list[dict[str, Any]]) -> Table:
-    table = Table(title="Targets (every seed must pass)", title_justify="left")
-    for col in ("scene", "target", "goal", "values per seed", "met"):
+def target_table(
+    rows: Sequence[dict[str, Any]],
+    key: str = "scene",
+    title: str = "Targets (every seed must pass)",
+) -> Table:
+    """One row per target: what it is, the value for every seed, and whether all passed."""
+    table = Table(title=title, title_justify="left")
+    for col in (key, "target", "goal", "values per seed", "met"):
         table.add_column(col)
     for r in rows:
+        passed = f"({r['seeds_passed']}/{len(r['values'])})"
         table.add_row(
-            r["scene"],
+            r[key],
             r["target"],
             r["goal"],
             " ".join(fmt(v) for v in r["values"]),
-            f"yes ({r['seeds_passed']}/{r['seeds']})"
-            if r["met"]
-            else f"NO ({r['seeds_passed']}/{r['seeds']})",
+            f"yes {passed}" if r["met"] else f"NO {passed}",
         )
     return table
