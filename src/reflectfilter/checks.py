@@ -101,10 +101,37 @@ class IcpTarget:
 
         self.n_points = int(points.shape[0])
         self.voxel = voxel
+        self._normals = False
         cloud = small_gicp.PointCloud(np.ascontiguousarray(points, dtype=np.float64))
         self.cloud = small_gicp.voxelgrid_sampling(cloud, voxel) if self.n_points else cloud
         # Two threads: a k-d tree answers exact nearest neighbours however it was built.
         self.tree = small_gicp.KdTree(self.cloud, num_threads=2)
+
+    def register_on_surfaces(
+        self, source: FloatArray, max_distance: float, iterations: int
+    ) -> FloatArray | None:
+        """T (target ← source) by point-to-plane ICP, or None if it did not converge.
+
+        Point-to-plane fits a set onto the room's walls and floor far more tightly than
+        point-to-point onto their samples; the target's normals are estimated on first use.
+        """
+        import small_gicp
+
+        if source.shape[0] < 3 or self.n_points < 10:
+            return None
+        if not self._normals:
+            small_gicp.estimate_normals(self.cloud, self.tree, num_neighbors=10)
+            self._normals = True
+        result = small_gicp.align(
+            self.cloud,
+            small_gicp.PointCloud(np.ascontiguousarray(source, dtype=np.float64)),
+            self.tree,
+            registration_type="PLANE_ICP",
+            max_correspondence_distance=max_distance,
+            max_iterations=iterations,
+            num_threads=1,
+        )
+        return np.asarray(result.T_target_source) if result.converged else None
 
     def nearest_distance(self, points: FloatArray) -> FloatArray:
         _, sq = self.tree.batch_nearest_neighbor_search(np.ascontiguousarray(points))

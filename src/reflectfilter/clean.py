@@ -1,9 +1,9 @@
 """cleanScanTuple (Algorithm 1, line 10): points on and behind a detected object.
 
 A point is *on* the object when it lies within ``plane_distance`` of its plane inside the
-rectangle. A point is *behind* it when it lies beyond
-the plane and the ray from the sensor to it passes through the widened rectangle: the
-vision cone of the object.
+rectangle. A point is *behind* it when it lies more than ``behind_distance`` beyond the
+plane and the ray from the sensor to it passes through the widened rectangle: the vision
+cone of the object.
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ def in_vision_cone(
     """
     s_origin = float(rect.plane.signed_distance(origin[None, :])[0])
     sd = rect.plane.signed_distance(points)
-    behind = sd < -cfg.plane_distance
+    behind = sd < -cfg.behind_distance
     out = np.zeros(points.shape[0], np.bool_)
     idx = np.flatnonzero(behind)
     if idx.size == 0 or s_origin <= 0:

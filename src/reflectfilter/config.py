@@ -135,6 +135,12 @@ class CleanConfig(_Section):
     #: range noise; at 0.05 the cone took in the wall just behind a mirror leaning on it
     #: (mirrored precision 0.94–0.95 on `paper-mirror`, 0.97–0.98 at 0.02).
     vision_cone_margin: float = Field(0.02, ge=0)
+    #: A point is behind the object only beyond this distance from its plane (the reference
+    #: uses ``plane_distance``, 0.05): the wall a mirror leans on lies up to 6–8 cm behind its
+    #: plane at the edges (on `paper-mirror` seeds 3–6 mirrored precision was 0.949–0.966
+    #: at 0.05); a phantom is as far behind the plane as its real surface is in front of it,
+    #: and 10 cm in front of a mirror there is rarely a surface but the floor it stands on.
+    behind_distance: float = Field(0.1, gt=0)
 
 
 class VoteMode(StrEnum):
@@ -168,6 +174,8 @@ class CheckConfig(_Section):
     refine_plane: bool = True
     refine_max_angle_deg: float = Field(5.0, ge=0)
     refine_max_offset: float = Field(0.1, ge=0)
+    #: Then once more, point-to-plane, with the phantoms whose reflection lands on the room.
+    refine_on_surfaces: bool = True
     #: Voxel size of the ICP target (the valid points), for speed.
     icp_target_voxel: float = Field(0.05, gt=0)
     similar: float = Field(0.2, gt=0, le=1)

@@ -154,6 +154,31 @@ def refine_mirror_plane(rect: Rectangle, checks: TypeChecks, cfg: Config) -> Pla
     return plane
 
 
+def refine_on_surfaces(
+    plane: Plane, centre: FloatArray, points: FloatArray, target: IcpTarget, cfg: Config
+) -> Plane:
+    """The mirror plane measured again by registering its explained phantoms point-to-plane.
+
+    The phantoms deep behind the plane whose reflection lands on the room are registered
+    onto the room's surfaces; T ∘ reflection is the reflection across the measured plane.
+    Kept only when it stays within the refinement limits of the plane it started from.
+    """
+    c = cfg.checks
+    deep = points[plane.signed_distance(points) < -cfg.objects.grow_depth]
+    image = plane.reflect(deep)
+    image = image[target.nearest_distance(image) <= c.icp_inlier_distance]
+    if image.shape[0] < c.icp_min_points:
+        return plane
+    t = target.register_on_surfaces(image, 2 * c.icp_inlier_distance, c.icp_max_iterations)
+    if t is None:
+        return plane
+    refined = Plane.from_reflection(t @ plane.reflection_matrix()).facing(centre + plane.normal)
+    offset = abs(float(refined.signed_distance(centre[None, :])[0]))
+    if refined.angle_to(plane) <= c.refine_max_angle_deg and offset <= c.refine_max_offset:
+        return refined
+    return plane
+
+
 def _grow_mirror(
     rect: Rectangle,
     scan: ScanTuple,
@@ -173,6 +198,10 @@ def _grow_mirror(
     says which deep points land; by default, within ``icp_inlier_distance``.
     """
     plane = refine_mirror_plane(rect, checks, cfg)
+    if cfg.checks.refine_on_surfaces and checks.type is ObjectType.MIRROR:
+        # A mirror only: through glass most of what lies behind is real, and a registration
+        # of the few phantoms would tilt the pane's own plane away from its surface echoes.
+        plane = refine_on_surfaces(plane, rect.centre, scan.xyz[candidates], target, cfg)
     rect = Rectangle.from_points(plane, seeds, sampled=True)
     if not cfg.objects.grow:
         return rect
