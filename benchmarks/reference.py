@@ -167,6 +167,27 @@ class _Open3dTarget:
         self._nns.knn_index()
         self.tree = None
 
+    def register_on_surfaces(
+        self, source: FloatArray, max_distance: float, iterations: int
+    ) -> FloatArray | None:
+        """The point-to-plane registration as Open3D does it (normals from 10 neighbours)."""
+        o3d = import_open3d()
+        if source.shape[0] < 3 or self.n_points < 10:
+            return None
+        reg = o3d.pipelines.registration
+        if not self.cloud.has_normals():
+            self.cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(10))
+        result = reg.registration_icp(
+            _cloud(o3d, source),
+            self.cloud,
+            max_distance,
+            np.eye(4),
+            reg.TransformationEstimationPointToPlane(),
+            reg.ICPConvergenceCriteria(max_iteration=iterations),
+        )
+        t: FloatArray = np.asarray(result.transformation)
+        return t if result.fitness > 0 else None
+
     def nearest_distance(self, points: FloatArray) -> FloatArray:
         o3d = import_open3d()
         if points.shape[0] == 0:

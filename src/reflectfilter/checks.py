@@ -101,7 +101,6 @@ class IcpTarget:
 
         self.n_points = int(points.shape[0])
         self.voxel = voxel
-        self._normals = False
         cloud = small_gicp.PointCloud(np.ascontiguousarray(points, dtype=np.float64))
         self.cloud = small_gicp.voxelgrid_sampling(cloud, voxel) if self.n_points else cloud
         # Two threads: a k-d tree answers exact nearest neighbours however it was built.
@@ -113,19 +112,27 @@ class IcpTarget:
         """T (target ← source) by point-to-plane ICP, or None if it did not converge.
 
         Point-to-plane fits a set onto the room's walls and floor far more tightly than
-        point-to-point onto their samples; the target's normals are estimated on first use.
+        point-to-point onto their samples. Only the target points around the source take
+        part (their normals from 10 neighbours): the rest could never be a correspondence.
         """
         import small_gicp
 
         if source.shape[0] < 3 or self.n_points < 10:
             return None
-        if not self._normals:
-            small_gicp.estimate_normals(self.cloud, self.tree, num_neighbors=10)
-            self._normals = True
+        points = np.asarray(self.cloud.points())[:, :3]
+        reach = 2 * max_distance
+        near = np.all(
+            (points >= source.min(axis=0) - reach) & (points <= source.max(axis=0) + reach), axis=1
+        )
+        if int(near.sum()) < 10:
+            return None
+        local = small_gicp.PointCloud(np.ascontiguousarray(points[near]))
+        tree = small_gicp.KdTree(local)
+        small_gicp.estimate_normals(local, tree, num_neighbors=10)
         result = small_gicp.align(
-            self.cloud,
+            local,
             small_gicp.PointCloud(np.ascontiguousarray(source, dtype=np.float64)),
-            self.tree,
+            tree,
             registration_type="PLANE_ICP",
             max_correspondence_distance=max_distance,
             max_iterations=iterations,
