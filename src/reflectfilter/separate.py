@@ -143,13 +143,16 @@ def refine_mirror_plane(rect: Rectangle, checks: TypeChecks, cfg: Config) -> Pla
     t = checks.transformation
     if not cfg.checks.refine_plane or not t.converged:
         return plane
-    refined = Plane.from_reflection(t.matrix @ plane.reflection_matrix())
-    refined = refined.facing(rect.centre + plane.normal)  # same side as the sensor
-    offset = abs(float(refined.signed_distance(rect.centre[None, :])[0]))
-    if (
-        refined.angle_to(plane) <= cfg.checks.refine_max_angle_deg
-        and offset <= cfg.checks.refine_max_offset
-    ):
+    return _measured_plane(plane, t.matrix, rect.centre, cfg)
+
+
+def _measured_plane(plane: Plane, t: FloatArray, centre: FloatArray, cfg: Config) -> Plane:
+    """The plane of the reflection T ∘ (reflection across ``plane``), facing the same side,
+    if it lies within the refinement limits of ``plane`` at ``centre``; else ``plane``."""
+    refined = Plane.from_reflection(t @ plane.reflection_matrix()).facing(centre + plane.normal)
+    offset = abs(float(refined.signed_distance(centre[None, :])[0]))
+    c = cfg.checks
+    if refined.angle_to(plane) <= c.refine_max_angle_deg and offset <= c.refine_max_offset:
         return refined
     return plane
 
@@ -170,13 +173,7 @@ def refine_on_surfaces(
     if image.shape[0] < c.icp_min_points:
         return plane
     t = target.register_on_surfaces(image, 2 * c.icp_inlier_distance, c.icp_max_iterations)
-    if t is None:
-        return plane
-    refined = Plane.from_reflection(t @ plane.reflection_matrix()).facing(centre + plane.normal)
-    offset = abs(float(refined.signed_distance(centre[None, :])[0]))
-    if refined.angle_to(plane) <= c.refine_max_angle_deg and offset <= c.refine_max_offset:
-        return refined
-    return plane
+    return plane if t is None else _measured_plane(plane, t, centre, cfg)
 
 
 def _grow_mirror(
