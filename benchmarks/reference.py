@@ -2,7 +2,8 @@
 
 * :func:`unoptimised`: every kernel the speed work replaced, in its plain form (k-d tree
   radius counts, sort-based echo grouping, numpy range and box masks, the whole-cloud
-  ``on_surface``, Euclidean clusters from all pairs and scipy's connected components).
+  ``on_surface``, Euclidean clusters from all pairs and scipy's connected components, the
+  line of sight from a k-d tree over every direction of the scan).
   The labels and corrected points must equal ours to the bit.
 * :func:`open3d_primitives`: the stages built from Open3D as a user would write them —
   ``remove_radius_outlier`` (or, for per-point radii, Open3D's batched multi-radius search),
@@ -28,7 +29,11 @@ from numpy.typing import NDArray
 from reflectfilter.config import BoxFilterConfig, CleanConfig, RangeFilterConfig
 from reflectfilter.errors import MissingExtraError
 from reflectfilter.geometry import FloatArray, Plane, Rectangle
-from reflectfilter.neighbours import connected_within_reference, count_neighbours_reference
+from reflectfilter.neighbours import (
+    connected_within_reference,
+    count_neighbours_reference,
+    nearest_within_reference,
+)
 from reflectfilter.range_filter import box, distance_threshold
 from reflectfilter.reflections import identify_reflections_reference
 from reflectfilter.scan import Pose, ScanTuple
@@ -76,6 +81,7 @@ def unoptimised() -> Iterator[None]:
                 "reflectfilter.pipeline.identify_reflections": identify_reflections_reference,
                 "reflectfilter.separate.on_surface": _on_surface_unoptimised,
                 "reflectfilter.objects.connected_within": connected_within_reference,
+                "reflectfilter.behind.nearest_within": nearest_within_reference,
             },
         )
         yield

@@ -4,7 +4,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
-from reflectfilter.neighbours import count_neighbours, count_neighbours_reference
+from reflectfilter.neighbours import (
+    count_neighbours,
+    count_neighbours_reference,
+    nearest_within,
+    nearest_within_reference,
+)
 
 
 def test_counts_match_kdtree_fixed_radius() -> None:
@@ -140,3 +145,51 @@ def test_clusters_match_reference_on_random_clouds(n: int, seed: int, wide: bool
     pts = rng.normal(0, 1, (n, 3)).round(2)  # duplicates and exact ties
     tol = rng.uniform(0.05, 1.0 if wide else 0.1, n).round(2)
     assert np.array_equal(connected_within(pts, tol), connected_within_reference(pts, tol))
+
+
+# --- k nearest within a radius -------------------------------------------------------------
+
+
+def test_nearest_within_equals_the_kdtree_query() -> None:
+    rng = np.random.default_rng(5)
+    ref = rng.normal(size=(4000, 3))
+    query = rng.normal(size=(500, 3))
+    for k in (1, 4, 16):
+        d, i = nearest_within(query, ref, 0.3, k)
+        d_ref, i_ref = cKDTree(ref).query(query, k=k, distance_upper_bound=0.3)
+        np.testing.assert_array_equal(i, np.asarray(i_ref).reshape(-1, k))
+        np.testing.assert_allclose(d, np.asarray(d_ref).reshape(-1, k))
+
+
+def test_nearest_within_skips_non_finite_points() -> None:
+    ref = np.array([[0.0, 0, 0], [np.nan, 0, 0], [0.1, 0, 0]])
+    query = np.array([[0.0, 0, 0], [np.inf, 0, 0]])
+    d, i = nearest_within(query, ref, 0.5, 3)
+    assert i.tolist() == [[0, 2, 3], [3, 3, 3]]
+    assert np.isinf(d[1]).all() and d[0, 2] == np.inf
+    _, i_ref = nearest_within_reference(query, ref, 0.5, 3)
+    np.testing.assert_array_equal(i, i_ref)
+
+
+def test_nearest_within_rejects_a_bad_radius() -> None:
+    with pytest.raises(ValueError, match="radius"):
+        nearest_within(np.zeros((1, 3)), np.zeros((1, 3)), 0.0, 1)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(0, 300),
+    m=st.integers(0, 60),
+    seed=st.integers(0, 2**32 - 1),
+    radius=st.floats(0.01, 2.0),
+    k=st.integers(1, 8),
+)
+def test_nearest_within_matches_reference_on_random_clouds(
+    n: int, m: int, seed: int, radius: float, k: int
+) -> None:
+    rng = np.random.default_rng(seed)
+    ref, query = rng.random((n, 3)), rng.random((m, 3))
+    d, i = nearest_within(query, ref, radius, k)
+    d_ref, i_ref = nearest_within_reference(query, ref, radius, k)
+    np.testing.assert_array_equal(i, i_ref)
+    np.testing.assert_allclose(d, d_ref)

@@ -45,14 +45,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from reflectfilter.checks import IcpTarget
 from reflectfilter.config import BehindConfig, SensorProfile
 from reflectfilter.geometry import FloatArray, Plane
 from reflectfilter.labels import ObjectType
+from reflectfilter.neighbours import nearest_within
 
 #: Evidence values: for a phantom, none, for a real surface.
 PHANTOM, NONE, REAL = 1, 0, -1
@@ -92,6 +93,20 @@ def lands_on_room(
     return out
 
 
+@nb.njit(cache=True)
+def _unit_rays(xyz: FloatArray, origin: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Directions and ranges from ``origin``, as ``rays / np.linalg.norm(rays)`` rounds."""
+    n = xyz.shape[0]
+    directions = np.empty((n, 3))
+    ranges = np.empty(n)
+    for i in range(n):
+        x, y, z = xyz[i, 0] - origin[0], xyz[i, 1] - origin[1], xyz[i, 2] - origin[2]
+        r = np.sqrt(x * x + y * y + z * z)
+        ranges[i] = r
+        directions[i, 0], directions[i, 1], directions[i, 2] = x / r, y / r, z / r
+    return directions, ranges
+
+
 class SightLines:
     """The measured returns of one scan by direction from the sensor.
 
@@ -107,16 +122,13 @@ class SightLines:
         origin: FloatArray,
         sensor: SensorProfile,
     ) -> None:
-        rays = xyz - origin
-        ranges = np.linalg.norm(rays, axis=1)
+        directions, ranges = _unit_rays(np.ascontiguousarray(xyz, np.float64), origin)
         ok = ranges > 0
         self.origin = origin
         self.ranges: FloatArray = ranges[ok]
         self.intensity: NDArray[np.float32] = intensity[ok]
         self.step = beam_step(sensor)
-        # Unbalanced, uncompacted: builds in half the time, and queries are few.
-        dirs = rays[ok] / ranges[ok, None]
-        self.tree = cKDTree(dirs, balanced_tree=False, compact_nodes=False) if ok.any() else None
+        self.directions: FloatArray = directions[ok]
 
     def look(
         self, points: FloatArray, spacings: float, k: int
@@ -128,11 +140,11 @@ class SightLines:
         n = points.shape[0]
         nbr_r = np.full((n, k), np.nan)
         nbr_i = np.full((n, k), np.nan)
-        if self.tree is not None and n:
+        if self.ranges.size and n:
             dirs = rays / np.maximum(rng, 1e-12)[:, None]
-            # Chord of a small angle ≈ the angle.
-            dist, idx = self.tree.query(dirs, k=k, distance_upper_bound=spacings * self.step)
-            dist, idx = dist.reshape(n, k), idx.reshape(n, k)
+            # Chord of a small angle ≈ the angle. Only the directions near the queries are
+            # searched (a grid built per call): queries are few, returns many.
+            dist, idx = nearest_within(dirs, self.directions, spacings * self.step, k)
             hit = np.isfinite(dist)
             safe = np.where(hit, idx, 0)
             nbr_r = np.where(hit, self.ranges[safe], np.nan)
