@@ -106,11 +106,12 @@ def print_report(doc: dict[str, Any], console: Any) -> None:
             f"{ours['peak_traced_mb']:.0f} MB (tracemalloc)"
         )
         if "labels_equal_unoptimised" in ours:
-            same = ours["labels_equal_unoptimised"]
-            line += "; labels and corrected points " + (
-                "equal to the unoptimised path"
-                if same
-                else f"DIFFER from the unoptimised path ({ours['n_labels_differing_unoptimised']})"
+            moved = f"{ours['corrected_max_difference_m']:.0e} m"
+            line += (
+                f"; labels equal to the unoptimised path, corrected points within {moved}"
+                if ours["labels_equal_unoptimised"]
+                else f"; DIFFER from the unoptimised path: "
+                f"{ours['n_labels_differing_unoptimised']} labels, corrected points {moved}"
             )
         if ref:
             line += f"; Open3D path: {ref['n_labels_differing_from_ours']} labels differ"

@@ -63,6 +63,15 @@ def _on_surface_unoptimised(
     return inside
 
 
+def _voxel_centroids_small_gicp(points: FloatArray, size: float) -> FloatArray:
+    import small_gicp
+
+    cloud = small_gicp.PointCloud(np.ascontiguousarray(points, dtype=np.float64))
+    if cloud.size() == 0:
+        return np.zeros((0, 3))
+    return np.asarray(small_gicp.voxelgrid_sampling(cloud, size).points())[:, :3].copy()
+
+
 def _patches(stack: ExitStack, patches: dict[str, Any]) -> None:
     for target, new in patches.items():
         stack.enter_context(mock.patch(target, new))
@@ -82,6 +91,7 @@ def unoptimised() -> Iterator[None]:
                 "reflectfilter.separate.on_surface": _on_surface_unoptimised,
                 "reflectfilter.objects.connected_within": connected_within_reference,
                 "reflectfilter.behind.nearest_within": nearest_within_reference,
+                "reflectfilter.checks.voxel_centroids": _voxel_centroids_small_gicp,
             },
         )
         yield

@@ -62,6 +62,10 @@ class BenchScan:
     config: Config
 
 
+#: How far a corrected point may lie from the unoptimised path's: rounding, not a result.
+CORRECTED_TOLERANCE_M = 1e-9
+
+
 def stats(values: list[float]) -> dict[str, float]:
     """Median and spread of some timings.
 
@@ -164,9 +168,10 @@ def bench_in_process(bs: BenchScan, opts: Options) -> dict[str, Any]:
     if opts.check:
         with unoptimised():
             plain = pf.process(bs.scan)
+        moved = float(np.max(np.abs(plain.corrected - result.corrected), initial=0.0))
+        out["corrected_max_difference_m"] = moved
         out["labels_equal_unoptimised"] = bool(
-            np.array_equal(plain.labels, result.labels)
-            and np.array_equal(plain.corrected, result.corrected)
+            np.array_equal(plain.labels, result.labels) and moved <= CORRECTED_TOLERANCE_M
         )
         out["n_labels_differing_unoptimised"] = int((plain.labels != result.labels).sum())
     return {"ours": out, "_labels": result.labels}

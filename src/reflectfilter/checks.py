@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import CheckConfig, VoteMode
 from reflectfilter.geometry import FloatArray, Plane
 from reflectfilter.labels import ObjectType, Vote
+from reflectfilter.voxels import voxel_centroids
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,10 +102,11 @@ class IcpTarget:
 
         self.n_points = int(points.shape[0])
         self.voxel = voxel
-        cloud = small_gicp.PointCloud(np.ascontiguousarray(points, dtype=np.float64))
-        self.cloud = small_gicp.voxelgrid_sampling(cloud, voxel) if self.n_points else cloud
-        # Two threads: a k-d tree answers exact nearest neighbours however it was built.
-        self.tree = small_gicp.KdTree(self.cloud, num_threads=2)
+        self.points: FloatArray = voxel_centroids(points, voxel)
+        self.cloud = small_gicp.PointCloud(self.points)
+        # One thread: beside numba's threads, still waiting after the outlier filter, two
+        # build slower (measured: 24 against 17 ms in the pipeline).
+        self.tree = small_gicp.KdTree(self.cloud, num_threads=1)
 
     def register_on_surfaces(
         self, source: FloatArray, max_distance: float, iterations: int
@@ -119,7 +121,7 @@ class IcpTarget:
 
         if source.shape[0] < 3 or self.n_points < 10:
             return None
-        points = np.asarray(self.cloud.points())[:, :3]
+        points = self.points
         reach = 2 * max_distance
         near = np.all(
             (points >= source.min(axis=0) - reach) & (points <= source.max(axis=0) + reach), axis=1

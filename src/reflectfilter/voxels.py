@@ -1,0 +1,80 @@
+"""Voxel-grid downsampling (numba): one centroid per occupied voxel, in one pass.
+
+The ICP target is the scan's valid points thinned to one point per voxel. A hash of the
+voxel keys replaces the sort a voxel grid is usually built with (small_gicp,
+Open3D): one pass over the points, O(n), no ``argsort``. Voxels are ``floor(x / size)`` and
+keys hold 21 bits per axis as small_gicp's do, so the same points fall into the same voxels;
+points beyond ±2^20 voxels of the origin are left out, as there.
+
+>>> pts = np.array([[0.01, 0, 0], [0.03, 0, 0], [0.2, 0, 0], [np.nan, 0, 0]])
+>>> voxel_centroids(pts, 0.05).tolist()
+[[0.02, 0.0, 0.0], [0.2, 0.0, 0.0]]
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.neighbours import _hash
+
+_BITS = 21
+_OFFSET = 1 << (_BITS - 1)
+_MASK = (1 << _BITS) - 1
+
+
+@nb.njit(cache=True)
+def _centroids(points: NDArray[np.float64], inv: float) -> NDArray[np.float64]:
+    n = points.shape[0]
+    size = 16
+    while size < 2 * n:
+        size *= 2
+    mask = np.int64(size - 1)
+    table = np.full(size, -1, np.int64)
+    ids = np.empty(size, np.int64)
+    sums = np.zeros((n, 3))
+    counts = np.zeros(n)
+    n_voxels = 0
+    last_key, last_id = np.int64(-1), np.int64(-1)
+    for i in range(n):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            continue
+        cx = np.int64(np.floor(x * inv)) + _OFFSET
+        cy = np.int64(np.floor(y * inv)) + _OFFSET
+        cz = np.int64(np.floor(z * inv)) + _OFFSET
+        if not (0 <= cx <= _MASK and 0 <= cy <= _MASK and 0 <= cz <= _MASK):
+            continue
+        key = cx | (cy << 21) | (cz << 42)
+        if key != last_key:  # scan order is coherent: runs of points share a voxel
+            s = _hash(key, mask)
+            while table[s] != -1 and table[s] != key:
+                s = (s + 1) & mask
+            if table[s] == -1:
+                table[s] = key
+                ids[s] = n_voxels
+                n_voxels += 1
+            last_key, last_id = key, ids[s]
+        sums[last_id, 0] += x
+        sums[last_id, 1] += y
+        sums[last_id, 2] += z
+        counts[last_id] += 1.0
+    out = np.empty((n_voxels, 3))
+    for v in range(n_voxels):
+        out[v, 0] = sums[v, 0] / counts[v]
+        out[v, 1] = sums[v, 1] / counts[v]
+        out[v, 2] = sums[v, 2] / counts[v]
+    return out
+
+
+def voxel_centroids(points: NDArray[np.float64], size: float) -> NDArray[np.float64]:
+    """The centroid of the points in each occupied voxel of edge ``size``, shape ``(m, 3)``.
+
+    Voxels come in the order their first point comes; non-finite points are left out.
+    """
+    if not size > 0:
+        raise ValueError("voxel_centroids: the voxel size must be positive")
+    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    out: NDArray[np.float64] = _centroids(p, 1.0 / size)
+    return out
