@@ -1,10 +1,12 @@
 """The two paths the benchmark compares ours with, both the real pipeline with parts swapped.
 
 * :func:`unoptimised`: every kernel the speed work replaced, in its plain form (k-d tree
-  radius counts, sort-based echo grouping, numpy range and box masks, the whole-cloud
-  ``on_surface``, Euclidean clusters from all pairs and scipy's connected components, the
-  line of sight from a k-d tree over every direction of the scan).
-  The labels and corrected points must equal ours to the bit.
+  radius counts, sort-based echo grouping, numpy range and box masks, ``on_surface`` and
+  ``in_vision_cone`` on the whole cloud in numpy, Euclidean clusters from all pairs and
+  scipy's connected components, the line of sight from a k-d tree over every direction of
+  the scan, small_gicp's sorted voxel grid for the ICP target). The labels must equal ours
+  to the bit; corrected points agree to 1e-9 m (a voxel's centroid sums its points in
+  another order there).
 * :func:`open3d_primitives`: the stages built from Open3D as a user would write them —
   ``remove_radius_outlier`` (or, for per-point radii, Open3D's batched multi-radius search),
   ``segment_plane`` for the plane RANSAC, ``voxel_down_sample`` + ``registration_icp`` and
@@ -26,6 +28,7 @@ from unittest import mock
 import numpy as np
 from numpy.typing import NDArray
 
+from reflectfilter.clean import in_vision_cone
 from reflectfilter.config import BoxFilterConfig, CleanConfig, RangeFilterConfig
 from reflectfilter.errors import MissingExtraError
 from reflectfilter.geometry import FloatArray, Plane, Rectangle
@@ -63,6 +66,13 @@ def _on_surface_unoptimised(
     return inside
 
 
+def _on_and_behind_unoptimised(
+    rect: Rectangle, origin: FloatArray, xyz: FloatArray, idx: NDArray[np.intp], cfg: CleanConfig
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    pts = xyz[idx]
+    return _on_surface_unoptimised(rect, pts, cfg), in_vision_cone(rect, origin, pts, cfg)
+
+
 def _voxel_centroids_small_gicp(points: FloatArray, size: float) -> FloatArray:
     import small_gicp
 
@@ -88,7 +98,7 @@ def unoptimised() -> Iterator[None]:
                 "reflectfilter.pipeline.outside_box": _outside_box_unoptimised,
                 "reflectfilter.outlier.count_neighbours": count_neighbours_reference,
                 "reflectfilter.pipeline.identify_reflections": identify_reflections_reference,
-                "reflectfilter.separate.on_surface": _on_surface_unoptimised,
+                "reflectfilter.separate.on_and_behind": _on_and_behind_unoptimised,
                 "reflectfilter.objects.connected_within": connected_within_reference,
                 "reflectfilter.behind.nearest_within": nearest_within_reference,
                 "reflectfilter.checks.voxel_centroids": _voxel_centroids_small_gicp,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
@@ -68,6 +69,78 @@ def in_vision_cone(
     crossing = origin + t[:, None] * (points[idx] - origin)
     out[idx] = rect.contains(crossing, cfg.vision_cone_margin)
     return out
+
+
+@nb.njit(cache=True)
+def _on_and_behind(
+    xyz: FloatArray,
+    idx: NDArray[np.intp],
+    normal: FloatArray,
+    d: float,
+    centre: FloatArray,
+    axes: FloatArray,
+    half: FloatArray,
+    origin: FloatArray,
+    plane_distance: float,
+    behind_distance: float,
+    margin: float,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    n0, n1, n2 = normal[0], normal[1], normal[2]
+    o0, o1, o2 = origin[0], origin[1], origin[2]
+    s_origin = o0 * n0 + o1 * n1 + o2 * n2 + d
+    on = np.zeros(idx.shape[0], np.bool_)
+    behind = np.zeros(idx.shape[0], np.bool_)
+    for t in range(idx.shape[0]):
+        i = idx[t]
+        x, y, z = xyz[i, 0], xyz[i, 1], xyz[i, 2]
+        sd = x * n0 + y * n1 + z * n2 + d
+        if abs(sd) <= plane_distance:
+            px, py, pz = x - sd * n0 - centre[0], y - sd * n1 - centre[1], z - sd * n2 - centre[2]
+            u = px * axes[0, 0] + py * axes[0, 1] + pz * axes[0, 2]
+            v = px * axes[1, 0] + py * axes[1, 1] + pz * axes[1, 2]
+            on[t] = abs(u) <= half[0] and abs(v) <= half[1]
+        elif sd < -behind_distance and s_origin > 0:
+            f = s_origin / (s_origin - sd)
+            px = o0 + f * (x - o0) - centre[0]
+            py = o1 + f * (y - o1) - centre[1]
+            pz = o2 + f * (z - o2) - centre[2]
+            u = px * axes[0, 0] + py * axes[0, 1] + pz * axes[0, 2]
+            v = px * axes[1, 0] + py * axes[1, 1] + pz * axes[1, 2]
+            behind[t] = abs(u) <= half[0] + margin and abs(v) <= half[1] + margin
+    return on, behind
+
+
+def on_and_behind(
+    rect: Rectangle, origin: FloatArray, xyz: FloatArray, idx: NDArray[np.intp], cfg: CleanConfig
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """:func:`on_surface` and :func:`in_vision_cone` of the points ``xyz[idx]`` in one pass.
+
+    >>> from reflectfilter.geometry import Plane
+    >>> plane = Plane(np.array([-1.0, 0, 0]), 2.0)
+    >>> rect = Rectangle(plane, np.array([2.0, 0, 0]), np.array([[0, 1.0, 0], [0, 0, 1.0]]),
+    ...                  np.array([0.5, 0.5]))
+    >>> pts = np.array([[4.0, 0, 0], [2.01, 0.2, 0], [2.0, 0.7, 0], [1.0, 0, 0]])
+    >>> [m.tolist() for m in on_and_behind(rect, np.zeros(3), pts, np.arange(4), CleanConfig())]
+    [[False, True, False, False], [True, False, False, False]]
+    """
+    if cfg.plane_distance >= cfg.behind_distance:
+        # A point could then be both on the plane and behind it: the two tests apart.
+        pts = xyz[idx]
+        return on_surface(rect, pts, cfg), in_vision_cone(rect, origin, pts, cfg)
+    p = rect.plane
+    return _on_and_behind(
+        xyz,
+        np.ascontiguousarray(idx, dtype=np.intp),
+        p.normal,
+        float(p.d),
+        rect.centre,
+        rect.axes,
+        rect.half,
+        origin,
+        cfg.plane_distance,
+        cfg.behind_distance,
+        cfg.vision_cone_margin,
+    )
 
 
 def clean_scan_tuple(

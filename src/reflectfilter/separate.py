@@ -23,7 +23,7 @@ from reflectfilter.checks import (
     transformation_check,
     vote,
 )
-from reflectfilter.clean import in_vision_cone, on_surface
+from reflectfilter.clean import on_and_behind
 from reflectfilter.config import Config
 from reflectfilter.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.labels import ObjectType
@@ -74,13 +74,10 @@ class _Split:
         measured: NDArray[np.bool_],
         cfg: Config,
     ) -> None:
-        pts = scan.xyz[pool]
-        on = on_surface(rect, pts, cfg.clean)
-        behind = in_vision_cone(rect, scan.origin, pts, cfg.clean)
+        on, behind = on_and_behind(rect, scan.origin, scan.xyz, pool, cfg.clean)
         self.surface = pool[on & measured]
         self.behind = pool[behind]
         self.behind_measured = pool[behind & measured]
-        self.others = pool[measured & ~on & ~behind]
 
 
 def separate_objects(
