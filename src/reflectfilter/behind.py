@@ -94,17 +94,28 @@ def lands_on_room(
 
 
 @nb.njit(cache=True)
-def _unit_rays(xyz: FloatArray, origin: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Directions and ranges from ``origin``, as ``rays / np.linalg.norm(rays)`` rounds."""
+def _unit_rays(
+    xyz: FloatArray, intensity: NDArray[np.float32], origin: FloatArray, select: NDArray[np.bool_]
+) -> tuple[FloatArray, FloatArray, NDArray[np.float32]]:
+    """Directions, ranges and intensities of the selected points at a distance from
+    ``origin``; rounded as ``rays / np.linalg.norm(rays)``."""
     n = xyz.shape[0]
     directions = np.empty((n, 3))
     ranges = np.empty(n)
+    kept = np.empty(n, np.float32)
+    m = 0
     for i in range(n):
+        if not select[i]:
+            continue
         x, y, z = xyz[i, 0] - origin[0], xyz[i, 1] - origin[1], xyz[i, 2] - origin[2]
         r = np.sqrt(x * x + y * y + z * z)
-        ranges[i] = r
-        directions[i, 0], directions[i, 1], directions[i, 2] = x / r, y / r, z / r
-    return directions, ranges
+        if not r > 0:
+            continue
+        ranges[m] = r
+        kept[m] = intensity[i]
+        directions[m, 0], directions[m, 1], directions[m, 2] = x / r, y / r, z / r
+        m += 1
+    return directions[:m], ranges[:m], kept[:m]
 
 
 class SightLines:
@@ -121,14 +132,19 @@ class SightLines:
         intensity: NDArray[np.float32],
         origin: FloatArray,
         sensor: SensorProfile,
+        select: NDArray[np.bool_] | None = None,
     ) -> None:
-        directions, ranges = _unit_rays(np.ascontiguousarray(xyz, np.float64), origin)
-        ok = ranges > 0
+        """The returns ``xyz`` (those of ``select`` only, if given) seen from ``origin``."""
+        xyz = np.ascontiguousarray(xyz, np.float64)
+        if select is None:
+            select = np.ones(xyz.shape[0], np.bool_)
+        intensity = np.ascontiguousarray(intensity, np.float32)
+        rays = _unit_rays(xyz, intensity, origin, select)
+        self.directions: FloatArray = rays[0]
+        self.ranges: FloatArray = rays[1]
+        self.intensity: NDArray[np.float32] = rays[2]
         self.origin = origin
-        self.ranges: FloatArray = ranges[ok]
-        self.intensity: NDArray[np.float32] = intensity[ok]
         self.step = beam_step(sensor)
-        self.directions: FloatArray = directions[ok]
 
     def look(
         self, points: FloatArray, spacings: float, k: int

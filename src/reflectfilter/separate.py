@@ -346,8 +346,9 @@ class _PerPoint:
         scan, cfg = self.scan, self.cfg
         pulse = self._pulses()
         if self._sight is None:
-            k = self.kept
-            self._sight = SightLines(scan.xyz[k], scan.intensity[k], scan.origin, cfg.sensor)
+            self._sight = SightLines(
+                scan.xyz, scan.intensity, scan.origin, cfg.sensor, select=self.kept
+            )
         return decide_behind(
             rect.plane,
             scan.origin,
