@@ -129,6 +129,7 @@ def _build(
     cell: float,
     lo: NDArray[np.float64],
     hi: NDArray[np.float64],
+    shared: bool = False,
 ) -> tuple[
     NDArray[np.int64],
     NDArray[np.int64],
@@ -143,6 +144,7 @@ def _build(
 
     ``ref`` points outside the box [lo, hi] cannot be neighbours of any query and are left
     out, and so are non-finite ones. The queries ``sel`` are finite and inside the box.
+    ``shared``: the queries are points of ``ref`` (``query is ref``), hashed once.
     """
     nr, nq = ref.shape[0], sel.shape[0]
     inv = 1.0 / cell  # a product rounds like the quotient; the cell slack covers either
@@ -152,18 +154,19 @@ def _build(
         base[a] = np.int64(np.floor(lo[a] * inv)) - 1
         span *= np.floor(hi[a] * inv) - base[a] + 2
     # At most one cell per point and per cell of the box; a half-full table probes little.
+    n_points = nr if shared else nr + nq
     size = 16
-    while size < 2 * min(float(nr + nq), span):
+    while size < 2 * min(float(n_points), span):
         size *= 2
     mask = np.int64(size - 1)
     table = np.full(size, -1, np.int64)
     ids = np.empty(size, np.int64)
-    cell_key = np.empty(min(nr + nq, size), np.int64)
+    cell_key = np.empty(min(n_points, size), np.int64)
     n_cells = 0
     r_cell = np.full(nr, -1, np.int64)
     q_cell = np.empty(nq, np.int64)
     last_key, last_id = np.int64(-1), np.int64(-1)
-    for t in range(nq + nr):
+    for t in range(nq if shared else 0, nq + nr):
         if t < nq:
             i = sel[t]
             x, y, z = query[i, 0], query[i, 1], query[i, 2]
@@ -191,6 +194,9 @@ def _build(
             q_cell[t] = last_id
         else:
             r_cell[i] = last_id
+    if shared:
+        for t in range(nq):
+            q_cell[t] = r_cell[sel[t]]
     # Counting sort of both point sets by cell id.
     r_start = np.zeros(n_cells + 1, np.int64)
     q_start = np.zeros(n_cells + 1, np.int64)
@@ -323,7 +329,7 @@ def _count_band(
         # Wider than 21 bits of cells (kilometres at lidar radii): the k-d tree has no limit.
         out[sel] = count_neighbours_reference(query[sel], ref, radius[sel], stop_at)
         return
-    grid = _build(ref, query, sel, cell, lo, hi)
+    grid = _build(ref, query, sel, cell, lo, hi, query is ref)
     n_cells = grid[2].shape[0]
     threads = nb.get_num_threads()
     if threads > 1 and sel.shape[0] >= PARALLEL_MIN_QUERIES:
