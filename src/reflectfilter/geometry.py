@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
@@ -33,6 +34,20 @@ class Plane:
 
     def signed_distance(self, points: FloatArray) -> FloatArray:
         return points @ self.normal + self.d
+
+    def behind(self, xyz: FloatArray, idx: NDArray[np.intp], depth: float) -> NDArray[np.intp]:
+        """The indices among ``idx`` of the points ``xyz`` more than ``depth`` behind the plane.
+
+        One pass over the indices, without gathering their coordinates first.
+
+        >>> Plane(np.array([1.0, 0, 0]), 0.0).behind(np.array([[-1.0, 0, 0], [1, 0, 0]]),
+        ...                                          np.arange(2), 0.5).tolist()
+        [0]
+        """
+        out: NDArray[np.intp] = _behind(
+            xyz, np.ascontiguousarray(idx, dtype=np.intp), self.normal, float(self.d), depth
+        )
+        return out
 
     def reflect(self, points: FloatArray) -> FloatArray:
         """Mirror points across the plane: p' = p − 2 (n·p + d) n.
@@ -80,6 +95,20 @@ class Plane:
     def as_tuple(self) -> tuple[float, float, float, float]:
         a, b, c = (float(v) for v in self.normal)
         return (a, b, c, float(self.d))
+
+
+@nb.njit(cache=True)
+def _behind(
+    xyz: FloatArray, idx: NDArray[np.intp], normal: FloatArray, d: float, depth: float
+) -> NDArray[np.intp]:
+    out = np.empty(idx.shape[0], np.intp)
+    m = 0
+    for t in range(idx.shape[0]):
+        i = idx[t]
+        if xyz[i, 0] * normal[0] + xyz[i, 1] * normal[1] + xyz[i, 2] * normal[2] + d < -depth:
+            out[m] = i
+            m += 1
+    return out[:m]
 
 
 @dataclass(frozen=True, slots=True)

@@ -38,15 +38,19 @@ def box(local_xyz: NDArray[np.float64], cfg: BoxFilterConfig) -> NDArray[np.bool
 
 @nb.njit(cache=True)
 def _threshold_finite(
-    xyz: NDArray[np.float64], ranges: NDArray[np.float64], d_min: float, d_max: float
-) -> NDArray[np.bool_]:
+    xyz: NDArray[np.float64], origin: NDArray[np.float64], d_min: float, d_max: float
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     n = xyz.shape[0]
+    ranges = np.empty(n)
     keep = np.empty(n, np.bool_)
     for i in range(n):
         if not (np.isfinite(xyz[i, 0]) and np.isfinite(xyz[i, 1]) and np.isfinite(xyz[i, 2])):
             ranges[i] = np.inf
+        else:  # as ScanTuple.ranges
+            x, y, z = xyz[i, 0] - origin[0], xyz[i, 1] - origin[1], xyz[i, 2] - origin[2]
+            ranges[i] = np.sqrt((x * x + y * y) + z * z)
         keep[i] = d_min <= ranges[i] <= d_max
-    return keep
+    return ranges, keep
 
 
 def scan_ranges(
@@ -55,7 +59,7 @@ def scan_ranges(
     """Range of each point (inf where a coordinate is not finite) and
     :func:`distance_threshold` of it.
 
-    The ranges are :meth:`ScanTuple.ranges` to the last bit; the finiteness test and the
+    The ranges are :meth:`ScanTuple.ranges` to the last bit; ranges, finiteness test and
     threshold are one pass over the points instead of four temporary arrays.
 
     >>> scan = ScanTuple.from_arrays(np.array([[3.0, 4, 0], [0.1, 0, 0], [np.nan, 0, 0]]))
@@ -63,9 +67,8 @@ def scan_ranges(
     >>> r.tolist(), keep.tolist()
     ([5.0, 0.1, inf], [True, False, False])
     """
-    ranges = np.ascontiguousarray(scan.ranges(), dtype=np.float64)
     xyz = np.ascontiguousarray(scan.xyz, dtype=np.float64)
-    keep = _threshold_finite(xyz, ranges, cfg.d_min, cfg.d_max)
+    ranges, keep = _threshold_finite(xyz, scan.origin, cfg.d_min, cfg.d_max)
     return ranges, keep
 
 

@@ -19,6 +19,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -27,6 +28,15 @@ from reflectfilter.errors import ScanDataError
 FloatArray = NDArray[np.float64]
 #: Core fields every scan has (``beam`` may be absent in the file and derived later).
 CORE_FIELDS = ("x", "y", "z", "intensity", "echo", "beam")
+
+
+@nb.njit(cache=True)
+def _ranges(xyz: FloatArray, origin: FloatArray) -> FloatArray:
+    out = np.empty(xyz.shape[0])
+    for i in range(xyz.shape[0]):
+        x, y, z = xyz[i, 0] - origin[0], xyz[i, 1] - origin[1], xyz[i, 2] - origin[2]
+        out[i] = np.sqrt((x * x + y * y) + z * z)
+    return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -188,9 +198,8 @@ class ScanTuple:
         return self.xyz - self.origin
 
     def ranges(self) -> FloatArray:
-        """Range d of each point from the sensor."""
-        r = self.rays()
-        out: FloatArray = np.sqrt(np.einsum("ij,ij->i", r, r))
+        """Range d of each point from the sensor: √((x² + y²) + z²) of its ray, in that order."""
+        out: FloatArray = _ranges(np.ascontiguousarray(self.xyz, np.float64), self.origin)
         return out
 
     def directions(self) -> FloatArray:
@@ -205,7 +214,9 @@ class ScanTuple:
     def local_xyz(self) -> FloatArray:
         """Points in the sensor frame (the inverse of the viewpoint applied)."""
         with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf points stay NaN/inf
-            local: FloatArray = (self.xyz - self.origin) @ self.viewpoint.rotation_matrix()
+            local: FloatArray = self.xyz - self.origin
+            if not np.array_equal(self.viewpoint.rotation, [1.0, 0.0, 0.0, 0.0]):
+                local = local @ self.viewpoint.rotation_matrix()
         return local
 
     def select(self, mask: NDArray[np.bool_] | NDArray[np.intp]) -> ScanTuple:

@@ -155,16 +155,16 @@ def _measured_plane(plane: Plane, t: FloatArray, centre: FloatArray, cfg: Config
 
 
 def refine_on_surfaces(
-    plane: Plane, centre: FloatArray, points: FloatArray, target: IcpTarget, cfg: Config
+    plane: Plane, centre: FloatArray, deep: FloatArray, target: IcpTarget, cfg: Config
 ) -> Plane:
     """The mirror plane measured again by registering its explained phantoms point-to-plane.
 
-    The phantoms deep behind the plane whose reflection lands on the room are registered
-    onto the room's surfaces; T ∘ reflection is the reflection across the measured plane.
-    Kept only when it stays within the refinement limits of the plane it started from.
+    The phantoms ``deep`` behind the plane (more than ``objects.grow_depth``) whose
+    reflection lands on the room are registered onto the room's surfaces; T ∘ reflection is
+    the reflection across the measured plane. Kept only when it stays within the refinement
+    limits of the plane it started from.
     """
     c = cfg.checks
-    deep = points[plane.signed_distance(points) < -cfg.objects.grow_depth]
     image = plane.reflect(deep)
     image = image[target.nearest_distance(image) <= c.icp_inlier_distance]
     if image.shape[0] < c.icp_min_points:
@@ -191,16 +191,17 @@ def _grow_mirror(
     of a far, sparsely seen surface is isolated but still evidence. ``explain`` (issue 4)
     says which deep points land; by default, within ``icp_inlier_distance``.
     """
+    depth = cfg.objects.grow_depth
     plane = refine_mirror_plane(rect, checks, cfg)
     if cfg.checks.refine_on_surfaces and checks.type is ObjectType.MIRROR:
         # A mirror only: through glass most of what lies behind is real, and a registration
         # of the few phantoms would tilt the pane's own plane away from its surface echoes.
-        plane = refine_on_surfaces(plane, rect.centre, scan.xyz[candidates], target, cfg)
+        deep = scan.xyz[plane.behind(scan.xyz, candidates, depth)]
+        plane = refine_on_surfaces(plane, rect.centre, deep, target, cfg)
     rect = Rectangle.from_points(plane, seeds, sampled=True)
     if not cfg.objects.grow:
         return rect
-    pts = scan.xyz[candidates]
-    deep = pts[plane.signed_distance(pts) < -cfg.objects.grow_depth]
+    deep = scan.xyz[plane.behind(scan.xyz, candidates, depth)]
     if explain is None:
         explained = target.nearest_distance(plane.reflect(deep)) <= cfg.checks.icp_inlier_distance
         crossings = plane_crossings(plane, scan.origin, deep[explained])
@@ -261,8 +262,7 @@ def _coplanar_panes(
             continue
         plane = parent.rectangle.plane
         pool = np.flatnonzero(relabel & ~claimed)
-        sd = plane.signed_distance(scan.xyz[pool])
-        deep = pool[sd < -cfg.objects.grow_depth]
+        deep = plane.behind(scan.xyz, pool, cfg.objects.grow_depth)
         crossings = plane_crossings(plane, scan.origin, scan.xyz[deep])
         near = parent.rectangle.contains(crossings, cfg.objects.grow_limit)
         if int(near.sum()) < cfg.objects.n_object:
