@@ -46,9 +46,7 @@ def _ranges_unoptimised(
     scan: ScanTuple, cfg: RangeFilterConfig
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     finite = np.asarray(np.isfinite(scan.xyz).all(axis=1), dtype=np.bool_)
-    x, y, z = scan.rays().T
-    with np.errstate(invalid="ignore", over="ignore"):
-        ranges = np.where(finite, np.sqrt((x * x + y * y) + z * z), np.inf)
+    ranges = np.where(finite, scan.ranges(), np.inf)
     return ranges, distance_threshold(ranges, cfg)
 
 

@@ -5,11 +5,28 @@
 3
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 from reflectfilter.config import Config
 from reflectfilter.errors import ReflectFilterError
 from reflectfilter.labels import Label, ObjectType
-from reflectfilter.pipeline import PreFilter, Result
 from reflectfilter.scan import Pose, ScanTuple
+
+if TYPE_CHECKING:
+    from reflectfilter.pipeline import PreFilter, Result
+
+
+def __getattr__(name: str) -> Any:
+    # The pipeline (numba kernels, scipy, small_gicp) loads on first use, so that a process
+    # that only hands scans to workers (``filter --jobs N``) starts fast.
+    if name in ("PreFilter", "Result"):
+        from reflectfilter import pipeline
+
+        return getattr(pipeline, name)
+    raise AttributeError(f"module 'reflectfilter' has no attribute {name!r}")
+
 
 __all__ = [
     "Config",

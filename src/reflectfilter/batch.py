@@ -14,6 +14,7 @@ folder holds. In a process pool each worker runs its numba kernels on
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import AbstractContextManager, nullcontext
@@ -74,9 +75,21 @@ def _task(target: Target, config: Path | None, profile: str | None) -> str:
 
 
 def _init_worker(threads: int) -> None:
+    import atexit
+
     import numba
 
     numba.set_num_threads(threads)
+    # Registered last, run first at exit: the worker has handed back every result by then,
+    # and the interpreter's teardown of numba and LLVM (0.3 s a process, measured) is
+    # skipped; the batch waits for it otherwise.
+    atexit.register(_exit_now)
+
+
+def _exit_now() -> None:
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
 
 
 def worker_threads(jobs: int) -> int:

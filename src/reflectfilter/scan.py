@@ -19,7 +19,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-import numba as nb
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -28,15 +27,6 @@ from reflectfilter.errors import ScanDataError
 FloatArray = NDArray[np.float64]
 #: Core fields every scan has (``beam`` may be absent in the file and derived later).
 CORE_FIELDS = ("x", "y", "z", "intensity", "echo", "beam")
-
-
-@nb.njit(cache=True)
-def _ranges(xyz: FloatArray, origin: FloatArray) -> FloatArray:
-    out = np.empty(xyz.shape[0])
-    for i in range(xyz.shape[0]):
-        x, y, z = xyz[i, 0] - origin[0], xyz[i, 1] - origin[1], xyz[i, 2] - origin[2]
-        out[i] = np.sqrt((x * x + y * y) + z * z)
-    return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -199,7 +189,9 @@ class ScanTuple:
 
     def ranges(self) -> FloatArray:
         """Range d of each point from the sensor: √((x² + y²) + z²) of its ray, in that order."""
-        out: FloatArray = _ranges(np.ascontiguousarray(self.xyz, np.float64), self.origin)
+        x, y, z = self.rays().T
+        with np.errstate(invalid="ignore", over="ignore"):
+            out: FloatArray = np.sqrt((x * x + y * y) + z * z)
         return out
 
     def directions(self) -> FloatArray:
