@@ -57,6 +57,25 @@ def test_range_adaptive_radii_on_a_scan_like_cloud() -> None:
         )
 
 
+def test_points_in_scan_order_are_decided_beside_themselves_with_the_same_counts() -> None:
+    # A scan line: each point's neighbours lie beside it in the array, so the scan-order
+    # pass decides most of them; its counts must equal those of the cell search alone (a
+    # copy of the points as reference skips that pass) and of the k-d tree.
+    rng = np.random.default_rng(8)
+    t = np.linspace(0, 20, 40_000)
+    line = np.c_[np.cos(t) * 3, np.sin(t) * 3, 0.05 * np.floor(t)] + rng.normal(
+        0, 0.002, (40_000, 3)
+    )
+    line[::97] = np.nan
+    radius = np.full(len(line), 0.02)
+    radius[::13] = 0.0
+    for stop in (1, 5, 16):
+        shared = count_neighbours(line, line, radius, stop)
+        assert np.array_equal(shared, count_neighbours(line, line.copy(), radius, stop))
+        assert np.array_equal(shared, count_neighbours_reference(line, line, radius, stop))
+        assert (shared == stop).mean() > 0.5
+
+
 def test_parallel_and_serial_paths_agree(monkeypatch: pytest.MonkeyPatch) -> None:
     from reflectfilter import neighbours
 

@@ -9,7 +9,11 @@ whether it has ``n`` neighbours, not how many (NOTES §6). How it stays fast:
 * the query points are grouped by cell too, so the 27 neighbouring cells are looked up once
   per occupied cell, not once per point, and the points a cell's queries read are contiguous;
 * the query's own cell is read first (it holds most neighbours), so dense points stop early;
-* the cells are shared out over the cores (``prange``).
+* the cells are shared out over the cores (``prange``);
+* when the queries are the reference points in scan order (the outlier filters), each is
+  first counted against the ``stop_at`` points on either side of it in the array: on a scan
+  line these are its neighbours, and 9 in 10 points of a simulated Hokuyo scan have enough
+  there, so only the rest go through the cells.
 
 Radii may differ per point (range-adaptive outlier test): points are then handled in radius
 bands (largest radius at most twice the smallest), each with cells of its largest radius.
@@ -65,9 +69,10 @@ def _lookup(table: NDArray[np.int64], ids: NDArray[np.int64], key: np.int64) -> 
 
 @nb.njit(cache=True)
 def _bands(
-    query: NDArray[np.float64], radius: NDArray[np.float64]
+    query: NDArray[np.float64], radius: NDArray[np.float64], pending: NDArray[np.bool_]
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """The queries grouped by radius band: ``order[starts[b]:starts[b + 1]]`` is band ``b``.
+    """The pending queries grouped by radius band: ``order[starts[b]:starts[b + 1]]`` is
+    band ``b``.
 
     Band b holds radii in [2^b, 2^(b+1)) × the smallest radius. Queries with a non-finite
     coordinate or a zero radius are in no band (they are counted elsewhere, or are 0).
@@ -77,7 +82,8 @@ def _bands(
     valid = np.zeros(n, np.bool_)
     for i in range(n):
         if (
-            np.isfinite(query[i, 0])
+            pending[i]
+            and np.isfinite(query[i, 0])
             and np.isfinite(query[i, 1])
             and np.isfinite(query[i, 2])
             and radius[i] > 0
@@ -103,6 +109,51 @@ def _bands(
             order[fill[band[i]]] = i
             fill[band[i]] += 1
     return order, starts
+
+
+@nb.njit(cache=True)
+def _scan_order_count(
+    i: int, points: NDArray[np.float64], radius: NDArray[np.float64], window: int
+) -> int:
+    x, y, z = points[i, 0], points[i, 1], points[i, 2]
+    r = radius[i]
+    if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z) and r > 0):
+        return 0
+    r2 = r * r
+    count = 0
+    for j in range(max(0, i - window), min(points.shape[0], i + window + 1)):
+        # As the cell search measures (reference minus query), so it counts the same pairs.
+        ex = points[j, 0] - x
+        ey = points[j, 1] - y
+        ez = points[j, 2] - z
+        count += ex * ex + ey * ey + ez * ez <= r2
+    return count
+
+
+@nb.njit(cache=True)
+def _scan_order(
+    points: NDArray[np.float64],
+    radius: NDArray[np.float64],
+    stop_at: int,
+    window: int,
+    out: NDArray[np.int64],
+) -> None:
+    for i in range(points.shape[0]):
+        if _scan_order_count(i, points, radius, window) >= stop_at:
+            out[i] = stop_at
+
+
+@nb.njit(cache=True, parallel=True)
+def _scan_order_parallel(
+    points: NDArray[np.float64],
+    radius: NDArray[np.float64],
+    stop_at: int,
+    window: int,
+    out: NDArray[np.int64],
+) -> None:
+    for i in nb.prange(points.shape[0]):
+        if _scan_order_count(i, points, radius, window) >= stop_at:
+            out[i] = stop_at
 
 
 @nb.njit(cache=True)
@@ -371,11 +422,23 @@ def count_neighbours(
     >>> count_neighbours(pts, pts, 0.1, stop_at=10).tolist()
     [2, 2, 1]
     """
+    shared = query is ref
     q, ref, r = _as_inputs(query, ref, radius)
+    if shared:
+        ref = q  # one array, so that the cells hash it once
     out = np.zeros(q.shape[0], np.int64)
     if q.shape[0] == 0 or ref.shape[0] == 0 or stop_at <= 0:
         return out
-    order, starts = _bands(q, r)
+    if shared:
+        # A scan's points come in scan order: most of a point's neighbours lie beside it in
+        # the array (the same scan line). Those found there, if enough, decide it without a
+        # cell search; the count is a lower bound measured as the cell search measures it.
+        # One window of ``stop_at`` on either side, read sequentially.
+        if nb.get_num_threads() > 1 and q.shape[0] >= PARALLEL_MIN_QUERIES:
+            _scan_order_parallel(q, r, stop_at, stop_at, out)
+        else:
+            _scan_order(q, r, stop_at, stop_at, out)
+    order, starts = _bands(q, r, out < stop_at)
     for b in range(starts.shape[0] - 1):
         if starts[b + 1] > starts[b]:
             _count_band(q, r, order[starts[b] : starts[b + 1]], ref, stop_at, out)
