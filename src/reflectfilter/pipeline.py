@@ -151,23 +151,26 @@ class PreFilter:
             raise ScanDataError("scan has no points")
         if scan.viewpoint.is_identity():
             return self._process(scan)
-        result = self._process(scan.in_sensor_frame())
+        # Corrected points start as the input's own; only the moved ones come back.
+        result = self._process(scan.in_sensor_frame(), scan.xyz)
         rot, trans = scan.viewpoint.rotation_matrix(), scan.viewpoint.translation
-        corrected = scan.xyz.copy()
+        corrected = result.corrected
         moved = result.labels == Label.MIRRORED
-        corrected[moved] = result.corrected[moved] @ rot.T + trans
+        corrected[moved] = corrected[moved] @ rot.T + trans
         objects = [
             replace(o, rectangle=o.rectangle.transformed(rot, trans)) for o in result.objects
         ]
         return Result(result.labels, corrected, objects, result.timing_ms, result.config)
 
-    def _process(self, scan: ScanTuple) -> Result:
+    def _process(self, scan: ScanTuple, unmoved: FloatArray | None = None) -> Result:
+        """The pipeline in the frame of ``scan``; corrected points are a copy of ``unmoved``
+        (default: the scan's points) with the mirrored ones moved back, in this frame."""
         cfg = self.config
         timer = _Timer()
         n = len(scan)
         xyz, origin = scan.xyz, scan.origin
         labels = np.full(n, Label.FILTERED, np.uint8)
-        corrected = xyz.copy()
+        corrected = (xyz if unmoved is None else unmoved).copy()
 
         with timer.stage("distance_threshold"):
             ranges, in_range = scan_ranges(scan, cfg.range_filter)  # inf where not finite
