@@ -24,7 +24,7 @@ _OFFSET = 1 << (_BITS - 1)
 _MASK = (1 << _BITS) - 1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _centroids(points: NDArray[np.float64], inv: float) -> NDArray[np.float64]:
     n = points.shape[0]
     size = 16
@@ -32,11 +32,10 @@ def _centroids(points: NDArray[np.float64], inv: float) -> NDArray[np.float64]:
         size *= 2
     mask = np.int64(size - 1)
     table = np.full(size, -1, np.int64)
-    ids = np.empty(size, np.int64)
-    sums = np.zeros((n, 3))
-    counts = np.zeros(n)
+    ids = np.empty(size, np.int32)
+    voxel = np.full(n, -1, np.int32)  # the voxel of each point; sums come in a second pass
     n_voxels = 0
-    last_key, last_id = np.int64(-1), np.int64(-1)
+    last_key, last_id = np.int64(-1), np.int32(-1)
     for i in range(n):
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
         if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
@@ -56,15 +55,21 @@ def _centroids(points: NDArray[np.float64], inv: float) -> NDArray[np.float64]:
                 ids[s] = n_voxels
                 n_voxels += 1
             last_key, last_id = key, ids[s]
-        sums[last_id, 0] += x
-        sums[last_id, 1] += y
-        sums[last_id, 2] += z
-        counts[last_id] += 1.0
+        voxel[i] = last_id
+    # Sums over the voxels only (not one slot per point): they stay in cache.
+    sums = np.zeros((n_voxels, 4))
+    for i in range(n):
+        v = voxel[i]
+        if v >= 0:
+            sums[v, 0] += points[i, 0]
+            sums[v, 1] += points[i, 1]
+            sums[v, 2] += points[i, 2]
+            sums[v, 3] += 1.0
     out = np.empty((n_voxels, 3))
     for v in range(n_voxels):
-        out[v, 0] = sums[v, 0] / counts[v]
-        out[v, 1] = sums[v, 1] / counts[v]
-        out[v, 2] = sums[v, 2] / counts[v]
+        out[v, 0] = sums[v, 0] / sums[v, 3]
+        out[v, 1] = sums[v, 1] / sums[v, 3]
+        out[v, 2] = sums[v, 2] / sums[v, 3]
     return out
 
 
