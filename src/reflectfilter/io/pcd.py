@@ -282,6 +282,7 @@ def write_pcd(path: StrPath, scan: ScanTuple, data: DataKind = "binary") -> None
         f"POINTS {n}\n"
         f"DATA {data}\n"
     ).encode("ascii")
+    body: bytes | memoryview
     if data == "ascii":
         body = _ascii_rows([col for _, col in cols]).encode("ascii")
     elif data == "binary":
@@ -289,7 +290,7 @@ def write_pcd(path: StrPath, scan: ScanTuple, data: DataKind = "binary") -> None
         out = np.empty(n, record)
         for i, (_, col) in enumerate(cols):
             out[f"c{i}"] = col
-        body = out.tobytes()
+        body = out.view(np.uint8).data  # written as it lies in memory, not copied first
     else:
         plain = b"".join(
             np.ascontiguousarray(col, dtype=col.dtype.newbyteorder("<")).tobytes()
