@@ -94,6 +94,13 @@ def rotation_angles_deg(r: FloatArray) -> tuple[float, float, float]:
     return (float(np.rad2deg(roll)), float(np.rad2deg(pitch)), float(np.rad2deg(yaw)))
 
 
+def _threads() -> int:
+    """Threads for small_gicp's builds: numba's count, which a batch sets per worker."""
+    import numba
+
+    return int(numba.get_num_threads())
+
+
 class IcpTarget:
     """The valid points as an ICP target: downsampled once per scan, its k-d tree reused."""
 
@@ -104,9 +111,8 @@ class IcpTarget:
         self.voxel = voxel
         self.points: FloatArray = voxel_centroids(points, voxel)
         self.cloud = small_gicp.PointCloud(self.points)
-        # One thread: beside numba's threads, still waiting after the outlier filter, two
-        # build slower (measured: 24 against 17 ms in the pipeline).
-        self.tree = small_gicp.KdTree(self.cloud, num_threads=1)
+        # A k-d tree answers exact nearest neighbours however many threads built it.
+        self.tree = small_gicp.KdTree(self.cloud, num_threads=_threads())
 
     def register_on_surfaces(
         self, source: FloatArray, max_distance: float, iterations: int
@@ -130,7 +136,7 @@ class IcpTarget:
             return None
         local = small_gicp.PointCloud(np.ascontiguousarray(points[near]))
         tree = small_gicp.KdTree(local)
-        small_gicp.estimate_normals(local, tree, num_neighbors=10)
+        small_gicp.estimate_normals(local, tree, num_neighbors=10, num_threads=_threads())
         result = small_gicp.align(
             local,
             small_gicp.PointCloud(np.ascontiguousarray(source, dtype=np.float64)),
