@@ -113,16 +113,33 @@ def _bands(
 
 @nb.njit(cache=True)
 def _scan_order_count(
-    i: int, points: NDArray[np.float64], radius: NDArray[np.float64], window: int
+    i: int, points: NDArray[np.float64], radius: NDArray[np.float64], stop_at: int, window: int
 ) -> int:
+    """Neighbours of point ``i`` among the ``window`` points on either side of it in the
+    array, itself included; the nearer half of the window first, the rest only if needed."""
     x, y, z = points[i, 0], points[i, 1], points[i, 2]
     r = radius[i]
     if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z) and r > 0):
         return 0
     r2 = r * r
+    n = points.shape[0]
+    half = window // 2
+    lo, hi = max(0, i - half), min(n, i + half + 1)
     count = 0
-    for j in range(max(0, i - window), min(points.shape[0], i + window + 1)):
+    for j in range(lo, hi):
         # As the cell search measures (reference minus query), so it counts the same pairs.
+        ex = points[j, 0] - x
+        ey = points[j, 1] - y
+        ez = points[j, 2] - z
+        count += ex * ex + ey * ey + ez * ez <= r2
+    if count >= stop_at:
+        return count
+    for j in range(max(0, i - window), lo):
+        ex = points[j, 0] - x
+        ey = points[j, 1] - y
+        ez = points[j, 2] - z
+        count += ex * ex + ey * ey + ez * ez <= r2
+    for j in range(hi, min(n, i + window + 1)):
         ex = points[j, 0] - x
         ey = points[j, 1] - y
         ez = points[j, 2] - z
@@ -139,7 +156,7 @@ def _scan_order(
     out: NDArray[np.int64],
 ) -> None:
     for i in range(points.shape[0]):
-        if _scan_order_count(i, points, radius, window) >= stop_at:
+        if _scan_order_count(i, points, radius, stop_at, window) >= stop_at:
             out[i] = stop_at
 
 
@@ -152,7 +169,7 @@ def _scan_order_parallel(
     out: NDArray[np.int64],
 ) -> None:
     for i in nb.prange(points.shape[0]):
-        if _scan_order_count(i, points, radius, window) >= stop_at:
+        if _scan_order_count(i, points, radius, stop_at, window) >= stop_at:
             out[i] = stop_at
 
 

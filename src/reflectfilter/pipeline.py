@@ -178,7 +178,13 @@ class PreFilter:
             in_range &= outside_box(xyz, scan.viewpoint, cfg.box_filter)
             candidates = np.flatnonzero(in_range)
         with timer.stage("outlier"):
-            keep = outlier(xyz[candidates], ranges[candidates], cfg.outlier, cfg.sensor)
+            everything = candidates.size == n  # no copy of the points then
+            keep = outlier(
+                xyz if everything else xyz[candidates],
+                ranges if everything else ranges[candidates],
+                cfg.outlier,
+                cfg.sensor,
+            )
             kept = candidates[keep]
             labels[kept] = Label.VALID
         with timer.stage("identify_reflections"):
