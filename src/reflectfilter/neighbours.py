@@ -221,29 +221,36 @@ def _build(
     for a in range(3):
         base[a] = np.int64(np.floor(lo[a] * inv)) - 1
         span *= np.floor(hi[a] * inv) - base[a] + 2
+    # The reference points in the box first: a few queries on many points (a line of sight,
+    # the last undecided points of a scan) then touch only those afterwards.
+    inbox = np.empty(nr, np.int64)
+    m = 0
+    for i in range(nr):
+        x, y, z = ref[i, 0], ref[i, 1], ref[i, 2]
+        # NaN fails every comparison, so it is left out here too.
+        if lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1] and lo[2] <= z <= hi[2]:
+            inbox[m] = i
+            m += 1
     # At most one cell per point and per cell of the box; a half-full table probes little.
-    n_points = nr if shared else nr + nq
+    n_points = m if shared else m + nq
     size = 16
     while size < 2 * min(float(n_points), span):
         size *= 2
     mask = np.int64(size - 1)
     table = np.full(size, -1, np.int64)
     ids = np.empty(size, np.int64)
-    cell_key = np.empty(min(n_points, size), np.int64)
+    cell_key = np.empty(max(1, min(n_points, size)), np.int64)
     n_cells = 0
-    r_cell = np.full(nr, -1, np.int64)
+    r_cell = np.empty(m, np.int64)
     q_cell = np.empty(nq, np.int64)
     last_key, last_id = np.int64(-1), np.int64(-1)
-    for t in range(nq if shared else 0, nq + nr):
+    for t in range(nq if shared else 0, nq + m):
         if t < nq:
             i = sel[t]
             x, y, z = query[i, 0], query[i, 1], query[i, 2]
         else:
-            i = t - nq
+            i = inbox[t - nq]
             x, y, z = ref[i, 0], ref[i, 1], ref[i, 2]
-            # NaN fails every comparison, so it is left out here too.
-            if not (lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1] and lo[2] <= z <= hi[2]):
-                continue
         cx = np.int64(np.floor(x * inv)) - base[0]
         cy = np.int64(np.floor(y * inv)) - base[1]
         cz = np.int64(np.floor(z * inv)) - base[2]
@@ -261,16 +268,19 @@ def _build(
         if t < nq:
             q_cell[t] = last_id
         else:
-            r_cell[i] = last_id
-    if shared:
+            r_cell[t - nq] = last_id
+    if shared:  # each query is a reference point in the box: its cell is in the table
         for t in range(nq):
-            q_cell[t] = r_cell[sel[t]]
+            i = sel[t]
+            cx = np.int64(np.floor(query[i, 0] * inv)) - base[0]
+            cy = np.int64(np.floor(query[i, 1] * inv)) - base[1]
+            cz = np.int64(np.floor(query[i, 2] * inv)) - base[2]
+            q_cell[t] = _lookup(table, ids, (cx << 42) | (cy << 21) | cz)
     # Counting sort of both point sets by cell id.
     r_start = np.zeros(n_cells + 1, np.int64)
     q_start = np.zeros(n_cells + 1, np.int64)
-    for i in range(nr):
-        if r_cell[i] >= 0:
-            r_start[r_cell[i] + 1] += 1
+    for k in range(m):
+        r_start[r_cell[k] + 1] += 1
     for t in range(nq):
         q_start[q_cell[t] + 1] += 1
     for c in range(n_cells):
@@ -280,13 +290,12 @@ def _build(
     # One row per axis (structure of arrays): the distance loop then runs in SIMD lanes.
     ref_sorted = np.empty((3, r_start[n_cells]), np.float64)
     r_index = np.empty(r_start[n_cells], np.int64)
-    for i in range(nr):
-        c = r_cell[i]
-        if c >= 0:
-            j = r_fill[c]
-            ref_sorted[0, j], ref_sorted[1, j], ref_sorted[2, j] = ref[i, 0], ref[i, 1], ref[i, 2]
-            r_index[j] = i
-            r_fill[c] = j + 1
+    for k in range(m):
+        c, i = r_cell[k], inbox[k]
+        j = r_fill[c]
+        ref_sorted[0, j], ref_sorted[1, j], ref_sorted[2, j] = ref[i, 0], ref[i, 1], ref[i, 2]
+        r_index[j] = i
+        r_fill[c] = j + 1
     q_fill = q_start[:-1].copy()
     q_order = np.empty(nq, np.int64)
     for t in range(nq):
