@@ -4,7 +4,8 @@
   radius counts, sort-based echo grouping, numpy range and box masks, ``on_surface`` and
   ``in_vision_cone`` on the whole cloud in numpy, Euclidean clusters from all pairs and
   scipy's connected components, the line of sight from a k-d tree over every direction of
-  the scan, small_gicp's sorted voxel grid for the ICP target). The labels must equal ours
+  the scan, small_gicp's sorted voxel grid for the ICP target, the sample spacing from
+  scipy's k-d tree). The labels must equal ours
   to the bit; corrected points agree to 1e-9 m (a voxel's centroid sums its points in
   another order there).
 * :func:`open3d_primitives`: the stages built from Open3D as a user would write them —
@@ -31,7 +32,7 @@ from numpy.typing import NDArray
 from reflectfilter.clean import in_vision_cone
 from reflectfilter.config import BoxFilterConfig, CleanConfig, RangeFilterConfig
 from reflectfilter.errors import MissingExtraError
-from reflectfilter.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.geometry import FloatArray, Plane, Rectangle, nearest_along_reference
 from reflectfilter.neighbours import (
     connected_within_reference,
     count_neighbours_reference,
@@ -102,6 +103,7 @@ def unoptimised() -> Iterator[None]:
                 "reflectfilter.objects.connected_within": connected_within_reference,
                 "reflectfilter.behind.nearest_within": nearest_within_reference,
                 "reflectfilter.checks.voxel_centroids": _voxel_centroids_small_gicp,
+                "reflectfilter.geometry._nearest_along": nearest_along_reference,
             },
         )
         yield

@@ -1,8 +1,14 @@
 import numpy as np
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from reflectfilter.geometry import Plane, Rectangle
+from reflectfilter.geometry import (
+    Plane,
+    Rectangle,
+    _nearest_along,
+    nearest_along_reference,
+    sample_spacing,
+)
 
 
 def test_plane_fit_recovers_known_plane() -> None:
@@ -40,3 +46,26 @@ def test_reflection_is_an_involution(a: float, b: float, c: float, d: float) -> 
     assert np.allclose(plane.signed_distance(mid), 0, atol=1e-9)
     homo = np.c_[pts, np.ones(20)] @ plane.reflection_matrix().T
     assert np.allclose(homo[:, :3], plane.reflect(pts))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(2, 400),
+    seed=st.integers(0, 2**32 - 1),
+    aspect=st.sampled_from([1.0, 0.1, 0.001]),
+    k=st.integers(1, 10),
+)
+def test_nearest_along_equals_the_kdtree_form(n: int, seed: int, aspect: float, k: int) -> None:
+    rng = np.random.default_rng(seed)
+    uv = rng.normal(size=(n, 2)) * [1.0, aspect]
+    kk = min(k, n - 1)
+    np.testing.assert_array_equal(_nearest_along(uv, kk), nearest_along_reference(uv, kk))
+
+
+def test_sample_spacing_of_a_scan_grid_and_of_duplicates() -> None:
+    rng = np.random.default_rng(2)
+    g = np.stack(np.meshgrid(np.arange(30) * 0.04, np.arange(12) * 0.015), -1).reshape(-1, 2)
+    g = g + rng.normal(0, 1e-4, g.shape)
+    np.testing.assert_allclose(sample_spacing(g), [0.04, 0.015], atol=1e-3)
+    dup = np.vstack([g, g])  # each point twice: a neighbour at distance 0 along both axes
+    assert sample_spacing(dup).tolist() == [0.0, 0.0]

@@ -190,20 +190,117 @@ def sample_spacing(uv: FloatArray, k: int = 8) -> FloatArray:
     >>> sample_spacing(g).round(3).tolist()
     [0.05, 0.01]
     """
-    from scipy.spatial import cKDTree
-
     n = uv.shape[0]
     if n < 2:
         return np.zeros(2)
-    kk = min(k + 1, n)
-    dist, idx = cKDTree(uv).query(uv, k=kk)
-    offset = np.abs(uv[idx[:, 1:]] - uv[:, None, :])  # (n, kk-1, 2)
+    p = np.ascontiguousarray(uv, dtype=np.float64)
+    if not np.isfinite(p).all():
+        nearest = nearest_along_reference(p, min(k, n - 1))
+    else:
+        nearest = _nearest_along(p, min(k, n - 1))
     out = np.zeros(2)
     for axis in range(2):
-        along = offset[..., axis] >= offset[..., 1 - axis]
-        d = np.where(along, dist[:, 1:], np.inf).min(axis=1)
+        d = nearest[:, axis]
         d = d[np.isfinite(d)]
         out[axis] = float(np.median(d)) if d.size else 0.0
+    return out
+
+
+def nearest_along_reference(uv: FloatArray, k: int) -> FloatArray:
+    """Per point and axis, the distance to the nearest of its ``k`` nearest neighbours whose
+    offset lies within 45° of the axis (inf if none), from scipy's k-d tree."""
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(uv).query(uv, k=k + 1)
+    offset = np.abs(uv[idx[:, 1:]] - uv[:, None, :])  # (n, k, 2)
+    out = np.empty((uv.shape[0], 2))
+    for axis in range(2):
+        along = offset[..., axis] >= offset[..., 1 - axis]
+        out[:, axis] = np.where(along, dist[:, 1:], np.inf).min(axis=1)
+    return out
+
+
+@nb.njit(cache=True)
+def _nearest_along(uv: FloatArray, k: int) -> FloatArray:
+    """:func:`nearest_along_reference` on a grid of about two points a cell: the rings of
+    cells around a point are searched until no nearer neighbour can lie further out."""
+    n = uv.shape[0]
+    lx, ly, hx, hy = uv[0, 0], uv[0, 1], uv[0, 0], uv[0, 1]
+    for i in range(n):
+        lx, hx = min(lx, uv[i, 0]), max(hx, uv[i, 0])
+        ly, hy = min(ly, uv[i, 1]), max(hy, uv[i, 1])
+    extent = max(hx - lx, hy - ly, 1e-12)
+    cell = max(np.sqrt(max((hx - lx) * (hy - ly), extent * extent / n) * 2.0 / n), 1e-12)
+    nx = min(int((hx - lx) / cell) + 1, 4 * n)
+    ny = min(int((hy - ly) / cell) + 1, 4 * n)
+    cell = max((hx - lx) / nx, (hy - ly) / ny, 1e-12) * (1.0 + 1e-9)
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    start = np.zeros(nx * ny + 1, np.int64)
+    for i in range(n):
+        cx[i] = min(int((uv[i, 0] - lx) / cell), nx - 1)
+        cy[i] = min(int((uv[i, 1] - ly) / cell), ny - 1)
+        start[cy[i] * nx + cx[i] + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        c = cy[i] * nx + cx[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    out = np.full((n, 2), np.inf)
+    best_d = np.empty(k)
+    best_j = np.empty(k, np.int64)
+    for i in range(n):
+        m = 0
+        x, y = uv[i, 0], uv[i, 1]
+        ring = 0
+        while True:
+            for gy in range(cy[i] - ring, cy[i] + ring + 1):
+                if gy < 0 or gy >= ny:
+                    continue
+                edge = gy == cy[i] - ring or gy == cy[i] + ring
+                step = 1 if edge else 2 * ring
+                gx = cx[i] - ring
+                while gx <= cx[i] + ring:
+                    if 0 <= gx < nx:
+                        c = gy * nx + gx
+                        for t in range(start[c], start[c + 1]):
+                            j = order[t]
+                            if j == i:
+                                continue
+                            ex = uv[j, 0] - x
+                            ey = uv[j, 1] - y
+                            d2 = ex * ex + ey * ey
+                            if m == k and d2 >= best_d[k - 1]:
+                                continue
+                            s = m if m < k else k - 1
+                            while s > 0 and best_d[s - 1] > d2:
+                                best_d[s] = best_d[s - 1]
+                                best_j[s] = best_j[s - 1]
+                                s -= 1
+                            best_d[s] = d2
+                            best_j[s] = j
+                            if m < k:
+                                m += 1
+                    gx += step if step > 0 else 1
+            # Every point not yet seen lies at least ``ring`` cells away.
+            reach = ring * cell
+            if m == k and best_d[k - 1] <= reach * reach:
+                break
+            if ring > nx and ring > ny:
+                break
+            ring += 1
+        for s in range(m):
+            j = best_j[s]
+            ax = abs(uv[j, 0] - x)
+            ay = abs(uv[j, 1] - y)
+            d = np.sqrt(best_d[s])
+            if ax >= ay and d < out[i, 0]:
+                out[i, 0] = d
+            if ay >= ax and d < out[i, 1]:
+                out[i, 1] = d
     return out
 
 
