@@ -74,9 +74,12 @@ def _on_and_behind_unoptimised(
     return _on_surface_unoptimised(rect, pts, cfg), in_vision_cone(rect, origin, pts, cfg)
 
 
-def _voxel_centroids_small_gicp(points: FloatArray, size: float) -> FloatArray:
+def _voxel_centroids_small_gicp(
+    points: FloatArray, size: float, select: NDArray[np.bool_] | None = None
+) -> FloatArray:
     import small_gicp
 
+    points = points if select is None else points[select]
     cloud = small_gicp.PointCloud(np.ascontiguousarray(points, dtype=np.float64))
     if cloud.size() == 0:
         return np.zeros((0, 3))
@@ -184,8 +187,11 @@ def _ransac_open3d(
 class _Open3dTarget:
     """The ICP target as Open3D builds it: voxel_down_sample, its own neighbour search."""
 
-    def __init__(self, points: FloatArray, voxel: float) -> None:
+    def __init__(
+        self, points: FloatArray, voxel: float, select: NDArray[np.bool_] | None = None
+    ) -> None:
         o3d = import_open3d()
+        points = points if select is None else points[select]
         self.n_points = int(points.shape[0])
         cloud = _cloud(o3d, points)
         self.cloud = cloud.voxel_down_sample(voxel) if self.n_points else cloud

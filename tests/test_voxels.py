@@ -44,3 +44,10 @@ def test_shuffling_points_keeps_the_voxels(n: int, seed: int, size: float) -> No
     a = _sorted(voxel_centroids(pts, size))
     b = _sorted(voxel_centroids(pts[rng.permutation(n)], size))
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+def test_a_mask_selects_as_indexing_does() -> None:
+    rng = np.random.default_rng(9)
+    pts = rng.uniform(-2, 2, (3000, 3))
+    mask = rng.random(3000) < 0.4
+    np.testing.assert_array_equal(voxel_centroids(pts, 0.2, mask), voxel_centroids(pts[mask], 0.2))

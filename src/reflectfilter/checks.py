@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import CheckConfig, VoteMode
 from reflectfilter.geometry import FloatArray, Plane
 from reflectfilter.labels import ObjectType, Vote
+from reflectfilter.neighbours import in_box
 from reflectfilter.voxels import voxel_centroids
 
 
@@ -104,12 +105,15 @@ def _threads() -> int:
 class IcpTarget:
     """The valid points as an ICP target: downsampled once per scan, its k-d tree reused."""
 
-    def __init__(self, points: FloatArray, voxel: float) -> None:
+    def __init__(
+        self, points: FloatArray, voxel: float, select: NDArray[np.bool_] | None = None
+    ) -> None:
+        """The target of ``points`` (those of the mask ``select`` only, if given)."""
         import small_gicp
 
-        self.n_points = int(points.shape[0])
+        self.n_points = int(points.shape[0] if select is None else np.count_nonzero(select))
         self.voxel = voxel
-        self.points: FloatArray = voxel_centroids(points, voxel)
+        self.points: FloatArray = voxel_centroids(points, voxel, select)
         self.cloud = small_gicp.PointCloud(self.points)
         # A k-d tree answers exact nearest neighbours however many threads built it.
         self.tree = small_gicp.KdTree(self.cloud, num_threads=_threads())
@@ -129,10 +133,8 @@ class IcpTarget:
             return None
         points = self.points
         reach = 2 * max_distance
-        near = np.all(
-            (points >= source.min(axis=0) - reach) & (points <= source.max(axis=0) + reach), axis=1
-        )
-        if int(near.sum()) < 10:
+        near = in_box(points, source.min(axis=0) - reach, source.max(axis=0) + reach)
+        if near.size < 10:
             return None
         local = small_gicp.PointCloud(np.ascontiguousarray(points[near]))
         tree = small_gicp.KdTree(local)

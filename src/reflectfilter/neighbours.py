@@ -502,6 +502,34 @@ def count_neighbours_reference(
     return out
 
 
+@nb.njit(cache=True)
+def _in_box(
+    points: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]
+) -> NDArray[np.int64]:
+    out = np.empty(points.shape[0], np.int64)
+    m = 0
+    for i in range(points.shape[0]):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        if lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1] and lo[2] <= z <= hi[2]:
+            out[m] = i
+            m += 1
+    return out[:m]
+
+
+def in_box(
+    points: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]
+) -> NDArray[np.int64]:
+    """Indices of the points inside the box [lo, hi] (bounds included), in one pass.
+
+    >>> in_box(np.array([[0.0, 0, 0], [2.0, 0, 0]]), np.full(3, -1.0), np.ones(3)).tolist()
+    [0]
+    """
+    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    lo_, hi_ = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    out: NDArray[np.int64] = _in_box(p, lo_, hi_)
+    return out
+
+
 # --- k nearest within a radius --------------------------------------------------------------
 
 

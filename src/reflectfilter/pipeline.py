@@ -209,7 +209,7 @@ class PreFilter:
                     affected[kept[refl.affected]] = True
                     target_mask = kept_mask & ~affected
                     target_mask[surface] = False
-                    target = IcpTarget(xyz[target_mask], cfg.checks.icp_target_voxel)
+                    target = IcpTarget(xyz, cfg.checks.icp_target_voxel, target_mask)
                     relabel = np.zeros(n, np.bool_)
                     relabel[candidates] = True
                     found = separate_objects(

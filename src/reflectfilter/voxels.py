@@ -25,7 +25,9 @@ _MASK = (1 << _BITS) - 1
 
 
 @nb.njit(cache=True, nogil=True)
-def _centroids(points: NDArray[np.float64], inv: float) -> NDArray[np.float64]:
+def _centroids(
+    points: NDArray[np.float64], inv: float, select: NDArray[np.bool_]
+) -> NDArray[np.float64]:
     n = points.shape[0]
     size = 16
     while size < 2 * n:
@@ -37,6 +39,8 @@ def _centroids(points: NDArray[np.float64], inv: float) -> NDArray[np.float64]:
     n_voxels = 0
     last_key, last_id = np.int64(-1), np.int32(-1)
     for i in range(n):
+        if not select[i]:
+            continue
         x, y, z = points[i, 0], points[i, 1], points[i, 2]
         if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
             continue
@@ -73,13 +77,18 @@ def _centroids(points: NDArray[np.float64], inv: float) -> NDArray[np.float64]:
     return out
 
 
-def voxel_centroids(points: NDArray[np.float64], size: float) -> NDArray[np.float64]:
+def voxel_centroids(
+    points: NDArray[np.float64], size: float, select: NDArray[np.bool_] | None = None
+) -> NDArray[np.float64]:
     """The centroid of the points in each occupied voxel of edge ``size``, shape ``(m, 3)``.
 
-    Voxels come in the order their first point comes; non-finite points are left out.
+    Voxels come in the order their first point comes; non-finite points are left out, and
+    so are those not in the mask ``select`` if one is given (the same as passing
+    ``points[select]``, without the copy).
     """
     if not size > 0:
         raise ValueError("voxel_centroids: the voxel size must be positive")
     p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
-    out: NDArray[np.float64] = _centroids(p, 1.0 / size)
+    mask = np.ones(p.shape[0], np.bool_) if select is None else np.asarray(select, np.bool_)
+    out: NDArray[np.float64] = _centroids(p, 1.0 / size, mask)
     return out
