@@ -3,11 +3,10 @@
 * :func:`unoptimised`: every kernel the speed work replaced, in its plain form (k-d tree
   radius counts, sort-based echo grouping, numpy range and box masks, ``on_surface`` and
   ``in_vision_cone`` on the whole cloud in numpy, Euclidean clusters from all pairs and
-  scipy's connected components, the line of sight from a k-d tree over every direction of
-  the scan, small_gicp's sorted voxel grid for the ICP target, the sample spacing from
-  scipy's k-d tree). The labels must equal ours
-  to the bit; corrected points agree to 1e-9 m (a voxel's centroid sums its points in
-  another order there).
+  scipy's connected components, k-d trees for the line of sight over every direction of
+  the scan, for the pairing of returns and for the sample spacing, small_gicp's sorted
+  voxel grid for the ICP target). The labels must equal ours to the bit; corrected points
+  agree to 1e-9 m (a voxel's centroid sums its points in another order there).
 * :func:`open3d_primitives`: the stages built from Open3D as a user would write them —
   ``remove_radius_outlier`` (or, for per-point radii, Open3D's batched multi-radius search),
   ``segment_plane`` for the plane RANSAC, ``voxel_down_sample`` + ``registration_icp`` and
@@ -105,6 +104,7 @@ def unoptimised() -> Iterator[None]:
                 "reflectfilter.separate.on_and_behind": _on_and_behind_unoptimised,
                 "reflectfilter.objects.connected_within": connected_within_reference,
                 "reflectfilter.behind.nearest_within": nearest_within_reference,
+                "reflectfilter.pulses.nearest_within": nearest_within_reference,
                 "reflectfilter.checks.voxel_centroids": _voxel_centroids_small_gicp,
                 "reflectfilter.geometry._nearest_along": nearest_along_reference,
             },

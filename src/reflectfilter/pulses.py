@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from reflectfilter.neighbours import nearest_within
 from reflectfilter.scan import ScanTuple
 
 
@@ -73,9 +74,9 @@ def _pair_in_rings(
     coords = np.c_[
         (ring - ring.min()) * 4.0 * radius, radius * np.cos(azimuth), radius * np.sin(azimuth)
     ]
-    dist, nearest = cKDTree(coords[heads]).query(coords[later], k=1, distance_upper_bound=0.5)
-    ok = np.isfinite(dist)
-    ids[later[ok]] = heads[nearest[ok]]
+    dist, nearest = nearest_within(coords[later], coords[heads], 0.5, 1)
+    ok = np.isfinite(dist[:, 0])
+    ids[later[ok]] = heads[nearest[ok, 0]]
     return ids
 
 
