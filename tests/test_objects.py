@@ -1,7 +1,8 @@
 import numpy as np
 
 from reflectfilter.config import ObjectConfig, SensorProfile
-from reflectfilter.objects import cluster, identify_objects, ransac_plane
+from reflectfilter.geometry import Plane, Rectangle
+from reflectfilter.objects import cluster, identify_objects, joinable_near, ransac_plane
 
 
 def _pane(rng: np.random.Generator, n: int = 600) -> np.ndarray:
@@ -59,3 +60,12 @@ def test_cluster_tolerance_follows_range() -> None:
     )
     labels = cluster(pts, np.linalg.norm(pts, axis=1), ObjectConfig(), SensorProfile())
     assert len(set(labels.tolist())) == 1
+
+
+def test_joinable_near_is_what_grow_extent_considers() -> None:
+    plane = Plane(np.array([-1.0, 0, 0]), 2.0)  # x = 2
+    rect = Rectangle(
+        plane, np.array([2.0, 0, 0]), np.array([[0, 1.0, 0], [0, 0, 1.0]]), np.array([0.5, 0.5])
+    )
+    pts = np.array([[2.0, 0.9, 0.0], [2.3, 2.4, 0.0], [2.0, 3.0, 0.0]])  # 0.4, 1.9, 2.5 m out
+    assert joinable_near(rect, pts, ObjectConfig()).tolist() == [True, True, False]

@@ -124,6 +124,13 @@ def plane_crossings(plane: Plane, origin: FloatArray, points: FloatArray) -> Flo
     return crossing
 
 
+def joinable_near(rect: Rectangle, joinable: FloatArray, cfg: ObjectConfig) -> NDArray[np.bool_]:
+    """Which ``joinable`` points :func:`grow_extent` considers: within ``grow_limit`` of the
+    rectangle, projected onto its plane."""
+    out: NDArray[np.bool_] = rect.contains(rect.plane.project(joinable), cfg.grow_limit)
+    return out
+
+
 def grow_extent(
     rect: Rectangle,
     seeds: FloatArray,
@@ -141,8 +148,7 @@ def grow_extent(
     plane = rect.plane
     if joinable.shape[0] == 0:
         return rect
-    near = plane.project(joinable)
-    near = near[rect.contains(near, cfg.grow_limit)]
+    near = plane.project(joinable)[joinable_near(rect, joinable, cfg)]
     if near.shape[0] == 0:
         return rect
     on_seeds = plane.project(seeds)
