@@ -4,9 +4,10 @@
   radius counts, sort-based echo grouping, numpy range and box masks, ``on_surface`` and
   ``in_vision_cone`` on the whole cloud in numpy, Euclidean clusters from all pairs and
   scipy's connected components, k-d trees for the line of sight over every direction of
-  the scan, for the pairing of returns and for the sample spacing, small_gicp's sorted
-  voxel grid for the ICP target). The labels must equal ours to the bit; corrected points
-  agree to 1e-9 m (a voxel's centroid sums its points in another order there).
+  the scan, for the pairing of returns and for the sample spacing, qhull's convex hull,
+  small_gicp's sorted voxel grid for the ICP target). The labels must equal ours to the
+  bit; corrected points agree to 1e-9 m (a voxel's centroid sums its points in another
+  order there).
 * :func:`open3d_primitives`: the stages built from Open3D as a user would write them —
   ``remove_radius_outlier`` (or, for per-point radii, Open3D's batched multi-radius search),
   ``segment_plane`` for the plane RANSAC, ``voxel_down_sample`` + ``registration_icp`` and
@@ -73,6 +74,16 @@ def _on_and_behind_unoptimised(
     return _on_surface_unoptimised(rect, pts, cfg), in_vision_cone(rect, origin, pts, cfg)
 
 
+def _convex_hull_qhull(uv: FloatArray) -> FloatArray:
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        corners: FloatArray = uv[ConvexHull(uv).vertices]
+    except QhullError:  # flat: no hull, as ours gives fewer than three corners
+        corners = uv[:0]
+    return corners
+
+
 def _voxel_centroids_small_gicp(
     points: FloatArray, size: float, select: NDArray[np.bool_] | None = None
 ) -> FloatArray:
@@ -107,6 +118,7 @@ def unoptimised() -> Iterator[None]:
                 "reflectfilter.pulses.nearest_within": nearest_within_reference,
                 "reflectfilter.checks.voxel_centroids": _voxel_centroids_small_gicp,
                 "reflectfilter.geometry._nearest_along": nearest_along_reference,
+                "reflectfilter.geometry.convex_hull_2d": _convex_hull_qhull,
             },
         )
         yield

@@ -6,6 +6,7 @@ from reflectfilter.geometry import (
     Plane,
     Rectangle,
     _nearest_along,
+    convex_hull_2d,
     nearest_along_reference,
     sample_spacing,
 )
@@ -69,3 +70,24 @@ def test_sample_spacing_of_a_scan_grid_and_of_duplicates() -> None:
     np.testing.assert_allclose(sample_spacing(g), [0.04, 0.015], atol=1e-3)
     dup = np.vstack([g, g])  # each point twice: a neighbour at distance 0 along both axes
     assert sample_spacing(dup).tolist() == [0.0, 0.0]
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(3, 300), seed=st.integers(0, 2**32 - 1), flat=st.sampled_from([1.0, 0.01]))
+def test_convex_hull_has_qhulls_corners(n: int, seed: int, flat: float) -> None:
+    from scipy.spatial import ConvexHull
+
+    rng = np.random.default_rng(seed)
+    uv = rng.normal(size=(n, 2)) * [1.0, flat]
+    ours = convex_hull_2d(uv)
+    theirs = uv[ConvexHull(uv).vertices]
+    assert {tuple(p) for p in ours} == {tuple(p) for p in theirs}
+    # Counter-clockwise: every turn is to the left.
+    a, b, c = ours, np.roll(ours, -1, axis=0), np.roll(ours, -2, axis=0)
+    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    assert (cross > 0).all()
+
+
+def test_convex_hull_of_points_on_a_line_is_its_two_ends() -> None:
+    line = np.array([[0.0, 0.0], [2.0, 2.0], [1.0, 1.0]])
+    assert sorted(convex_hull_2d(line).tolist()) == [[0.0, 0.0], [2.0, 2.0]]

@@ -304,19 +304,52 @@ def _nearest_along(uv: FloatArray, k: int) -> FloatArray:
     return out
 
 
+def convex_hull_2d(uv: FloatArray) -> FloatArray:
+    """The corners of the convex hull of 2D points, counter-clockwise, without the points
+    along its edges (Andrew's monotone chain).
+
+    >>> convex_hull_2d(np.array([[0.0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5], [0.5, 0]])).tolist()
+    [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+    """
+    p = np.ascontiguousarray(uv, dtype=np.float64)
+    order = np.lexsort((p[:, 1], p[:, 0]))
+    out: FloatArray = p[_monotone_chain(p, order)]
+    return out
+
+
+@nb.njit(cache=True)
+def _monotone_chain(p: FloatArray, order: NDArray[np.intp]) -> NDArray[np.intp]:
+    n = order.shape[0]
+    hull = np.empty(2 * n, np.intp)
+    k = 0
+    for half in range(2):  # the lower chain left to right, then the upper one back
+        start = k
+        for t in range(n):
+            i = order[t] if half == 0 else order[n - 1 - t]
+            while k >= start + 2:
+                a, b = hull[k - 2], hull[k - 1]
+                cross = (p[b, 0] - p[a, 0]) * (p[i, 1] - p[a, 1]) - (p[b, 1] - p[a, 1]) * (
+                    p[i, 0] - p[a, 0]
+                )
+                if cross > 0:
+                    break
+                k -= 1
+            hull[k] = i
+            k += 1
+        k -= 1  # the last point of a chain is the first of the next
+    return hull[: max(k, 1)]
+
+
 def _min_area_axes(axes: FloatArray, uv: FloatArray) -> FloatArray:
     """In-plane axes of the minimum-area rectangle around 2D points (rotating calipers).
 
     ``axes`` are the starting (PCA) axes and ``uv`` the points in them; the result keeps the
     longer side first. Falls back to ``axes`` for degenerate point sets.
     """
-    from scipy.spatial import ConvexHull, QhullError
-
     if uv.shape[0] < 3:
         return axes
-    try:
-        hull = uv[ConvexHull(uv).vertices]
-    except QhullError:
+    hull = convex_hull_2d(uv)
+    if hull.shape[0] < 3:  # all on a line
         return axes
     edges = np.roll(hull, -1, axis=0) - hull
     angles = np.unique(np.mod(np.arctan2(edges[:, 1], edges[:, 0]), np.pi / 2))

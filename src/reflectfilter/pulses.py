@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from reflectfilter.neighbours import nearest_within
 from reflectfilter.scan import ScanTuple
@@ -82,6 +81,8 @@ def _pair_in_rings(
 
 def _pair_by_direction(scan: ScanTuple) -> NDArray[np.int64]:
     """Later echoes join the nearest first echo within half the angular resolution."""
+    from scipy.spatial import cKDTree
+
     dirs = scan.directions()
     ids = np.arange(len(scan), dtype=np.int64)
     first = np.flatnonzero(scan.echo == 1)
