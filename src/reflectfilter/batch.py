@@ -79,7 +79,11 @@ def _init_worker(threads: int) -> None:
 
     import numba
 
+    from reflectfilter import io
+
     numba.set_num_threads(threads)
+    # The process that hands out the scans makes their outputs durable at the end.
+    io._deferred_sync = True
     # Registered last, run first at exit: the worker has handed back every result by then,
     # and the interpreter's teardown of numba and LLVM (0.3 s a process, measured) is
     # skipped; the batch waits for it otherwise.
@@ -117,13 +121,18 @@ def filter_scans(
         raise ConfigError(f"--jobs: expected a number of processes >= 1, got {jobs}")
     bar = _Bar(progress, len(targets))
     if scheduler is not None:
+        # Remote workers sync each output themselves: this process may not see their disks.
         yield from _on_dask(targets, config, profile, scheduler, bar)
-    elif jobs == 1 or len(targets) <= 1:
-        for target in targets:
-            yield filter_one(target, config, profile)
-            bar.advance()
-    else:
-        yield from _on_pool(targets, config, profile, jobs, bar)
+        return
+    from reflectfilter.io import durable_at_end
+
+    with durable_at_end([p for t in targets for p in t[1:] if p is not None]):
+        if jobs == 1 or len(targets) <= 1:
+            for target in targets:
+                yield filter_one(target, config, profile)
+                bar.advance()
+        else:
+            yield from _on_pool(targets, config, profile, jobs, bar)
 
 
 class _Bar:

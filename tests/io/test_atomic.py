@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import reflectfilter.io as rio
 from reflectfilter.errors import OutputError, ScanFormatError
 from reflectfilter.io import atomic_write, read_scan, write_scan
 from reflectfilter.scan import ScanTuple
@@ -115,3 +116,31 @@ def test_empty_scan_can_be_written_but_not_read(tmp_path: Path) -> None:
             ScanFormatError, match=rf"^{re.escape(str(tmp_path / name))}: has no points$"
         ):
             read_scan(tmp_path / name)
+
+
+def test_durable_at_end_syncs_every_output_once_when_the_block_ends(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    synced: list[str] = []
+    started: list[str] = []
+    monkeypatch.setattr(rio, "_fsync", lambda p: synced.append(Path(p).name))
+    monkeypatch.setattr(rio, "_start_writeback", lambda p: started.append(Path(p).name))
+    outputs = [tmp_path / "a.txt", tmp_path / "b.txt", tmp_path / "never-written.txt"]
+    with rio.durable_at_end(outputs):
+        for p in outputs[:2]:
+            with rio.atomic_write(p) as tmp:
+                tmp.write_text(p.stem)
+        assert synced == [] and len(started) == 2  # writeback started, nobody waited
+    assert synced == ["a.txt", "b.txt"]  # the outputs that exist, once each
+    assert [p.read_text() for p in outputs[:2]] == ["a", "b"]
+    with rio.atomic_write(tmp_path / "c.txt") as tmp:  # outside: synced at once, as before
+        tmp.write_text("c")
+    assert len(synced) == 3
+
+
+def test_durable_at_end_still_leaves_no_half_written_file(tmp_path: Path) -> None:
+    out = tmp_path / "out.txt"
+    with rio.durable_at_end([out]), pytest.raises(RuntimeError), rio.atomic_write(out) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("interrupted")
+    assert not out.exists() and list(tmp_path.iterdir()) == []
