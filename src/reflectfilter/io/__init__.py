@@ -25,6 +25,7 @@ from itertools import chain
 from pathlib import Path
 from typing import Any, Literal
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -308,6 +309,15 @@ def _viewpoint(path: str, values: Sequence[float]) -> Pose:
         raise ScanFormatError(f"{path}: {exc}") from None
 
 
+@numba.njit(cache=True)
+def _exact_in_float32(values: NDArray[np.float64]) -> bool:
+    # Stops at the first value float32 would change: at once for most float64 data.
+    for v in values:  # noqa: SIM110 (numba compiles loops, not generators)
+        if not (np.isnan(v) or np.float64(np.float32(v)) == v):
+            return False
+    return True
+
+
 def _columns_for_write(path: str, scan: ScanTuple) -> list[tuple[str, NDArray[Any]]]:
     """The named columns a writer puts in the file, core fields first, in their file dtypes.
 
@@ -315,9 +325,9 @@ def _columns_for_write(path: str, scan: ScanTuple) -> list[tuple[str, NDArray[An
     echo uint8, beam int32 when it fits, else int64. Core fields keep the names they came
     with (``scan.aliases``, e.g. PLY ``return`` for ``echo``).
     """
-    with np.errstate(over="ignore", invalid="ignore"):
-        xyz32 = scan.xyz.astype(np.float32)
-    xyz: NDArray[Any] = xyz32 if np.array_equal(xyz32, scan.xyz, equal_nan=True) else scan.xyz
+    xyz: NDArray[Any] = scan.xyz
+    if _exact_in_float32(np.ascontiguousarray(scan.xyz, dtype=np.float64).reshape(-1)):
+        xyz = scan.xyz.astype(np.float32)
 
     def name(core: str) -> str:
         return scan.aliases.get(core, core)
