@@ -57,14 +57,28 @@ def _hash(key: np.int64, mask: np.int64) -> np.int64:
 
 
 @nb.njit(cache=True)
-def _lookup(table: NDArray[np.int64], ids: NDArray[np.int64], key: np.int64) -> np.int64:
+def _slot(table: NDArray[np.int64], key: np.int64) -> np.int64:
+    """Where ``key`` is in the open-addressing table, or the free slot it would take."""
     mask = np.int64(table.shape[0] - 1)
     s = _hash(key, mask)
-    while table[s] != -1:
-        if table[s] == key:
-            return np.int64(ids[s])
+    while table[s] != -1 and table[s] != key:
         s = (s + 1) & mask
-    return np.int64(-1)
+    return s
+
+
+@nb.njit(cache=True)
+def _lookup(table: NDArray[np.int64], ids: NDArray[np.int64], key: np.int64) -> np.int64:
+    s = _slot(table, key)
+    return np.int64(ids[s]) if table[s] == key else np.int64(-1)
+
+
+@nb.njit(cache=True)
+def _cell_key(x: float, y: float, z: float, inv: float, base: NDArray[np.int64]) -> np.int64:
+    """The packed key of the cell of (x, y, z), cells of 1 / ``inv`` from ``base``."""
+    cx = np.int64(np.floor(x * inv)) - base[0]
+    cy = np.int64(np.floor(y * inv)) - base[1]
+    cz = np.int64(np.floor(z * inv)) - base[2]
+    return np.int64((cx << 42) | (cy << 21) | cz)
 
 
 @nb.njit(cache=True)
@@ -112,6 +126,21 @@ def _bands(
 
 
 @nb.njit(cache=True)
+def _count_within(
+    points: NDArray[np.float64], x: float, y: float, z: float, r2: float, first: int, end: int
+) -> int:
+    """Points ``first`` … ``end - 1`` within √r2 of (x, y, z), measured as the cell search
+    measures (reference minus query), so that both count the same pairs."""
+    count = 0
+    for j in range(first, end):
+        ex = points[j, 0] - x
+        ey = points[j, 1] - y
+        ez = points[j, 2] - z
+        count += ex * ex + ey * ey + ez * ez <= r2
+    return count
+
+
+@nb.njit(cache=True)
 def _scan_order_count(
     i: int, points: NDArray[np.float64], radius: NDArray[np.float64], stop_at: int, window: int
 ) -> int:
@@ -125,52 +154,54 @@ def _scan_order_count(
     n = points.shape[0]
     half = window // 2
     lo, hi = max(0, i - half), min(n, i + half + 1)
-    count = 0
-    for j in range(lo, hi):
-        # As the cell search measures (reference minus query), so it counts the same pairs.
-        ex = points[j, 0] - x
-        ey = points[j, 1] - y
-        ez = points[j, 2] - z
-        count += ex * ex + ey * ey + ez * ez <= r2
+    count = _count_within(points, x, y, z, r2, lo, hi)
     if count >= stop_at:
         return count
-    for j in range(max(0, i - window), lo):
-        ex = points[j, 0] - x
-        ey = points[j, 1] - y
-        ez = points[j, 2] - z
-        count += ex * ex + ey * ey + ez * ez <= r2
-    for j in range(hi, min(n, i + window + 1)):
-        ex = points[j, 0] - x
-        ey = points[j, 1] - y
-        ez = points[j, 2] - z
-        count += ex * ex + ey * ey + ez * ez <= r2
-    return count
+    count += _count_within(points, x, y, z, r2, max(0, i - window), lo)
+    return count + _count_within(points, x, y, z, r2, hi, min(n, i + window + 1))
 
 
 @nb.njit(cache=True)
 def _scan_order(
+    first: int,
+    end: int,
     points: NDArray[np.float64],
     radius: NDArray[np.float64],
     stop_at: int,
     window: int,
     out: NDArray[np.int64],
 ) -> None:
-    for i in range(points.shape[0]):
+    """Points ``first`` … ``end - 1`` with ``stop_at`` neighbours beside them get that count."""
+    for i in range(first, end):
         if _scan_order_count(i, points, radius, stop_at, window) >= stop_at:
             out[i] = stop_at
 
 
 @nb.njit(cache=True, parallel=True)
 def _scan_order_parallel(
+    chunks: NDArray[np.int64],
     points: NDArray[np.float64],
     radius: NDArray[np.float64],
     stop_at: int,
     window: int,
     out: NDArray[np.int64],
 ) -> None:
-    for i in nb.prange(points.shape[0]):
-        if _scan_order_count(i, points, radius, stop_at, window) >= stop_at:
-            out[i] = stop_at
+    for k in nb.prange(chunks.shape[0] - 1):
+        _scan_order(chunks[k], chunks[k + 1], points, radius, stop_at, window, out)
+
+
+@nb.njit(cache=True)
+def _in_box(
+    points: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]
+) -> NDArray[np.int64]:
+    out = np.empty(points.shape[0], np.int64)
+    m = 0
+    for i in range(points.shape[0]):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        if lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1] and lo[2] <= z <= hi[2]:
+            out[m] = i
+            m += 1
+    return out[:m]
 
 
 @nb.njit(cache=True)
@@ -214,7 +245,7 @@ def _build(
     out, and so are non-finite ones. The queries ``sel`` are finite and inside the box.
     ``shared``: the queries are points of ``ref`` (``query is ref``), hashed once.
     """
-    nr, nq = ref.shape[0], sel.shape[0]
+    nq = sel.shape[0]
     inv = 1.0 / cell  # a product rounds like the quotient; the cell slack covers either
     base = np.empty(3, np.int64)
     span = 1.0
@@ -223,20 +254,13 @@ def _build(
         span *= np.floor(hi[a] * inv) - base[a] + 2
     # The reference points in the box first: a few queries on many points (a line of sight,
     # the last undecided points of a scan) then touch only those afterwards.
-    inbox = np.empty(nr, np.int64)
-    m = 0
-    for i in range(nr):
-        x, y, z = ref[i, 0], ref[i, 1], ref[i, 2]
-        # NaN fails every comparison, so it is left out here too.
-        if lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1] and lo[2] <= z <= hi[2]:
-            inbox[m] = i
-            m += 1
+    inbox = _in_box(ref, lo, hi)  # NaN fails every comparison, so it is left out too
+    m = inbox.shape[0]
     # At most one cell per point and per cell of the box; a half-full table probes little.
     n_points = m if shared else m + nq
     size = 16
     while size < 2 * min(float(n_points), span):
         size *= 2
-    mask = np.int64(size - 1)
     table = np.full(size, -1, np.int64)
     ids = np.empty(size, np.int64)
     cell_key = np.empty(max(1, min(n_points, size)), np.int64)
@@ -245,20 +269,11 @@ def _build(
     q_cell = np.empty(nq, np.int64)
     last_key, last_id = np.int64(-1), np.int64(-1)
     for t in range(nq if shared else 0, nq + m):
-        if t < nq:
-            i = sel[t]
-            x, y, z = query[i, 0], query[i, 1], query[i, 2]
-        else:
-            i = inbox[t - nq]
-            x, y, z = ref[i, 0], ref[i, 1], ref[i, 2]
-        cx = np.int64(np.floor(x * inv)) - base[0]
-        cy = np.int64(np.floor(y * inv)) - base[1]
-        cz = np.int64(np.floor(z * inv)) - base[2]
-        key = (cx << 42) | (cy << 21) | cz
+        p = query if t < nq else ref
+        i = sel[t] if t < nq else inbox[t - nq]
+        key = _cell_key(p[i, 0], p[i, 1], p[i, 2], inv, base)
         if key != last_key:  # scan order is coherent: runs of points share a cell
-            s = _hash(key, mask)
-            while table[s] != -1 and table[s] != key:
-                s = (s + 1) & mask
+            s = _slot(table, key)
             if table[s] == -1:
                 table[s] = key
                 ids[s] = n_cells
@@ -272,10 +287,9 @@ def _build(
     if shared:  # each query is a reference point in the box: its cell is in the table
         for t in range(nq):
             i = sel[t]
-            cx = np.int64(np.floor(query[i, 0] * inv)) - base[0]
-            cy = np.int64(np.floor(query[i, 1] * inv)) - base[1]
-            cz = np.int64(np.floor(query[i, 2] * inv)) - base[2]
-            q_cell[t] = _lookup(table, ids, (cx << 42) | (cy << 21) | cz)
+            q_cell[t] = _lookup(
+                table, ids, _cell_key(query[i, 0], query[i, 1], query[i, 2], inv, base)
+            )
     # Counting sort of both point sets by cell id.
     r_start = np.zeros(n_cells + 1, np.int64)
     q_start = np.zeros(n_cells + 1, np.int64)
@@ -460,10 +474,12 @@ def count_neighbours(
         # the array (the same scan line). Those found there, if enough, decide it without a
         # cell search; the count is a lower bound measured as the cell search measures it.
         # One window of ``stop_at`` on either side, read sequentially.
-        if nb.get_num_threads() > 1 and q.shape[0] >= PARALLEL_MIN_QUERIES:
-            _scan_order_parallel(q, r, stop_at, stop_at, out)
+        threads = nb.get_num_threads()
+        if threads > 1 and q.shape[0] >= PARALLEL_MIN_QUERIES:
+            chunks = np.linspace(0, q.shape[0], 4 * threads + 1).astype(np.int64)
+            _scan_order_parallel(chunks, q, r, stop_at, stop_at, out)
         else:
-            _scan_order(q, r, stop_at, stop_at, out)
+            _scan_order(0, q.shape[0], q, r, stop_at, stop_at, out)
     order, starts = _bands(q, r, out < stop_at)
     for b in range(starts.shape[0] - 1):
         if starts[b + 1] > starts[b]:
@@ -500,20 +516,6 @@ def count_neighbours_reference(
     counts = cKDTree(p).query_ball_point(q[q_ok], r[q_ok], return_length=True)
     out[q_ok] = np.minimum(np.asarray(counts, dtype=np.int64), stop_at)
     return out
-
-
-@nb.njit(cache=True)
-def _in_box(
-    points: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]
-) -> NDArray[np.int64]:
-    out = np.empty(points.shape[0], np.int64)
-    m = 0
-    for i in range(points.shape[0]):
-        x, y, z = points[i, 0], points[i, 1], points[i, 2]
-        if lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1] and lo[2] <= z <= hi[2]:
-            out[m] = i
-            m += 1
-    return out[:m]
 
 
 def in_box(

@@ -17,7 +17,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.neighbours import _hash
+from reflectfilter.neighbours import _slot
 
 _BITS = 21
 _OFFSET = 1 << (_BITS - 1)
@@ -32,7 +32,6 @@ def _centroids(
     size = 16
     while size < 2 * n:
         size *= 2
-    mask = np.int64(size - 1)
     table = np.full(size, -1, np.int64)
     ids = np.empty(size, np.int32)
     voxel = np.full(n, -1, np.int32)  # the voxel of each point; sums come in a second pass
@@ -51,9 +50,7 @@ def _centroids(
             continue
         key = cx | (cy << 21) | (cz << 42)
         if key != last_key:  # scan order is coherent: runs of points share a voxel
-            s = _hash(key, mask)
-            while table[s] != -1 and table[s] != key:
-                s = (s + 1) & mask
+            s = _slot(table, key)
             if table[s] == -1:
                 table[s] = key
                 ids[s] = n_voxels
