@@ -8,6 +8,8 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
+from reflectfilter.neighbours import keep_nearest
+
 FloatArray = NDArray[np.float64]
 
 
@@ -272,19 +274,8 @@ def _nearest_along(uv: FloatArray, k: int) -> FloatArray:
                                 continue
                             ex = uv[j, 0] - x
                             ey = uv[j, 1] - y
-                            d2 = ex * ex + ey * ey
-                            if m == k and d2 >= best_d[k - 1]:
-                                continue
-                            s = m if m < k else k - 1
-                            while s > 0 and best_d[s - 1] > d2:
-                                best_d[s] = best_d[s - 1]
-                                best_j[s] = best_j[s - 1]
-                                s -= 1
-                            best_d[s] = d2
-                            best_j[s] = j
-                            if m < k:
-                                m += 1
-                    gx += step if step > 0 else 1
+                            m = keep_nearest(best_d, best_j, m, ex * ex + ey * ey, j)
+                    gx += step
             # Every point not yet seen lies at least ``ring`` cells away.
             reach = ring * cell
             if m == k and best_d[k - 1] <= reach * reach:

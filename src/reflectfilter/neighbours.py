@@ -536,6 +536,25 @@ def in_box(
 
 
 @nb.njit(cache=True)
+def keep_nearest(
+    best_d: NDArray[np.float64], best_i: NDArray[np.int64], m: int, d2: float, i: int
+) -> int:
+    """Put candidate ``i`` at squared distance ``d2`` into the ``m`` nearest so far (sorted,
+    at most ``len(best_d)``; an equal distance stays behind the earlier ones); the new ``m``."""
+    k = best_d.shape[0]
+    if m == k and d2 >= best_d[k - 1]:
+        return m
+    s = m if m < k else k - 1
+    while s > 0 and best_d[s - 1] > d2:
+        best_d[s] = best_d[s - 1]
+        best_i[s] = best_i[s - 1]
+        s -= 1
+    best_d[s] = d2
+    best_i[s] = i
+    return m + 1 if m < k else m
+
+
+@nb.njit(cache=True)
 def _nearest_cells(
     query: NDArray[np.float64],
     radius: float,
@@ -575,19 +594,8 @@ def _nearest_cells(
                     ey = ry[j] - y
                     ez = rz[j] - z
                     d2 = ex * ex + ey * ey + ez * ez
-                    if d2 >= r2 or (m == k and d2 >= best_d[k - 1]):
-                        continue
-                    # Insertion into the sorted list of the best so far.
-                    s = m if m < k else k - 1
-                    while s > 0 and best_d[s - 1] > d2:
-                        if s < k:
-                            best_d[s] = best_d[s - 1]
-                            best_i[s] = best_i[s - 1]
-                        s -= 1
-                    best_d[s] = d2
-                    best_i[s] = r_index[j]
-                    if m < k:
-                        m += 1
+                    if d2 < r2:
+                        m = keep_nearest(best_d, best_i, m, d2, r_index[j])
             for s in range(k):
                 if s < m:
                     dist[i, s] = np.sqrt(best_d[s])
