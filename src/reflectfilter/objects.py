@@ -138,17 +138,21 @@ def grow_extent(
     origin: FloatArray,
     cfg: ObjectConfig,
     sensor: SensorProfile,
+    considered: NDArray[np.bool_] | None = None,
 ) -> Rectangle:
     """The rectangle grown over the ``joinable`` points connected to the ``seeds``.
 
     Both sets are projected onto the rectangle's plane; joinable points further than
-    ``grow_limit`` from the rectangle are not considered. Points join across gaps of
-    ``grow_spacings`` beam spacings.
+    ``grow_limit`` from the rectangle are not considered (``considered``: that mask, if the
+    caller has it, :func:`joinable_near`). Points join across gaps of ``grow_spacings``
+    beam spacings.
     """
     plane = rect.plane
     if joinable.shape[0] == 0:
         return rect
-    near = plane.project(joinable)[joinable_near(rect, joinable, cfg)]
+    if considered is None:
+        considered = joinable_near(rect, joinable, cfg)
+    near = plane.project(joinable)[considered]
     if near.shape[0] == 0:
         return rect
     on_seeds = plane.project(seeds)

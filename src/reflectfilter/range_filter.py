@@ -115,6 +115,6 @@ def outside_box(
         np.ascontiguousarray(viewpoint.rotation_matrix()),
         np.asarray(cfg.min_xyz, dtype=np.float64),
         np.asarray(cfg.max_xyz, dtype=np.float64),
-        bool(np.array_equal(viewpoint.rotation, [1.0, 0.0, 0.0, 0.0])),
+        not viewpoint.rotates(),
     )
     return keep

@@ -74,6 +74,11 @@ class Pose:
         """``self ∘ other``: apply ``other`` first, then ``self``."""
         return Pose.from_matrix(self.matrix() @ other.matrix())
 
+    def rotates(self) -> bool:
+        """Whether the rotation is anything but exactly the identity (which then needs no
+        matrix product: a product with it rounds nothing, but costs a pass)."""
+        return not np.array_equal(self.rotation, [1.0, 0.0, 0.0, 0.0])
+
     def is_identity(self) -> bool:
         return bool(
             np.allclose(self.translation, 0.0) and np.allclose(np.abs(self.rotation[0]), 1.0)
@@ -207,7 +212,7 @@ class ScanTuple:
         """Points in the sensor frame (the inverse of the viewpoint applied)."""
         with np.errstate(invalid="ignore", over="ignore"):  # NaN/inf points stay NaN/inf
             local: FloatArray = self.xyz - self.origin
-            if not np.array_equal(self.viewpoint.rotation, [1.0, 0.0, 0.0, 0.0]):
+            if self.viewpoint.rotates():
                 local = local @ self.viewpoint.rotation_matrix()
         return local
 

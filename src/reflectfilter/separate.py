@@ -229,14 +229,14 @@ def _grow_until_stable(
     One pass reaches ``grow_limit`` beyond the rectangle; a pane wider than that (the 3DRef
     glass front: 8.6 m where the glass's own echoes cover 3.4 m) needs several.
     """
-    considered: NDArray[np.bool_] | None = None
+    previous: NDArray[np.bool_] | None = None
     for _ in range(cfg.behind.grow_passes):
         near = joinable_near(rect, crossings, cfg.objects)
-        if considered is not None and np.array_equal(near, considered):
+        if previous is not None and np.array_equal(near, previous):
             # The same points as the pass that made ``rect``: it would make ``rect`` again.
             return rect
-        considered = near
-        grown = grow_extent(rect, seeds, crossings, origin, cfg.objects, cfg.sensor)
+        previous = near
+        grown = grow_extent(rect, seeds, crossings, origin, cfg.objects, cfg.sensor, near)
         if grown.width * grown.height <= rect.width * rect.height * (1 + 1e-6):
             return grown
         rect = grown
