@@ -72,6 +72,23 @@ def in_vision_cone(
 
 
 @nb.njit(cache=True)
+def _in_rectangle(
+    x: float,
+    y: float,
+    z: float,
+    centre: FloatArray,
+    axes: FloatArray,
+    half: FloatArray,
+    margin: float,
+) -> bool:
+    """Whether a point on the plane lies in the rectangle widened by ``margin``."""
+    px, py, pz = x - centre[0], y - centre[1], z - centre[2]
+    u = px * axes[0, 0] + py * axes[0, 1] + pz * axes[0, 2]
+    v = px * axes[1, 0] + py * axes[1, 1] + pz * axes[1, 2]
+    return bool(abs(u) <= half[0] + margin and abs(v) <= half[1] + margin)
+
+
+@nb.njit(cache=True)
 def _on_and_behind(
     xyz: FloatArray,
     idx: NDArray[np.intp],
@@ -94,19 +111,13 @@ def _on_and_behind(
         i = idx[t]
         x, y, z = xyz[i, 0], xyz[i, 1], xyz[i, 2]
         sd = x * n0 + y * n1 + z * n2 + d
-        if abs(sd) <= plane_distance:
-            px, py, pz = x - sd * n0 - centre[0], y - sd * n1 - centre[1], z - sd * n2 - centre[2]
-            u = px * axes[0, 0] + py * axes[0, 1] + pz * axes[0, 2]
-            v = px * axes[1, 0] + py * axes[1, 1] + pz * axes[1, 2]
-            on[t] = abs(u) <= half[0] and abs(v) <= half[1]
-        elif sd < -behind_distance and s_origin > 0:
+        if abs(sd) <= plane_distance:  # its foot on the plane
+            on[t] = _in_rectangle(x - sd * n0, y - sd * n1, z - sd * n2, centre, axes, half, 0.0)
+        elif sd < -behind_distance and s_origin > 0:  # where its ray crosses the plane
             f = s_origin / (s_origin - sd)
-            px = o0 + f * (x - o0) - centre[0]
-            py = o1 + f * (y - o1) - centre[1]
-            pz = o2 + f * (z - o2) - centre[2]
-            u = px * axes[0, 0] + py * axes[0, 1] + pz * axes[0, 2]
-            v = px * axes[1, 0] + py * axes[1, 1] + pz * axes[1, 2]
-            behind[t] = abs(u) <= half[0] + margin and abs(v) <= half[1] + margin
+            behind[t] = _in_rectangle(
+                o0 + f * (x - o0), o1 + f * (y - o1), o2 + f * (z - o2), centre, axes, half, margin
+            )
     return on, behind
 
 
