@@ -29,17 +29,17 @@ from unittest import mock
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.clean import in_vision_cone
+from reflectfilter.prefilter.clean import in_vision_cone
 from reflectfilter.config import BoxFilterConfig, CleanConfig, RangeFilterConfig
 from reflectfilter.errors import MissingExtraError
-from reflectfilter.geometry import FloatArray, Plane, Rectangle, nearest_along_reference
-from reflectfilter.neighbours import (
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle, nearest_along_reference
+from reflectfilter.spatial.neighbours import (
     connected_within_reference,
     count_neighbours_reference,
     nearest_within_reference,
 )
-from reflectfilter.range_filter import box, distance_threshold
-from reflectfilter.reflections import identify_reflections_reference
+from reflectfilter.prefilter.range_filter import box, distance_threshold
+from reflectfilter.prefilter.reflections import identify_reflections_reference
 from reflectfilter.scan import Pose, ScanTuple
 
 
@@ -108,17 +108,17 @@ def unoptimised() -> Iterator[None]:
         _patches(
             stack,
             {
-                "reflectfilter.pipeline.scan_ranges": _ranges_unoptimised,
-                "reflectfilter.pipeline.outside_box": _outside_box_unoptimised,
-                "reflectfilter.outlier.count_neighbours": count_neighbours_reference,
-                "reflectfilter.pipeline.identify_reflections": identify_reflections_reference,
-                "reflectfilter.separate.on_and_behind": _on_and_behind_unoptimised,
-                "reflectfilter.objects.connected_within": connected_within_reference,
-                "reflectfilter.behind.nearest_within": nearest_within_reference,
-                "reflectfilter.pulses.nearest_within": nearest_within_reference,
-                "reflectfilter.checks.voxel_centroids": _voxel_centroids_small_gicp,
-                "reflectfilter.geometry._nearest_along": nearest_along_reference,
-                "reflectfilter.geometry.convex_hull_2d": _convex_hull_qhull,
+                "reflectfilter.prefilter.pipeline.scan_ranges": _ranges_unoptimised,
+                "reflectfilter.prefilter.pipeline.outside_box": _outside_box_unoptimised,
+                "reflectfilter.prefilter.outlier.count_neighbours": count_neighbours_reference,
+                "reflectfilter.prefilter.pipeline.identify_reflections": identify_reflections_reference,
+                "reflectfilter.prefilter.separate.on_and_behind": _on_and_behind_unoptimised,
+                "reflectfilter.prefilter.objects.connected_within": connected_within_reference,
+                "reflectfilter.prefilter.behind.nearest_within": nearest_within_reference,
+                "reflectfilter.prefilter.pulses.nearest_within": nearest_within_reference,
+                "reflectfilter.prefilter.checks.voxel_centroids": _voxel_centroids_small_gicp,
+                "reflectfilter.spatial.geometry._nearest_along": nearest_along_reference,
+                "reflectfilter.spatial.geometry.convex_hull_2d": _convex_hull_qhull,
             },
         )
         yield
@@ -279,9 +279,9 @@ def open3d_primitives(seed: int = 0) -> Iterator[None]:
         _patches(
             stack,
             {
-                "reflectfilter.outlier.count_neighbours": _count_open3d,
-                "reflectfilter.objects.ransac_plane": _ransac_open3d,
-                "reflectfilter.pipeline.IcpTarget": _Open3dTarget,
+                "reflectfilter.prefilter.outlier.count_neighbours": _count_open3d,
+                "reflectfilter.prefilter.objects.ransac_plane": _ransac_open3d,
+                "reflectfilter.prefilter.pipeline.IcpTarget": _Open3dTarget,
                 "small_gicp.align": _align_open3d,
             },
         )

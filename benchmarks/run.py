@@ -25,7 +25,7 @@ import numpy as np
 import reflectfilter
 from benchmarks.reference import open3d_primitives, unoptimised
 from reflectfilter.config import Config
-from reflectfilter.pipeline import PreFilter, Result
+from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.profiles import apply_profile, profile_for_scan
 from reflectfilter.scan import ScanTuple
 
@@ -272,7 +272,7 @@ def bench_cold_start(scan_path: Path, opts: Options) -> dict[str, Any]:
     # What part is the interpreter and the imports alone.
     t0 = time.perf_counter()
     subprocess.run(
-        [sys.executable, "-c", "import reflectfilter.cli, reflectfilter.pipeline"],
+        [sys.executable, "-c", "import reflectfilter.cli, reflectfilter.prefilter.pipeline"],
         env=_child_env(),
         check=True,
     )

@@ -52,7 +52,7 @@ def test_open3d_reference_runs_the_same_stages() -> None:
     pytest.importorskip("open3d", reason="Open3D is an optional extra: reflectfilter[open3d]")
     full = simulate(load_scene("paper-mirror"), seed=0).scan
     small = BenchScan("quarter", full.select(np.arange(0, len(full), 4)), Config())
-    from reflectfilter.pipeline import PreFilter
+    from reflectfilter.prefilter.pipeline import PreFilter
 
     ours_result = PreFilter(small.config).process(small.scan)
     ref = bench_open3d(small, QUICK, ours_result.labels)

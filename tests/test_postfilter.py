@@ -11,15 +11,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from reflectfilter.checks import CheckResult, TransformationResult, TypeChecks
+from reflectfilter.prefilter.checks import CheckResult, TransformationResult, TypeChecks
 from reflectfilter.cli import main
 from reflectfilter.config import Config
 from reflectfilter.errors import ScanDataError, ScanFormatError
 from reflectfilter.eval.postfilter import evaluate_real_sequence, score_run
-from reflectfilter.geometry import Plane, Rectangle
+from reflectfilter.spatial.geometry import Plane, Rectangle
 from reflectfilter.io import read_scan, write_scan
 from reflectfilter.labels import Label, ObjectType, Vote
-from reflectfilter.pipeline import DetectedObject, PreFilter, Result
+from reflectfilter.prefilter.pipeline import DetectedObject, PreFilter, Result
 from reflectfilter.postfilter import Detection, PostFilter, PostFilterRun, postfilter_sequence
 from reflectfilter.postfilter.detections import group_detections, rectangle_gap, same_object
 from reflectfilter.postfilter.evidence import CellCounts, PlaneGrid, grow_region

@@ -24,7 +24,7 @@ from reflectfilter.eval.real import (
 )
 from reflectfilter.io import read_scan
 from reflectfilter.profiles import profile_for_scan
-from reflectfilter.pulses import pulse_ids
+from reflectfilter.prefilter.pulses import pulse_ids
 from reflectfilter.scan import ScanTuple
 
 pytestmark = pytest.mark.shared

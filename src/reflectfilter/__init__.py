@@ -15,14 +15,14 @@ from reflectfilter.labels import Label, ObjectType
 from reflectfilter.scan import Pose, ScanTuple
 
 if TYPE_CHECKING:
-    from reflectfilter.pipeline import PreFilter, Result
+    from reflectfilter.prefilter.pipeline import PreFilter, Result
 
 
 def __getattr__(name: str) -> Any:
     # The pipeline (numba kernels, scipy, small_gicp) loads on first use, so that a process
     # that only hands scans to workers (``filter --jobs N``) starts fast.
     if name in ("PreFilter", "Result"):
-        from reflectfilter import pipeline
+        from reflectfilter.prefilter import pipeline
 
         return getattr(pipeline, name)
     raise AttributeError(f"module 'reflectfilter' has no attribute {name!r}")

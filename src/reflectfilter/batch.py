@@ -26,7 +26,7 @@ from reflectfilter.errors import ConfigError, MissingExtraError, ReflectFilterEr
 if TYPE_CHECKING:
     from rich.progress import Progress
 
-    from reflectfilter.pipeline import PreFilter
+    from reflectfilter.prefilter.pipeline import PreFilter
 
 #: (input scan, output scan, objects JSON or None)
 Target = tuple[Path, Path, Path | None]
@@ -43,7 +43,7 @@ def filter_one(target: Target, config: Path | None, profile: str | None) -> str:
     """
     from reflectfilter.cli import _summary, _write_outputs, load_config
     from reflectfilter.io import read_scan
-    from reflectfilter.pipeline import PreFilter
+    from reflectfilter.prefilter.pipeline import PreFilter
     from reflectfilter.profiles import profile_for_scan
 
     path, out_path, json_path = target

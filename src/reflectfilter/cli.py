@@ -152,7 +152,7 @@ def _filter_bag(
 ) -> None:
     from reflectfilter.io.bag import filter_bag
     from reflectfilter.io.console import bag_feedback
-    from reflectfilter.pipeline import PreFilter
+    from reflectfilter.prefilter.pipeline import PreFilter
 
     with bag_feedback(f"filtering {src.name}") as (progress, on_problem):
         summary = filter_bag(

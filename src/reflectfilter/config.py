@@ -234,7 +234,7 @@ class BehindConfig(_Section):
 
     Real glass both transmits and reflects, so behind one pane lie phantoms of the room and
     real surfaces outside. With ``per_point`` each point behind a mirror or glass plane is
-    decided on its own evidence (:mod:`reflectfilter.behind`); the object's type and checks
+    decided on its own evidence (:mod:`reflectfilter.prefilter.behind`); the object's type and checks
     stay the paper's. Off: every point behind a plane takes the object's type (the paper).
     """
 

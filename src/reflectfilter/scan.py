@@ -125,7 +125,7 @@ class ScanTuple:
         intensity: (n,) float32 intensity in device units.
         echo: (n,) uint8 return number of the point's pulse, 1 = first.
         beam: (n,) int64 pulse id shared by the echoes of one pulse, or ``None`` when the
-            source has none (then pulses are paired by direction, see :mod:`reflectfilter.pulses`).
+            source has none (then pulses are paired by direction, see :mod:`reflectfilter.prefilter.pulses`).
         fields: any other per-point field, carried through to the output untouched.
         viewpoint: sensor pose; ranges and rays start at its translation.
     """

@@ -19,7 +19,7 @@ from reflectfilter.errors import MissingExtraError, OutputError
 from reflectfilter.io import read_scan, write_scan
 from reflectfilter.io.bag import bag_info, filter_bag, iter_bag_scans
 from reflectfilter.io.sources import iter_scans
-from reflectfilter.pipeline import PreFilter
+from reflectfilter.prefilter.pipeline import PreFilter
 from reflectfilter.scan import ScanTuple
 
 FORMATS = ("ros1", "sqlite3", "mcap")

@@ -21,7 +21,7 @@ from reflectfilter.io.las import (  # noqa: E402
     read_las,
 )
 from reflectfilter.labels import Label  # noqa: E402
-from reflectfilter.pipeline import PreFilter  # noqa: E402
+from reflectfilter.prefilter.pipeline import PreFilter  # noqa: E402
 from reflectfilter.scan import Pose, ScanTuple  # noqa: E402
 
 

@@ -21,7 +21,7 @@ from reflectfilter.io.ros import (
     parse_multi_echo,
 )
 from reflectfilter.io.sources import ScanKey, StreamFilter, iter_scans
-from reflectfilter.pipeline import PreFilter
+from reflectfilter.prefilter.pipeline import PreFilter
 from reflectfilter.scan import ScanTuple
 
 

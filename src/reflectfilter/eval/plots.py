@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from reflectfilter.labels import Label
-from reflectfilter.pipeline import Result
+from reflectfilter.prefilter.pipeline import Result
 from reflectfilter.scan import ScanTuple
 
 LABEL_COLOURS = {

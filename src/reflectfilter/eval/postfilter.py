@@ -28,8 +28,8 @@ from reflectfilter.errors import ScanFormatError
 from reflectfilter.eval.metrics import PointReport, point_report
 from reflectfilter.eval.report import fmt, target_table
 from reflectfilter.eval.simulated import truth_labels
-from reflectfilter.geometry import FloatArray, Rectangle
-from reflectfilter.pipeline import PreFilter, Result
+from reflectfilter.spatial.geometry import FloatArray, Rectangle
+from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.postfilter import PostFilterRun, postfilter_sequence
 from reflectfilter.scan import ScanTuple
 from reflectfilter.sim.sensor import SensorModel

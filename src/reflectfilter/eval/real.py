@@ -20,12 +20,12 @@ import numpy as np
 from numpy.typing import NDArray
 from rich.table import Table
 
-from reflectfilter.clean import BEHIND_LABEL
+from reflectfilter.prefilter.clean import BEHIND_LABEL
 from reflectfilter.config import Config
 from reflectfilter.errors import ConfigError, ScanFormatError
 from reflectfilter.eval.metrics import IGNORE, PointReport, point_report
 from reflectfilter.labels import Label
-from reflectfilter.pipeline import PreFilter, Result
+from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.scan import ScanTuple
 
 #: Label mappings by name: data-set label → output label; others are ignored.

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import Config
 from reflectfilter.eval.metrics import ObjectMatch, PointReport, match_objects, point_report
 from reflectfilter.labels import Label
-from reflectfilter.pipeline import PreFilter, Result
+from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.sim import GroundTruth, SimulatedScan, TruthClass, load_scene, simulate
 
 #: The label the filter should give each truth class.

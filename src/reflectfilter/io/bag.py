@@ -1021,7 +1021,7 @@ def filter_bag(
 ) -> BagSummary:
     """Filter every scan of ``src`` and write ``dst``: all input messages plus the results.
 
-    ``process`` maps a scan to a :class:`reflectfilter.pipeline.Result` (e.g.
+    ``process`` maps a scan to a :class:`reflectfilter.prefilter.pipeline.Result` (e.g.
     ``PreFilter(config).process``); ``options`` choose the source as in :class:`BagScans`.
     ``progress(messages_done, messages_total, scans_done)`` is called a few times a second.
     """

@@ -252,7 +252,7 @@ def _grid(values: NDArray[np.float64]) -> tuple[float, float]:
 
 def _pulse_counts(scan: ScanTuple) -> NDArray[np.uint8]:
     """number_of_returns of each point: the highest echo number of its pulse."""
-    from reflectfilter.pulses import pulse_ids
+    from reflectfilter.prefilter.pulses import pulse_ids
 
     _, ids = np.unique(pulse_ids(scan), return_inverse=True)
     ids = ids.reshape(-1)
@@ -265,7 +265,7 @@ def _pulse_counts(scan: ScanTuple) -> NDArray[np.uint8]:
 def write_las(path: StrPath, scan: ScanTuple, *, compress: bool | None = None) -> None:
     """Write a scan as LAS 1.4 (LAZ when the name ends in .laz or ``compress``), atomically.
 
-    A ``label`` field (as :meth:`reflectfilter.pipeline.Result.labelled_scan` adds) goes to
+    A ``label`` field (as :meth:`reflectfilter.prefilter.pipeline.Result.labelled_scan` adds) goes to
     the classification field with the documented codes; ``rx ry rz`` and other fields to
     extra bytes. Intensity is rounded to the LAS uint16 range.
     """

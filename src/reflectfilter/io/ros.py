@@ -9,7 +9,7 @@ wrap into messages. So a ROS node can call these functions on the messages it re
 Pulse pairing of one cloud (SPEC §1): an ``echo``/``return``/``return_number`` field gives
 the echo number and ``beam`` the pulse id; without ``beam``, the echoes of one pulse are
 the points that share ``ring`` and firing time (``t``, ``time``, ...) or ``ring`` and a column
-index; with neither, pairing is left to :func:`reflectfilter.pulses.pulse_ids` (direction).
+index; with neither, pairing is left to :func:`reflectfilter.prefilter.pulses.pulse_ids` (direction).
 
 >>> import numpy as np
 >>> from types import SimpleNamespace as NS
@@ -371,7 +371,7 @@ class RectangleMarker:
 
 
 def object_markers(objects_json: Mapping[str, Any]) -> list[RectangleMarker]:
-    """Markers of the objects of :meth:`reflectfilter.pipeline.Result.objects_json`."""
+    """Markers of the objects of :meth:`reflectfilter.prefilter.pipeline.Result.objects_json`."""
     out: list[RectangleMarker] = []
     for obj in objects_json.get("objects", []):
         kind = str(obj["type"])

@@ -37,7 +37,7 @@ from reflectfilter.scan import ScanTuple
 
 if TYPE_CHECKING:
     from reflectfilter.config import Config
-    from reflectfilter.pipeline import Result
+    from reflectfilter.prefilter.pipeline import Result
 
 __all__ = ["FILE_SUFFIXES", "ScanKey", "StreamFilter", "iter_scans"]
 
@@ -107,12 +107,12 @@ def _read_file(path: Path, options: dict[str, Any]) -> ScanTuple:
 class StreamFilter:
     """The pre-filter for a stream of scans: push them one at a time.
 
-    Keeps one :class:`~reflectfilter.pipeline.PreFilter` (one configuration) and running
+    Keeps one :class:`~reflectfilter.prefilter.pipeline.PreFilter` (one configuration) and running
     totals; nothing of a scan is kept after :meth:`push` returns, so memory stays flat.
     """
 
     def __init__(self, config: Config | None = None) -> None:
-        from reflectfilter.pipeline import PreFilter
+        from reflectfilter.prefilter.pipeline import PreFilter
 
         self.prefilter = PreFilter(config)
         self.scans = 0

@@ -16,8 +16,8 @@ import numpy as np
 
 from reflectfilter.config import Config
 from reflectfilter.errors import OutputError, ScanDataError, ScanFormatError
-from reflectfilter.geometry import FloatArray
-from reflectfilter.pipeline import PreFilter, Result
+from reflectfilter.spatial.geometry import FloatArray
+from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.postfilter.history import PostFilterRun, postfilter_sequence
 from reflectfilter.postfilter.output import Phantoms, fused_map, objects_json
 from reflectfilter.postfilter.poses import PoseTable

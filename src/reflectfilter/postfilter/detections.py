@@ -14,13 +14,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.clean import SURFACE_LABEL, on_surface
+from reflectfilter.prefilter.clean import SURFACE_LABEL, on_surface
 from reflectfilter.config import Config, PostFilterConfig
-from reflectfilter.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.labels import ObjectType
-from reflectfilter.pipeline import DetectedObject, Result
-from reflectfilter.pulses import pulse_ids
-from reflectfilter.range_filter import box, distance_threshold
+from reflectfilter.prefilter.pipeline import DetectedObject, Result
+from reflectfilter.prefilter.pulses import pulse_ids
+from reflectfilter.prefilter.range_filter import box, distance_threshold
 from reflectfilter.scan import ScanTuple
 
 #: Labels the pre-filter gives the points on an object's plane.

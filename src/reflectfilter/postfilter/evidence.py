@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from reflectfilter.config import Config
-from reflectfilter.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.labels import Label
 from reflectfilter.postfilter.detections import ScanEntry
 

@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.checks import CheckResult, TypeChecks
+from reflectfilter.prefilter.checks import CheckResult, TypeChecks
 from reflectfilter.config import CheckConfig, Config, VoteMode
-from reflectfilter.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.labels import ObjectType, Vote
 from reflectfilter.postfilter.detections import (
     Detection,

@@ -24,12 +24,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.checks import IcpTarget
+from reflectfilter.prefilter.checks import IcpTarget
 from reflectfilter.config import Config
 from reflectfilter.errors import ScanDataError
-from reflectfilter.geometry import FloatArray, Rectangle
+from reflectfilter.spatial.geometry import FloatArray, Rectangle
 from reflectfilter.labels import ObjectType
-from reflectfilter.pipeline import PreFilter, Result
+from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.postfilter.detections import (
     Detection,
     ScanEntry,
@@ -66,7 +66,7 @@ class FinalScan:
 def rectangle_distance(point: FloatArray, rect: Rectangle) -> float:
     """Distance from a point to the nearest point of a rectangle.
 
-    >>> from reflectfilter.geometry import Plane
+    >>> from reflectfilter.spatial.geometry import Plane
     >>> r = Rectangle(Plane(np.array([0.0, -1, 0]), 1.0), np.array([0.0, 1, 0]),
     ...               np.array([[1.0, 0, 0], [0, 0, 1.0]]), np.array([0.5, 0.5]))
     >>> round(rectangle_distance(np.array([1.5, -2.0, 0.0]), r), 6)

@@ -12,7 +12,7 @@ seen through (``behind_glass``):
   the scan's own geometry, which pose errors cannot spoil; the fusion widens an object and
   settles its type, it does not overrule a scan on its own points;
 - elsewhere, behind a mirror: with ``behind.per_point``, decided point by point by
-  :func:`reflectfilter.behind.decide_behind` on the fused plane, "lands on the room" asking
+  :func:`reflectfilter.prefilter.behind.decide_behind` on the fused plane, "lands on the room" asking
   the valid points of *every* scan of the history; without, all phantoms (the paper);
 - elsewhere, behind glass: real (the paper). The landing test cannot tell a real floor,
   ceiling or side wall behind a vertical pane from its reflection (both lie where the other
@@ -29,11 +29,11 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.behind import SightLines, decide_behind
-from reflectfilter.checks import IcpTarget
-from reflectfilter.clean import BEHIND_LABEL, SURFACE_LABEL, in_vision_cone, on_surface
+from reflectfilter.prefilter.behind import SightLines, decide_behind
+from reflectfilter.prefilter.checks import IcpTarget
+from reflectfilter.prefilter.clean import BEHIND_LABEL, SURFACE_LABEL, in_vision_cone, on_surface
 from reflectfilter.config import Config
-from reflectfilter.geometry import FloatArray
+from reflectfilter.spatial.geometry import FloatArray
 from reflectfilter.labels import Label, ObjectType
 from reflectfilter.postfilter.detections import ScanEntry
 from reflectfilter.postfilter.evidence import pane_echoes

@@ -27,8 +27,8 @@ The evidence is summed as log-odds of a phantom (weights in :class:`BehindConfig
 positive sum is a phantom.
 
 >>> import numpy as np
->>> from reflectfilter.geometry import Plane
->>> from reflectfilter.checks import IcpTarget
+>>> from reflectfilter.spatial.geometry import Plane
+>>> from reflectfilter.prefilter.checks import IcpTarget
 >>> plane = Plane(np.array([-1.0, 0, 0]), 5.0)  # x = 5, the sensor at the origin in front
 >>> wall = np.array([[0.0, y, z] for y in np.arange(-1, 1, 0.05) for z in (-0.05, 0, 0.05)])
 >>> room = np.vstack([wall + [2.0, 0, 0], wall - [1.0, 0, 0]])  # walls at x = 2 and x = -1
@@ -49,11 +49,11 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.checks import IcpTarget
+from reflectfilter.prefilter.checks import IcpTarget
 from reflectfilter.config import BehindConfig, SensorProfile
-from reflectfilter.geometry import FloatArray, Plane
+from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.labels import ObjectType
-from reflectfilter.neighbours import nearest_within
+from reflectfilter.spatial.neighbours import nearest_within
 
 #: Evidence values: for a phantom, none, for a real surface.
 PHANTOM, NONE, REAL = 1, 0, -1

@@ -15,11 +15,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import CleanConfig
-from reflectfilter.geometry import FloatArray, Rectangle
+from reflectfilter.spatial.geometry import FloatArray, Rectangle
 from reflectfilter.labels import Label, ObjectType
 
 if TYPE_CHECKING:
-    from reflectfilter.separate import FoundObject
+    from reflectfilter.prefilter.separate import FoundObject
 
 SURFACE_LABEL = {
     ObjectType.MIRROR: Label.MIRROR_SURFACE,
@@ -50,7 +50,7 @@ def in_vision_cone(
 ) -> NDArray[np.bool_]:
     """Points behind the plane whose ray from ``origin`` crosses the widened rectangle.
 
-    >>> from reflectfilter.geometry import Plane
+    >>> from reflectfilter.spatial.geometry import Plane
     >>> plane = Plane(np.array([-1.0, 0, 0]), 2.0)  # x = 2, normal towards the sensor at 0
     >>> rect = Rectangle(plane, np.array([2.0, 0, 0]), np.array([[0, 1.0, 0], [0, 0, 1.0]]),
     ...                  np.array([0.5, 0.5]))
@@ -126,7 +126,7 @@ def on_and_behind(
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """:func:`on_surface` and :func:`in_vision_cone` of the points ``xyz[idx]`` in one pass.
 
-    >>> from reflectfilter.geometry import Plane
+    >>> from reflectfilter.spatial.geometry import Plane
     >>> plane = Plane(np.array([-1.0, 0, 0]), 2.0)
     >>> rect = Rectangle(plane, np.array([2.0, 0, 0]), np.array([[0, 1.0, 0], [0, 0, 1.0]]),
     ...                  np.array([0.5, 0.5]))

@@ -1,8 +1,8 @@
 import numpy as np
 
-from reflectfilter.clean import in_vision_cone, on_and_behind, on_surface
+from reflectfilter.prefilter.clean import in_vision_cone, on_and_behind, on_surface
 from reflectfilter.config import CleanConfig
-from reflectfilter.geometry import Plane, Rectangle
+from reflectfilter.spatial.geometry import Plane, Rectangle
 
 
 def _pane() -> Rectangle:

@@ -3,7 +3,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from reflectfilter.voxels import voxel_centroids
+from reflectfilter.spatial.voxels import voxel_centroids
 
 
 def _sorted(points: np.ndarray) -> np.ndarray:

@@ -4,7 +4,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
-from reflectfilter.neighbours import (
+from reflectfilter.spatial.neighbours import (
     count_neighbours,
     count_neighbours_reference,
     nearest_within,
@@ -77,7 +77,7 @@ def test_points_in_scan_order_are_decided_beside_themselves_with_the_same_counts
 
 
 def test_parallel_and_serial_paths_agree(monkeypatch: pytest.MonkeyPatch) -> None:
-    from reflectfilter import neighbours
+    from reflectfilter.spatial import neighbours
 
     rng = np.random.default_rng(5)
     pts = _scan_like(rng, 6000)
@@ -140,7 +140,7 @@ def test_matches_reference_on_random_clouds(n: int, seed: int, scale: float, sto
 
 
 def test_clusters_equal_the_all_pairs_form() -> None:
-    from reflectfilter.neighbours import connected_within, connected_within_reference
+    from reflectfilter.spatial.neighbours import connected_within, connected_within_reference
 
     rng = np.random.default_rng(7)
     pts = _scan_like(rng, 4000)
@@ -158,7 +158,7 @@ def test_clusters_equal_the_all_pairs_form() -> None:
 @settings(max_examples=40, deadline=None)
 @given(n=st.integers(1, 150), seed=st.integers(0, 2**32 - 1), wide=st.booleans())
 def test_clusters_match_reference_on_random_clouds(n: int, seed: int, wide: bool) -> None:
-    from reflectfilter.neighbours import connected_within, connected_within_reference
+    from reflectfilter.spatial.neighbours import connected_within, connected_within_reference
 
     rng = np.random.default_rng(seed)
     pts = rng.normal(0, 1, (n, 3)).round(2)  # duplicates and exact ties

@@ -2,7 +2,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from reflectfilter.geometry import (
+from reflectfilter.spatial.geometry import (
     Plane,
     Rectangle,
     _nearest_along,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reflectfilter.behind import (
+from reflectfilter.prefilter.behind import (
     NONE,
     PHANTOM,
     REAL,
@@ -21,12 +21,12 @@ from reflectfilter.behind import (
     lands_on_room,
     pulse_evidence,
 )
-from reflectfilter.checks import IcpTarget
-from reflectfilter.clean import clean_scan_tuple
+from reflectfilter.prefilter.checks import IcpTarget
+from reflectfilter.prefilter.clean import clean_scan_tuple
 from reflectfilter.config import BehindConfig, SensorProfile
-from reflectfilter.geometry import Plane, Rectangle
+from reflectfilter.spatial.geometry import Plane, Rectangle
 from reflectfilter.labels import Label, ObjectType
-from reflectfilter.separate import FoundObject
+from reflectfilter.prefilter.separate import FoundObject
 
 PLANE = Plane(np.array([-1.0, 0.0, 0.0]), 5.0)  # x = 5, normal towards the sensor
 ORIGIN = np.zeros(3)

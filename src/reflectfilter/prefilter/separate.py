@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.behind import BehindDecision, SightLines, decide_behind, lands_on_room
-from reflectfilter.checks import (
+from reflectfilter.prefilter.behind import BehindDecision, SightLines, decide_behind, lands_on_room
+from reflectfilter.prefilter.checks import (
     IcpTarget,
     TypeChecks,
     intensity_variation,
@@ -23,18 +23,18 @@ from reflectfilter.checks import (
     transformation_check,
     vote,
 )
-from reflectfilter.clean import on_and_behind
+from reflectfilter.prefilter.clean import on_and_behind
 from reflectfilter.config import Config
-from reflectfilter.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.labels import ObjectType
-from reflectfilter.objects import (
+from reflectfilter.prefilter.objects import (
     PlaneCandidate,
     cluster,
     grow_extent,
     joinable_near,
     plane_crossings,
 )
-from reflectfilter.pulses import pulse_ids
+from reflectfilter.prefilter.pulses import pulse_ids
 from reflectfilter.scan import ScanTuple
 
 
@@ -317,7 +317,7 @@ def _coplanar_panes(
 
 
 class _PerPoint:
-    """Issue 4: the per-point decision behind a plane (:mod:`reflectfilter.behind`).
+    """Issue 4: the per-point decision behind a plane (:mod:`reflectfilter.prefilter.behind`).
 
     The scan's pulses and its returns by direction are built on first use, once per scan.
     """

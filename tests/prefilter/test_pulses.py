@@ -1,6 +1,6 @@
 import numpy as np
 
-from reflectfilter.pulses import azimuth_step, pulse_ids
+from reflectfilter.prefilter.pulses import azimuth_step, pulse_ids
 from reflectfilter.scan import ScanTuple
 
 

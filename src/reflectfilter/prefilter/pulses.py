@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.neighbours import nearest_within
+from reflectfilter.spatial.neighbours import nearest_within
 from reflectfilter.scan import ScanTuple
 
 

@@ -1,7 +1,7 @@
 import numpy as np
 
 from reflectfilter.config import ReflectionConfig
-from reflectfilter.reflections import identify_reflections
+from reflectfilter.prefilter.reflections import identify_reflections
 
 
 def test_known_echo_discontinuities() -> None:
@@ -28,7 +28,7 @@ def test_empty() -> None:
 
 
 def test_fast_path_equals_the_sort_based_reference() -> None:
-    from reflectfilter.reflections import identify_reflections_reference
+    from reflectfilter.prefilter.reflections import identify_reflections_reference
 
     rng = np.random.default_rng(0)
     cfg = ReflectionConfig()

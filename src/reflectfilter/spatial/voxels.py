@@ -17,7 +17,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.neighbours import _slot
+from reflectfilter.spatial.neighbours import _slot
 
 _BITS = 21
 _OFFSET = 1 << (_BITS - 1)

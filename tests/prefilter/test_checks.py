@@ -1,6 +1,6 @@
 import numpy as np
 
-from reflectfilter.checks import (
+from reflectfilter.prefilter.checks import (
     CheckResult,
     IcpTarget,
     intensity_variation,
@@ -10,7 +10,7 @@ from reflectfilter.checks import (
     vote,
 )
 from reflectfilter.config import CheckConfig, VoteMode
-from reflectfilter.geometry import Plane
+from reflectfilter.spatial.geometry import Plane
 from reflectfilter.labels import ObjectType, Vote
 
 CFG = CheckConfig()

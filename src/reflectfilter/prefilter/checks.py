@@ -16,10 +16,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig, VoteMode
-from reflectfilter.geometry import FloatArray, Plane
+from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.labels import ObjectType, Vote
-from reflectfilter.neighbours import in_box
-from reflectfilter.voxels import voxel_centroids
+from reflectfilter.spatial.neighbours import in_box
+from reflectfilter.spatial.voxels import voxel_centroids
 
 
 @dataclass(frozen=True, slots=True)
