@@ -29,18 +29,16 @@ from unittest import mock
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.prefilter.clean import in_vision_cone
 from reflectfilter.config import BoxFilterConfig, CleanConfig, RangeFilterConfig
 from reflectfilter.errors import MissingExtraError
-from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle, nearest_along_reference
-from reflectfilter.spatial.neighbours import (
-    connected_within_reference,
-    count_neighbours_reference,
-    nearest_within_reference,
-)
+from reflectfilter.prefilter.clean import in_vision_cone
 from reflectfilter.prefilter.range_filter import box, distance_threshold
 from reflectfilter.prefilter.reflections import identify_reflections_reference
 from reflectfilter.scan import Pose, ScanTuple
+from reflectfilter.spatial.clusters import connected_within_reference
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle, nearest_along_reference
+from reflectfilter.spatial.nearest import nearest_within_reference
+from reflectfilter.spatial.radius import count_neighbours_reference
 
 
 def _ranges_unoptimised(

@@ -11,24 +11,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from reflectfilter.prefilter.checks import CheckResult, TransformationResult, TypeChecks
 from reflectfilter.cli import main
 from reflectfilter.config import Config
 from reflectfilter.errors import ScanDataError, ScanFormatError
 from reflectfilter.eval.postfilter import evaluate_real_sequence, score_run
-from reflectfilter.spatial.geometry import Plane, Rectangle
 from reflectfilter.io import read_scan, write_scan
 from reflectfilter.labels import Label, ObjectType, Vote
-from reflectfilter.prefilter.pipeline import DetectedObject, PreFilter, Result
 from reflectfilter.postfilter import Detection, PostFilter, PostFilterRun, postfilter_sequence
 from reflectfilter.postfilter.detections import group_detections, rectangle_gap, same_object
 from reflectfilter.postfilter.evidence import CellCounts, PlaneGrid, grow_region
 from reflectfilter.postfilter.fusion import type_score
 from reflectfilter.postfilter.output import Phantoms, fused_map, objects_json
 from reflectfilter.postfilter.poses import PoseTable
+from reflectfilter.prefilter.checks import CheckResult, TransformationResult, TypeChecks
+from reflectfilter.prefilter.pipeline import DetectedObject, PreFilter, Result
 from reflectfilter.scan import Pose, ScanTuple
 from reflectfilter.sim import SensorModel, SimulatedScan
 from reflectfilter.sim.trajectory import load_trajectory, simulate_trajectory
+from reflectfilter.spatial.geometry import Plane, Rectangle
 
 #: The synthetic wall: the plane y = 2 facing the sensors (at y = 0).
 PLANE = Plane(np.array([0.0, -1.0, 0.0]), 2.0)

@@ -23,8 +23,8 @@ from reflectfilter.eval.real import (
     target_rows,
 )
 from reflectfilter.io import read_scan
-from reflectfilter.profiles import profile_for_scan
 from reflectfilter.prefilter.pulses import pulse_ids
+from reflectfilter.profiles import profile_for_scan
 from reflectfilter.scan import ScanTuple
 
 pytestmark = pytest.mark.shared

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from reflectfilter.config import BehindConfig, SensorProfile
+from reflectfilter.labels import Label, ObjectType
 from reflectfilter.prefilter.behind import (
     NONE,
     PHANTOM,
@@ -23,10 +25,8 @@ from reflectfilter.prefilter.behind import (
 )
 from reflectfilter.prefilter.checks import IcpTarget
 from reflectfilter.prefilter.clean import clean_scan_tuple
-from reflectfilter.config import BehindConfig, SensorProfile
-from reflectfilter.spatial.geometry import Plane, Rectangle
-from reflectfilter.labels import Label, ObjectType
 from reflectfilter.prefilter.separate import FoundObject
+from reflectfilter.spatial.geometry import Plane, Rectangle
 
 PLANE = Plane(np.array([-1.0, 0.0, 0.0]), 5.0)  # x = 5, normal towards the sensor
 ORIGIN = np.zeros(3)

@@ -1,5 +1,7 @@
 import numpy as np
 
+from reflectfilter.config import CheckConfig, VoteMode
+from reflectfilter.labels import ObjectType, Vote
 from reflectfilter.prefilter.checks import (
     CheckResult,
     IcpTarget,
@@ -9,9 +11,7 @@ from reflectfilter.prefilter.checks import (
     transformation_check,
     vote,
 )
-from reflectfilter.config import CheckConfig, VoteMode
 from reflectfilter.spatial.geometry import Plane
-from reflectfilter.labels import ObjectType, Vote
 
 CFG = CheckConfig()
 

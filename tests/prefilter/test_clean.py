@@ -1,7 +1,7 @@
 import numpy as np
 
-from reflectfilter.prefilter.clean import in_vision_cone, on_and_behind, on_surface
 from reflectfilter.config import CleanConfig
+from reflectfilter.prefilter.clean import in_vision_cone, on_and_behind, on_surface
 from reflectfilter.spatial.geometry import Plane, Rectangle
 
 

@@ -1,8 +1,8 @@
 import numpy as np
 
 from reflectfilter.config import ObjectConfig, SensorProfile
-from reflectfilter.spatial.geometry import Plane, Rectangle
 from reflectfilter.prefilter.objects import cluster, identify_objects, joinable_near, ransac_plane
+from reflectfilter.spatial.geometry import Plane, Rectangle
 
 
 def _pane(rng: np.random.Generator, n: int = 600) -> np.ndarray:

@@ -28,13 +28,13 @@ from reflectfilter.errors import ScanFormatError
 from reflectfilter.eval.metrics import PointReport, point_report
 from reflectfilter.eval.report import fmt, target_table
 from reflectfilter.eval.simulated import truth_labels
-from reflectfilter.spatial.geometry import FloatArray, Rectangle
-from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.postfilter import PostFilterRun, postfilter_sequence
+from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.scan import ScanTuple
 from reflectfilter.sim.sensor import SensorModel
 from reflectfilter.sim.trajectory import load_trajectory, simulate_trajectory
 from reflectfilter.sim.truth import SimulatedScan, TrueObject
+from reflectfilter.spatial.geometry import FloatArray, Rectangle
 
 #: A fused pane counts where it lies within this distance of the true pane's plane.
 COVER_OFFSET = 0.05

@@ -20,11 +20,11 @@ import numpy as np
 from numpy.typing import NDArray
 from rich.table import Table
 
-from reflectfilter.prefilter.clean import BEHIND_LABEL
 from reflectfilter.config import Config
 from reflectfilter.errors import ConfigError, ScanFormatError
 from reflectfilter.eval.metrics import IGNORE, PointReport, point_report
 from reflectfilter.labels import Label
+from reflectfilter.prefilter.clean import BEHIND_LABEL
 from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.scan import ScanTuple
 

@@ -16,12 +16,12 @@ import numpy as np
 
 from reflectfilter.config import Config
 from reflectfilter.errors import OutputError, ScanDataError, ScanFormatError
-from reflectfilter.spatial.geometry import FloatArray
-from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.postfilter.history import PostFilterRun, postfilter_sequence
 from reflectfilter.postfilter.output import Phantoms, fused_map, objects_json
 from reflectfilter.postfilter.poses import PoseTable
+from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.scan import Pose, ScanTuple
+from reflectfilter.spatial.geometry import FloatArray
 
 #: Suffixes a re-labelled scan keeps; anything else is written as PCD.
 _WRITABLE = (".pcd", ".ply")

@@ -14,14 +14,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.prefilter.clean import SURFACE_LABEL, on_surface
 from reflectfilter.config import Config, PostFilterConfig
-from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.labels import ObjectType
+from reflectfilter.prefilter.clean import SURFACE_LABEL, on_surface
 from reflectfilter.prefilter.pipeline import DetectedObject, Result
 from reflectfilter.prefilter.pulses import pulse_ids
 from reflectfilter.prefilter.range_filter import box, distance_threshold
 from reflectfilter.scan import ScanTuple
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
 #: Labels the pre-filter gives the points on an object's plane.
 SURFACE_LABELS = np.array(sorted({int(v) for v in SURFACE_LABEL.values()}), np.uint8)

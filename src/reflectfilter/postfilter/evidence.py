@@ -24,9 +24,9 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from reflectfilter.config import Config
-from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.labels import Label
 from reflectfilter.postfilter.detections import ScanEntry
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
 
 def _empty() -> FloatArray:

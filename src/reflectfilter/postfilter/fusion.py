@@ -15,9 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.prefilter.checks import CheckResult, TypeChecks
 from reflectfilter.config import CheckConfig, Config, VoteMode
-from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.labels import ObjectType, Vote
 from reflectfilter.postfilter.detections import (
     Detection,
@@ -33,6 +31,8 @@ from reflectfilter.postfilter.evidence import (
     grow_region,
     scan_evidence,
 )
+from reflectfilter.prefilter.checks import CheckResult, TypeChecks
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
 #: Share of a view's cells (in grown regions) that makes it a view of a region.
 SHARED_VIEW = 0.25

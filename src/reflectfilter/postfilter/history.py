@@ -24,12 +24,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.prefilter.checks import IcpTarget
 from reflectfilter.config import Config
 from reflectfilter.errors import ScanDataError
-from reflectfilter.spatial.geometry import FloatArray, Rectangle
 from reflectfilter.labels import ObjectType
-from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.postfilter.detections import (
     Detection,
     ScanEntry,
@@ -41,7 +38,10 @@ from reflectfilter.postfilter.detections import (
 from reflectfilter.postfilter.evidence import Evidence, Explainer, scan_evidence
 from reflectfilter.postfilter.fusion import FusedObject, fuse
 from reflectfilter.postfilter.relabel import relabel, room_target
+from reflectfilter.prefilter.checks import IcpTarget
+from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.scan import ScanTuple
+from reflectfilter.spatial.geometry import FloatArray, Rectangle
 
 
 @dataclass(slots=True)

@@ -29,15 +29,15 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.prefilter.behind import SightLines, decide_behind
-from reflectfilter.prefilter.checks import IcpTarget
-from reflectfilter.prefilter.clean import BEHIND_LABEL, SURFACE_LABEL, in_vision_cone, on_surface
 from reflectfilter.config import Config
-from reflectfilter.spatial.geometry import FloatArray
 from reflectfilter.labels import Label, ObjectType
 from reflectfilter.postfilter.detections import ScanEntry
 from reflectfilter.postfilter.evidence import pane_echoes
 from reflectfilter.postfilter.fusion import FusedObject
+from reflectfilter.prefilter.behind import SightLines, decide_behind
+from reflectfilter.prefilter.checks import IcpTarget
+from reflectfilter.prefilter.clean import BEHIND_LABEL, SURFACE_LABEL, in_vision_cone, on_surface
+from reflectfilter.spatial.geometry import FloatArray
 
 #: Earlier forms of the per-point decision took the pulses of the pane's own echoes apart;
 #: the current one reads them off ``pulse``. Either is called right.

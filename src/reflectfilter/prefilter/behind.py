@@ -49,11 +49,11 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.prefilter.checks import IcpTarget
 from reflectfilter.config import BehindConfig, SensorProfile
-from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.labels import ObjectType
-from reflectfilter.spatial.neighbours import nearest_within
+from reflectfilter.prefilter.checks import IcpTarget
+from reflectfilter.spatial.geometry import FloatArray, Plane
+from reflectfilter.spatial.nearest import nearest_within
 
 #: Evidence values: for a phantom, none, for a real surface.
 PHANTOM, NONE, REAL = 1, 0, -1

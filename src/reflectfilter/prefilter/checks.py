@@ -16,9 +16,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig, VoteMode
-from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.labels import ObjectType, Vote
-from reflectfilter.spatial.neighbours import in_box
+from reflectfilter.spatial.cells import in_box
+from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.spatial.voxels import voxel_centroids
 
 

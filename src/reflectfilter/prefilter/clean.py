@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import CleanConfig
-from reflectfilter.spatial.geometry import FloatArray, Rectangle
 from reflectfilter.labels import Label, ObjectType
+from reflectfilter.spatial.geometry import FloatArray, Rectangle
 
 if TYPE_CHECKING:
     from reflectfilter.prefilter.separate import FoundObject

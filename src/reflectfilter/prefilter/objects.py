@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import ObjectConfig, SensorProfile
+from reflectfilter.spatial.clusters import connected_within
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
-from reflectfilter.spatial.neighbours import connected_within
 
 
 @dataclass(frozen=True, slots=True)

@@ -6,7 +6,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import OutlierConfig, SensorProfile
-from reflectfilter.spatial.neighbours import count_neighbours
+from reflectfilter.spatial.radius import count_neighbours
 
 
 def outlier_radius(

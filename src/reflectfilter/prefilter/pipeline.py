@@ -19,19 +19,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.prefilter.checks import IcpTarget, TypeChecks
-from reflectfilter.prefilter.clean import clean_scan_tuple
 from reflectfilter.config import Config
 from reflectfilter.errors import ScanDataError
-from reflectfilter.spatial.geometry import FloatArray, Rectangle
 from reflectfilter.labels import Label, ObjectType
+from reflectfilter.prefilter.checks import IcpTarget, TypeChecks
+from reflectfilter.prefilter.clean import clean_scan_tuple
 from reflectfilter.prefilter.objects import identify_objects
 from reflectfilter.prefilter.outlier import outlier
 from reflectfilter.prefilter.pulses import pulse_ids
 from reflectfilter.prefilter.range_filter import outside_box, scan_ranges
 from reflectfilter.prefilter.reflections import identify_reflections
-from reflectfilter.scan import ScanTuple
 from reflectfilter.prefilter.separate import FoundObject, separate_objects
+from reflectfilter.scan import ScanTuple
+from reflectfilter.spatial.geometry import FloatArray, Rectangle
 
 #: Output fields the filter adds; input fields of these names are kept as ``<name>_input``.
 OUTPUT_FIELDS = ("label", "rx", "ry", "rz")

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.spatial.neighbours import nearest_within
 from reflectfilter.scan import ScanTuple
+from reflectfilter.spatial.nearest import nearest_within
 
 
 def azimuth_step(azimuth: NDArray[np.float64], ring: NDArray[np.int64]) -> float:

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from reflectfilter.config import Config
+from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.behind import BehindDecision, SightLines, decide_behind, lands_on_room
 from reflectfilter.prefilter.checks import (
     IcpTarget,
@@ -24,9 +26,6 @@ from reflectfilter.prefilter.checks import (
     vote,
 )
 from reflectfilter.prefilter.clean import on_and_behind
-from reflectfilter.config import Config
-from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
-from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.objects import (
     PlaneCandidate,
     cluster,
@@ -36,6 +35,7 @@ from reflectfilter.prefilter.objects import (
 )
 from reflectfilter.prefilter.pulses import pulse_ids
 from reflectfilter.scan import ScanTuple
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
 
 @dataclass(frozen=True, slots=True)

@@ -8,7 +8,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.spatial.neighbours import keep_nearest
+from reflectfilter.spatial.nearest import keep_nearest
 
 FloatArray = NDArray[np.float64]
 

@@ -17,7 +17,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.spatial.neighbours import _slot
+from reflectfilter.spatial.cells import slot
 
 _BITS = 21
 _OFFSET = 1 << (_BITS - 1)
@@ -50,7 +50,7 @@ def _centroids(
             continue
         key = cx | (cy << 21) | (cz << 42)
         if key != last_key:  # scan order is coherent: runs of points share a voxel
-            s = _slot(table, key)
+            s = slot(table, key)
             if table[s] == -1:
                 table[s] = key
                 ids[s] = n_voxels

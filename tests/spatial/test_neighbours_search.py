@@ -4,12 +4,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
-from reflectfilter.spatial.neighbours import (
-    count_neighbours,
-    count_neighbours_reference,
-    nearest_within,
-    nearest_within_reference,
-)
+from reflectfilter.spatial.nearest import nearest_within, nearest_within_reference
+from reflectfilter.spatial.radius import count_neighbours, count_neighbours_reference
 
 
 def test_counts_match_kdtree_fixed_radius() -> None:
@@ -77,12 +73,12 @@ def test_points_in_scan_order_are_decided_beside_themselves_with_the_same_counts
 
 
 def test_parallel_and_serial_paths_agree(monkeypatch: pytest.MonkeyPatch) -> None:
-    from reflectfilter.spatial import neighbours
+    from reflectfilter.spatial import radius
 
     rng = np.random.default_rng(5)
     pts = _scan_like(rng, 6000)
     serial = count_neighbours(pts, pts, 0.3, 21)
-    monkeypatch.setattr(neighbours, "PARALLEL_MIN_QUERIES", 1)
+    monkeypatch.setattr(radius, "PARALLEL_MIN_QUERIES", 1)
     assert np.array_equal(count_neighbours(pts, pts, 0.3, 21), serial)
 
 
@@ -140,7 +136,7 @@ def test_matches_reference_on_random_clouds(n: int, seed: int, scale: float, sto
 
 
 def test_clusters_equal_the_all_pairs_form() -> None:
-    from reflectfilter.spatial.neighbours import connected_within, connected_within_reference
+    from reflectfilter.spatial.clusters import connected_within, connected_within_reference
 
     rng = np.random.default_rng(7)
     pts = _scan_like(rng, 4000)
@@ -158,7 +154,7 @@ def test_clusters_equal_the_all_pairs_form() -> None:
 @settings(max_examples=40, deadline=None)
 @given(n=st.integers(1, 150), seed=st.integers(0, 2**32 - 1), wide=st.booleans())
 def test_clusters_match_reference_on_random_clouds(n: int, seed: int, wide: bool) -> None:
-    from reflectfilter.spatial.neighbours import connected_within, connected_within_reference
+    from reflectfilter.spatial.clusters import connected_within, connected_within_reference
 
     rng = np.random.default_rng(seed)
     pts = rng.normal(0, 1, (n, 3)).round(2)  # duplicates and exact ties

@@ -1,0 +1,155 @@
+"""Euclidean clusters on cells of the smallest tolerance (numba)."""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.spatial.cells import BITS, MAX_CELLS_PER_AXIS
+
+#: Cells searched per axis and side before the k-d tree form is used instead (13³ cells).
+_MAX_CLUSTER_REACH = 6
+
+
+@nb.njit(cache=True)
+def _find(parent: NDArray[np.int64], i: int) -> int:
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]  # path halving
+        i = parent[i]
+    return i
+
+
+@nb.njit(cache=True)
+def _components(
+    points: NDArray[np.float64],
+    tol: NDArray[np.float64],
+    order: NDArray[np.int64],
+    keys: NDArray[np.int64],
+    starts: NDArray[np.int64],
+    cell: float,
+    reach: int,
+    tol_max: float,
+) -> NDArray[np.int64]:
+    """Component labels, numbered by each component's smallest point index."""
+    n = points.shape[0]
+    parent = np.arange(n)
+    n_cells = keys.shape[0]
+    field = np.int64((1 << BITS) - 1)
+    # All points of one cell are joined: the cell's diagonal is below the smallest tolerance.
+    for c in range(n_cells):
+        for t in range(starts[c] + 1, starts[c + 1]):
+            parent[order[t]] = order[starts[c]]
+    for a in range(n_cells):
+        ka = keys[a]
+        ax, ay, az = ka >> 42, (ka >> 21) & field, ka & field
+        for dx in range(-reach, reach + 1):
+            for dy in range(-reach, reach + 1):
+                for dz in range(-reach, reach + 1):
+                    # Closest possible distance between the two cells, in cells.
+                    gx = max(abs(dx) - 1, 0)
+                    gy = max(abs(dy) - 1, 0)
+                    gz = max(abs(dz) - 1, 0)
+                    if cell * np.sqrt(gx * gx + gy * gy + gz * gz) > tol_max:
+                        continue
+                    kb = ((ax + dx) << 42) | ((ay + dy) << 21) | (az + dz)
+                    if kb <= ka:
+                        continue  # each pair of cells once (and not a cell with itself)
+                    b = np.searchsorted(keys, kb)
+                    if b >= n_cells or keys[b] != kb:
+                        continue
+                    ra = _find(parent, order[starts[a]])
+                    rb = _find(parent, order[starts[b]])
+                    if ra == rb:
+                        continue
+                    joined = False
+                    for s in range(starts[a], starts[a + 1]):
+                        i = order[s]
+                        for u in range(starts[b], starts[b + 1]):
+                            j = order[u]
+                            lo, hi = (i, j) if i < j else (j, i)
+                            # As numpy's norm of p[lo] - p[hi]: ((x² + y²) + z²), then sqrt.
+                            ex = points[lo, 0] - points[hi, 0]
+                            ey = points[lo, 1] - points[hi, 1]
+                            ez = points[lo, 2] - points[hi, 2]
+                            d = np.sqrt(ex * ex + ey * ey + ez * ez)
+                            if d <= min(tol[i], tol[j]):
+                                parent[ra] = rb
+                                joined = True
+                                break
+                        if joined:
+                            break
+    labels = np.full(n, -1, np.int64)
+    root_label = np.full(n, -1, np.int64)
+    n_labels = 0
+    for i in range(n):  # first seen = smallest index: the numbering of scipy's components
+        r = _find(parent, i)
+        if root_label[r] < 0:
+            root_label[r] = n_labels
+            n_labels += 1
+        labels[i] = root_label[r]
+    return labels
+
+
+def connected_within(points: NDArray[np.float64], tol: NDArray[np.float64]) -> NDArray[np.int64]:
+    """Euclidean clusters: points i, j join when ``|p_i − p_j| <= min(tol_i, tol_j)``.
+
+    Labels are numbered by each cluster's smallest point index, as scipy's
+    ``connected_components`` numbers them. On cells of ``min(tol) / √3`` every cell is one
+    cluster at once, and two neighbouring cells need one joining pair, found or ruled out,
+    instead of all pairs; where the tolerances differ too much for that (more than
+    :data:`_MAX_CLUSTER_REACH` cells), :func:`connected_within_reference` answers.
+
+    >>> connected_within(np.array([[0.0, 0, 0], [5.0, 0, 0], [0.1, 0, 0]]), np.full(3, 0.2))
+    array([0, 1, 0])
+    """
+    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    t = np.ascontiguousarray(np.broadcast_to(np.asarray(tol, dtype=np.float64), p.shape[:1]))
+    n = p.shape[0]
+    if n == 0:
+        return np.zeros(0, np.int64)
+    tol_min, tol_max = float(t.min()), float(t.max())
+    if not (np.isfinite(p).all() and np.isfinite(t).all()) or tol_min <= 0:
+        return connected_within_reference(p, t)
+    # A hair below min(tol) / √3: a cell's diagonal stays clearly below every tolerance.
+    cell = tol_min / np.sqrt(3.0) * (1.0 - 1e-9)
+    reach = int(np.floor(tol_max / cell)) + 1
+    lo = p.min(axis=0)
+    span = np.floor((p.max(axis=0) - lo) / cell) + 2 * reach + 2
+    if reach > _MAX_CLUSTER_REACH or float(span.max()) >= MAX_CELLS_PER_AXIS:
+        return connected_within_reference(p, t)
+    c = np.floor((p - lo) / cell).astype(np.int64) + reach + 1
+    keys = (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
+    order = np.argsort(keys, kind="stable")
+    uniq, first = np.unique(keys[order], return_index=True)
+    starts = np.append(first, n).astype(np.int64)
+    labels: NDArray[np.int64] = _components(
+        p, t, order.astype(np.int64), uniq, starts, cell, reach, tol_max
+    )
+    return labels
+
+
+def connected_within_reference(
+    points: NDArray[np.float64], tol: NDArray[np.float64]
+) -> NDArray[np.int64]:
+    """:func:`connected_within` from all pairs (scipy's k-d tree and connected components).
+
+    >>> connected_within_reference(np.array([[0.0, 0, 0], [5.0, 0, 0], [0.1, 0, 0]]),
+    ...                            np.full(3, 0.2))
+    array([0, 1, 0])
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = points.shape[0]
+    if n == 0:
+        return np.zeros(0, np.int64)
+    pairs = cKDTree(points).query_pairs(float(tol.max()), output_type="ndarray")
+    if pairs.size:
+        dist = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+        pairs = pairs[dist <= np.minimum(tol[pairs[:, 0]], tol[pairs[:, 1]])]
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    out: NDArray[np.int64] = labels.astype(np.int64)
+    return out

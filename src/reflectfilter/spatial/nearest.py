@@ -1,0 +1,152 @@
+"""The k nearest points within a radius, on a cell grid of the queries' box (numba)."""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.spatial.cells import (
+    BITS,
+    CELL_SLACK,
+    MAX_CELLS_PER_AXIS,
+    NEIGHBOUR_OFFSETS,
+    Grid,
+    box_around,
+    build_grid,
+    lookup,
+)
+
+
+@nb.njit(cache=True)
+def keep_nearest(
+    best_d: NDArray[np.float64], best_i: NDArray[np.int64], m: int, d2: float, i: int
+) -> int:
+    """Put candidate ``i`` at squared distance ``d2`` into the ``m`` nearest so far (sorted,
+    at most ``len(best_d)``; an equal distance stays behind the earlier ones); the new ``m``."""
+    k = best_d.shape[0]
+    if m == k and d2 >= best_d[k - 1]:
+        return m
+    s = m if m < k else k - 1
+    while s > 0 and best_d[s - 1] > d2:
+        best_d[s] = best_d[s - 1]
+        best_i[s] = best_i[s - 1]
+        s -= 1
+    best_d[s] = d2
+    best_i[s] = i
+    return m + 1 if m < k else m
+
+
+@nb.njit(cache=True)
+def _nearest_cells(
+    query: NDArray[np.float64],
+    radius: float,
+    grid: Grid,
+    dist: NDArray[np.float64],
+    index: NDArray[np.int64],
+    missing: int,
+) -> None:
+    """The ``k`` nearest references closer than ``radius`` to each query, nearest first."""
+    table, ids, cell_key, ref_sorted, r_start, q_start, q_order, r_index = grid
+    field = np.int64((1 << BITS) - 1)
+    k = dist.shape[1]
+    r2 = radius * radius
+    rx, ry, rz = ref_sorted[0], ref_sorted[1], ref_sorted[2]
+    best_d = np.empty(k, np.float64)
+    best_i = np.empty(k, np.int64)
+    for c in range(cell_key.shape[0]):
+        if q_start[c + 1] == q_start[c]:
+            continue
+        key = cell_key[c]
+        cx, cy, cz = key >> 42, (key >> 21) & field, key & field
+        for t in range(q_start[c], q_start[c + 1]):
+            i = q_order[t]
+            x, y, z = query[i, 0], query[i, 1], query[i, 2]
+            m = 0
+            for o in range(NEIGHBOUR_OFFSETS.shape[0]):
+                nkey = (
+                    ((cx + NEIGHBOUR_OFFSETS[o, 0]) << 42)
+                    | ((cy + NEIGHBOUR_OFFSETS[o, 1]) << 21)
+                    | (cz + NEIGHBOUR_OFFSETS[o, 2])
+                )
+                nid = lookup(table, ids, nkey)
+                if nid < 0:
+                    continue
+                for j in range(r_start[nid], r_start[nid + 1]):
+                    ex = rx[j] - x
+                    ey = ry[j] - y
+                    ez = rz[j] - z
+                    d2 = ex * ex + ey * ey + ez * ez
+                    if d2 < r2:
+                        m = keep_nearest(best_d, best_i, m, d2, r_index[j])
+            for s in range(k):
+                if s < m:
+                    dist[i, s] = np.sqrt(best_d[s])
+                    index[i, s] = best_i[s]
+                else:
+                    dist[i, s] = np.inf
+                    index[i, s] = missing
+
+
+def nearest_within(
+    query: NDArray[np.float64], ref: NDArray[np.float64], radius: float, k: int
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """The ``k`` nearest ``ref`` points closer than ``radius`` to each query, nearest first.
+
+    As scipy's ``cKDTree(ref).query(query, k, distance_upper_bound=radius)`` answers: shape
+    ``(n, k)`` distances and indices, ``inf`` and ``len(ref)`` where there are fewer. Built
+    per call on the cells of the queries' box only, so a few queries on a large reference set
+    cost one pass over it, not a tree.
+
+    >>> ref = np.array([[0.0, 0, 0], [0.05, 0, 0], [1.0, 0, 0]])
+    >>> d, i = nearest_within(np.array([[0.04, 0, 0]]), ref, 0.1, 3)
+    >>> d.round(2).tolist(), i.tolist()
+    ([[0.01, 0.04, inf]], [[1, 0, 3]])
+    """
+    q = np.ascontiguousarray(query, dtype=np.float64).reshape(-1, 3)
+    p = np.ascontiguousarray(ref, dtype=np.float64).reshape(-1, 3)
+    if not radius > 0 or k < 1:
+        raise ValueError("nearest_within: the radius must be positive and k at least 1")
+    n = q.shape[0]
+    dist = np.full((n, k), np.inf)
+    index = np.full((n, k), p.shape[0], np.int64)
+    sel = np.flatnonzero(np.isfinite(q).all(axis=1))
+    if sel.size == 0 or p.shape[0] == 0:
+        return dist, index
+    r = np.full(n, float(radius))
+    lo, hi, _ = box_around(q, r, sel)
+    cell = radius * CELL_SLACK
+    if float(np.max((hi - lo) / cell)) + 3 >= MAX_CELLS_PER_AXIS:
+        return nearest_within_reference(q, p, radius, k)
+    grid = build_grid(p, q, sel, cell, lo, hi)
+    _nearest_cells(q, float(radius), grid, dist, index, p.shape[0])
+    return dist, index
+
+
+def nearest_within_reference(
+    query: NDArray[np.float64], ref: NDArray[np.float64], radius: float, k: int
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """:func:`nearest_within` by scipy's k-d tree over all of ``ref``.
+
+    >>> ref = np.array([[0.0, 0, 0], [0.05, 0, 0], [1.0, 0, 0]])
+    >>> d, i = nearest_within_reference(np.array([[0.04, 0, 0]]), ref, 0.1, 3)
+    >>> d.round(2).tolist(), i.tolist()
+    ([[0.01, 0.04, inf]], [[1, 0, 3]])
+    """
+    from scipy.spatial import cKDTree
+
+    q = np.ascontiguousarray(query, dtype=np.float64).reshape(-1, 3)
+    p = np.ascontiguousarray(ref, dtype=np.float64).reshape(-1, 3)
+    n = q.shape[0]
+    dist = np.full((n, k), np.inf)
+    index = np.full((n, k), p.shape[0], np.int64)
+    ok = np.isfinite(q).all(axis=1)
+    finite = np.flatnonzero(np.isfinite(p).all(axis=1))
+    if not ok.any() or finite.size == 0:
+        return dist, index
+    d, i = cKDTree(p[finite]).query(q[ok], k=k, distance_upper_bound=radius)
+    d, i = np.asarray(d).reshape(-1, k), np.asarray(i).reshape(-1, k)
+    hit = np.isfinite(d)
+    dist[ok] = d
+    index[ok] = np.where(hit, finite[np.minimum(i, finite.size - 1)], p.shape[0])
+    return dist, index
