@@ -1,8 +1,8 @@
 """The two paths the benchmark compares ours with, both the real pipeline with parts swapped.
 
 * :func:`unoptimised`: every kernel the speed work replaced, in its plain form (k-d tree
-  radius counts, sort-based echo grouping, numpy range and box masks, ``on_surface`` and
-  ``in_vision_cone`` on the whole cloud in numpy, Euclidean clusters from all pairs and
+  radius counts, sort-based echo grouping, numpy range and box masks, the on-surface and
+  vision-cone tests on the whole cloud in numpy, Euclidean clusters from all pairs and
   scipy's connected components, k-d trees for the line of sight over every direction of
   the scan, for the pairing of returns and for the sample spacing, qhull's convex hull,
   small_gicp's sorted voxel grid for the ICP target). The labels must equal ours to the
@@ -31,14 +31,28 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import BoxFilterConfig, CleanConfig, RangeFilterConfig
 from reflectfilter.errors import MissingExtraError
-from reflectfilter.prefilter.clean import in_vision_cone
-from reflectfilter.prefilter.range_filter import box, distance_threshold
 from reflectfilter.prefilter.reflections import identify_reflections_reference
 from reflectfilter.scan import Pose, ScanTuple
 from reflectfilter.spatial.clusters import connected_within_reference
-from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle, nearest_along_reference
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.nearest import nearest_within_reference
+from reflectfilter.spatial.outline import nearest_along_reference
 from reflectfilter.spatial.radius import count_neighbours_reference
+
+
+def _distance_threshold(ranges: NDArray[np.float64], cfg: RangeFilterConfig) -> NDArray[np.bool_]:
+    with np.errstate(invalid="ignore"):
+        keep: NDArray[np.bool_] = (ranges >= cfg.d_min) & (ranges <= cfg.d_max)
+    return keep
+
+
+def _box(local_xyz: NDArray[np.float64], cfg: BoxFilterConfig) -> NDArray[np.bool_]:
+    if not cfg.enabled:
+        return np.ones(local_xyz.shape[0], dtype=np.bool_)
+    inside: NDArray[np.bool_] = np.all(
+        (local_xyz >= cfg.min_xyz) & (local_xyz <= cfg.max_xyz), axis=1
+    )
+    return ~inside
 
 
 def _ranges_unoptimised(
@@ -46,7 +60,7 @@ def _ranges_unoptimised(
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     finite = np.asarray(np.isfinite(scan.xyz).all(axis=1), dtype=np.bool_)
     ranges = np.where(finite, scan.ranges(), np.inf)
-    return ranges, distance_threshold(ranges, cfg)
+    return ranges, _distance_threshold(ranges, cfg)
 
 
 def _outside_box_unoptimised(
@@ -54,7 +68,7 @@ def _outside_box_unoptimised(
 ) -> NDArray[np.bool_]:
     finite = np.asarray(np.isfinite(xyz).all(axis=1), dtype=np.bool_)
     local = (xyz - viewpoint.translation) @ viewpoint.rotation_matrix()
-    return box(np.where(finite[:, None], local, np.inf), cfg)
+    return _box(np.where(finite[:, None], local, np.inf), cfg)
 
 
 def _on_surface_unoptimised(
@@ -65,11 +79,27 @@ def _on_surface_unoptimised(
     return inside
 
 
+def _in_vision_cone_unoptimised(
+    rect: Rectangle, origin: FloatArray, points: FloatArray, cfg: CleanConfig
+) -> NDArray[np.bool_]:
+    s_origin = float(rect.plane.signed_distance(origin[None, :])[0])
+    sd = rect.plane.signed_distance(points)
+    out = np.zeros(points.shape[0], np.bool_)
+    idx = np.flatnonzero(sd < -cfg.behind_distance)
+    if idx.size == 0 or s_origin <= 0:
+        return out
+    crossing = rect.plane.ray_crossings(origin, points[idx])
+    out[idx] = rect.contains(crossing, cfg.vision_cone_margin)
+    return out
+
+
 def _on_and_behind_unoptimised(
     rect: Rectangle, origin: FloatArray, xyz: FloatArray, idx: NDArray[np.intp], cfg: CleanConfig
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     pts = xyz[idx]
-    return _on_surface_unoptimised(rect, pts, cfg), in_vision_cone(rect, origin, pts, cfg)
+    return _on_surface_unoptimised(rect, pts, cfg), _in_vision_cone_unoptimised(
+        rect, origin, pts, cfg
+    )
 
 
 def _convex_hull_qhull(uv: FloatArray) -> FloatArray:
@@ -110,13 +140,13 @@ def unoptimised() -> Iterator[None]:
                 "reflectfilter.prefilter.pipeline.outside_box": _outside_box_unoptimised,
                 "reflectfilter.prefilter.outlier.count_neighbours": count_neighbours_reference,
                 "reflectfilter.prefilter.pipeline.identify_reflections": identify_reflections_reference,
-                "reflectfilter.prefilter.separate.on_and_behind": _on_and_behind_unoptimised,
+                "reflectfilter.prefilter.objects.on_and_behind": _on_and_behind_unoptimised,
                 "reflectfilter.prefilter.objects.connected_within": connected_within_reference,
                 "reflectfilter.prefilter.behind.nearest_within": nearest_within_reference,
                 "reflectfilter.prefilter.pulses.nearest_within": nearest_within_reference,
                 "reflectfilter.prefilter.checks.voxel_centroids": _voxel_centroids_small_gicp,
-                "reflectfilter.spatial.geometry._nearest_along": nearest_along_reference,
-                "reflectfilter.spatial.geometry.convex_hull_2d": _convex_hull_qhull,
+                "reflectfilter.spatial.outline._nearest_along": nearest_along_reference,
+                "reflectfilter.spatial.outline.convex_hull_2d": _convex_hull_qhull,
             },
         )
         yield

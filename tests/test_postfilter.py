@@ -24,7 +24,8 @@ from reflectfilter.postfilter.fusion import type_score
 from reflectfilter.postfilter.output import Phantoms, fused_map, objects_json
 from reflectfilter.postfilter.poses import PoseTable
 from reflectfilter.prefilter.checks import CheckResult, TransformationResult, TypeChecks
-from reflectfilter.prefilter.pipeline import DetectedObject, PreFilter, Result
+from reflectfilter.prefilter.objects import DetectedObject
+from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.scan import Pose, ScanTuple
 from reflectfilter.sim import SensorModel, SimulatedScan
 from reflectfilter.sim.trajectory import load_trajectory, simulate_trajectory
@@ -103,7 +104,8 @@ def pane_scan(
         glass = kind is ObjectType.GLASS
         labels[s0 : s0 + n_spot] = Label.GLASS_SURFACE if glass else Label.MIRROR_SURFACE
         r = Rectangle.from_points(PLANE, hit[spot], sampled=True)
-        objects.append(DetectedObject(0, kind, r, n_spot, n_spot, _checks(kind)))
+        spot_idx = np.arange(s0, s0 + n_spot)
+        objects.append(DetectedObject(0, kind, r, _checks(kind), spot_idx, spot_idx))
     return scan, Result(labels, xyz.copy(), objects, {}, _cfg())
 
 

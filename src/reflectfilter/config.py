@@ -17,6 +17,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Any, Self
 
+import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -41,6 +42,12 @@ class SensorProfile(_Section):
     #: Whether the intensity is a range-compensated reflectivity (Hesai), so that intensities
     #: at different ranges compare; a raw echo amplitude falls with range (Hokuyo).
     intensity_calibrated: bool = False
+
+    @property
+    def beam_step(self) -> float:
+        """The coarsest angle between neighbouring beams, radians: how far apart the scanner
+        samples a surface, per metre of range."""
+        return float(np.deg2rad(max(self.line_step_deg, self.angular_step_deg)))
 
 
 class RangeFilterConfig(_Section):
@@ -141,6 +148,14 @@ class CleanConfig(_Section):
     #: at 0.05); a phantom is as far behind the plane as its real surface is in front of it,
     #: and 10 cm in front of a mirror there is rarely a surface but the floor it stands on.
     behind_distance: float = Field(0.1, gt=0)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Self:
+        # A point within the plane band is on the surface; one beyond behind_distance is
+        # behind it. The two must not overlap, or a point would be both.
+        if self.plane_distance >= self.behind_distance:
+            raise ValueError("plane_distance must be below behind_distance")
+        return self
 
 
 class VoteMode(StrEnum):

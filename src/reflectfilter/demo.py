@@ -14,7 +14,8 @@ from reflectfilter.config import Config
 from reflectfilter.errors import OutputError
 from reflectfilter.eval.report import fmt, point_table, target_rows, target_table
 from reflectfilter.eval.simulated import ScanEvaluation, evaluate_result
-from reflectfilter.prefilter.pipeline import DetectedObject, PreFilter, Result
+from reflectfilter.prefilter.objects import DetectedObject
+from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.sim import SimulatedScan, load_scene, simulate
 
 #: NOTES §4: the paper's Experiment 1 (mirror) and 2 (glass doors).

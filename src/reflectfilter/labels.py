@@ -1,4 +1,4 @@
-"""Per-point labels of the output (SPEC §2) and object types."""
+"""Per-point labels of the output, object types, and the labels an object gives its points."""
 
 from __future__ import annotations
 
@@ -31,3 +31,18 @@ class Vote(StrEnum):
     MIRROR = "mirror"
     GLASS = "glass"
     ABSTAIN = "abstain"
+
+
+#: The label of the points on an object's plane inside its rectangle, by the object's type.
+SURFACE_LABEL = {
+    ObjectType.MIRROR: Label.MIRROR_SURFACE,
+    ObjectType.GLASS: Label.GLASS_SURFACE,
+    ObjectType.UNRESOLVED: Label.UNRESOLVED,
+}
+#: The label of the points behind an object in its vision cone, by the object's type (the
+#: paper's rule; a decision per point picks mirrored or behind_glass for each).
+BEHIND_LABEL = {
+    ObjectType.MIRROR: Label.MIRRORED,
+    ObjectType.GLASS: Label.BEHIND_GLASS,
+    ObjectType.UNRESOLVED: Label.UNRESOLVED,
+}

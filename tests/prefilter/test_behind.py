@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from reflectfilter.config import BehindConfig, SensorProfile
-from reflectfilter.labels import Label, ObjectType
+from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.behind import (
     NONE,
     PHANTOM,
@@ -24,9 +24,7 @@ from reflectfilter.prefilter.behind import (
     pulse_evidence,
 )
 from reflectfilter.prefilter.checks import IcpTarget
-from reflectfilter.prefilter.clean import clean_scan_tuple
-from reflectfilter.prefilter.separate import FoundObject
-from reflectfilter.spatial.geometry import Plane, Rectangle
+from reflectfilter.spatial.geometry import Plane
 
 PLANE = Plane(np.array([-1.0, 0.0, 0.0]), 5.0)  # x = 5, normal towards the sensor
 ORIGIN = np.zeros(3)
@@ -107,7 +105,7 @@ def test_unseen_points_follow_the_prior_of_the_decided_ones() -> None:
     behind = np.array([[8.0, 0.0, 0.0], [8.0, 0.5, 0.5], [12.0, 0.0, 0.0], [8.0, 0.0, 9.0]])
     d = _decide(behind)
     assert d.geometry.tolist() == [PHANTOM, PHANTOM, REAL, NONE]
-    assert d.prior == pytest.approx(2 / 3)
+    assert d.phantom_share == pytest.approx(2 / 3)
     assert d.phantom.tolist() == [True, True, False, True]
     # Mostly real around it: the unseen point is real.
     behind = np.array([[12.0, 0.0, 0.0], [12.0, 0.3, 0.0], [8.0, 0.0, 0.0], [8.0, 0.0, 9.0]])
@@ -138,7 +136,7 @@ def test_two_echoes_behind_a_mirror_are_both_phantoms() -> None:
     # lands is no transmitted part: the partner's evidence weighs nothing, the prior decides.
     behind = np.array([[8.0, 0.0, 0.0], [8.0, 0.3, 0.0], [8.0, 0.0, 9.0]])
     d = _decide(behind, pulse=np.array([7, 8, 7]), kind=ObjectType.MIRROR)
-    assert d.pulse[2] == REAL and d.prior == 1.0
+    assert d.pulse[2] == REAL and d.phantom_share == 1.0
     assert d.phantom.tolist() == [True, True, True]
 
 
@@ -177,27 +175,3 @@ def test_lands_on_room() -> None:
 def test_empty_behind_set() -> None:
     d = _decide(np.zeros((0, 3)))
     assert d.phantom.size == 0 and d.n_phantom == 0
-
-
-def test_clean_scan_tuple_labels_per_point() -> None:
-    xyz = np.array([[5.0, 0.0, 0.0], [8.0, 0.0, 0.0], [12.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
-    rect = Rectangle(PLANE, np.array([5.0, 0, 0]), np.eye(3)[[1, 2]], np.array([1.0, 1.0]))
-    obj = FoundObject(
-        ObjectType.GLASS,
-        rect,
-        None,  # type: ignore[arg-type]  # the checks are not read when labelling
-        np.array([0]),
-        np.array([1, 2]),
-        np.array([True, False]),
-    )
-    labels = np.zeros(4, np.uint8)
-    corrected = xyz.copy()
-    clean_scan_tuple(labels, corrected, xyz, [obj])
-    assert labels.tolist() == [Label.GLASS_SURFACE, Label.MIRRORED, Label.BEHIND_GLASS, 0]
-    assert corrected[1].tolist() == [2.0, 0.0, 0.0]  # reflected back onto the wall
-    assert corrected[2].tolist() == xyz[2].tolist()
-    # Without the per-point mask: the paper's rule, every point behind takes the type.
-    paper = FoundObject(ObjectType.GLASS, rect, None, np.array([0]), np.array([1, 2]))  # type: ignore[arg-type]
-    labels[:] = 0
-    clean_scan_tuple(labels, xyz.copy(), xyz, [paper])
-    assert labels.tolist() == [Label.GLASS_SURFACE, Label.BEHIND_GLASS, Label.BEHIND_GLASS, 0]

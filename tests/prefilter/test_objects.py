@@ -1,7 +1,8 @@
 import numpy as np
 
 from reflectfilter.config import ObjectConfig, SensorProfile
-from reflectfilter.prefilter.objects import cluster, identify_objects, joinable_near, ransac_plane
+from reflectfilter.prefilter.extent import joinable_near
+from reflectfilter.prefilter.objects import cluster, identify_objects, ransac_plane
 from reflectfilter.spatial.geometry import Plane, Rectangle
 
 

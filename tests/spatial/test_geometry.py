@@ -2,9 +2,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from reflectfilter.spatial.geometry import (
-    Plane,
-    Rectangle,
+from reflectfilter.spatial.geometry import Plane, Rectangle
+from reflectfilter.spatial.outline import (
     _nearest_along,
     convex_hull_2d,
     nearest_along_reference,

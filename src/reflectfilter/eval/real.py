@@ -23,8 +23,7 @@ from rich.table import Table
 from reflectfilter.config import Config
 from reflectfilter.errors import ConfigError, ScanFormatError
 from reflectfilter.eval.metrics import IGNORE, PointReport, point_report
-from reflectfilter.labels import Label
-from reflectfilter.prefilter.clean import BEHIND_LABEL
+from reflectfilter.labels import BEHIND_LABEL, Label
 from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.scan import ScanTuple
 

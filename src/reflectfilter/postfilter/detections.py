@@ -15,13 +15,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import Config, PostFilterConfig
-from reflectfilter.labels import ObjectType
-from reflectfilter.prefilter.clean import SURFACE_LABEL, on_surface
-from reflectfilter.prefilter.pipeline import DetectedObject, Result
+from reflectfilter.labels import SURFACE_LABEL, ObjectType
+from reflectfilter.prefilter.objects import DetectedObject
+from reflectfilter.prefilter.pipeline import Result
 from reflectfilter.prefilter.pulses import pulse_ids
-from reflectfilter.prefilter.range_filter import box, distance_threshold
+from reflectfilter.prefilter.range_filter import outside_box, scan_ranges
 from reflectfilter.scan import ScanTuple
-from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle, on_and_behind
 
 #: Labels the pre-filter gives the points on an object's plane.
 SURFACE_LABELS = np.array(sorted({int(v) for v in SURFACE_LABEL.values()}), np.uint8)
@@ -55,11 +55,8 @@ class ScanEntry:
         isolated phantom is still a phantom.
         """
         if self._pool is None:
-            xyz = self.scan.xyz
-            finite = np.asarray(np.isfinite(xyz).all(axis=1), dtype=np.bool_)
-            ranges = np.where(finite, self.scan.ranges(), np.inf)
-            local = np.where(finite[:, None], self.scan.local_xyz(), np.inf)
-            self._pool = distance_threshold(ranges, cfg.range_filter) & box(local, cfg.box_filter)
+            _, in_range = scan_ranges(self.scan, cfg.range_filter)
+            self._pool = in_range & outside_box(self.scan.xyz, self.scan.viewpoint, cfg.box_filter)
         return self._pool
 
 
@@ -92,9 +89,11 @@ def detections_of(entry: ScanEntry) -> list[Detection]:
     on_labels = np.isin(labels, SURFACE_LABELS)
     for obj in entry.result.objects:
         idx = np.flatnonzero(on_labels)
-        pts = entry.scan.xyz[idx]
-        # Same test as the pre-filter's, with no margin: the points it gave this object.
-        mine = pts[on_surface(obj.rectangle, pts, entry.result.config.clean)]
+        # Same test as the pre-filter's: the points it gave this object.
+        on, _ = on_and_behind(
+            obj.rectangle, entry.origin, entry.scan.xyz, idx, entry.result.config.clean
+        )
+        mine = entry.scan.xyz[idx[on]]
         out.append(Detection(entry.index, entry.name, obj, entry.origin.copy(), mine))
     return out
 

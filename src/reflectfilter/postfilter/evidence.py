@@ -26,6 +26,7 @@ from scipy import ndimage
 from reflectfilter.config import Config
 from reflectfilter.labels import Label
 from reflectfilter.postfilter.detections import ScanEntry
+from reflectfilter.prefilter.decision import as_dim_as_pane
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
 
@@ -116,40 +117,21 @@ def scan_evidence(
     pulse = entry.pulse()
     has_behind = np.isin(pulse, np.unique(pulse[behind]))
     single = near & ~has_behind
-    single[single] = ~pane_echoes(
-        entry.scan.intensity[single], entry.scan.intensity[near & has_behind], cfg
-    )
+    # A single echo as dim as the pane's own is the pane's too (3DRef: 42 % of the glass's
+    # own echoes are single); a brighter one is an opaque frame or wall.
+    dim = as_dim_as_pane(entry.scan.intensity[single], entry.scan.intensity[near & has_behind], cfg)
+    if dim is not None:
+        single[single] = ~dim
     p = xyz[deep]
     if explainer is not None:
         p = p[explainer.explained(plane.reflect(p))]
-    t = s_origin / (s_origin - plane.signed_distance(p))
-    cross = origin + t[:, None] * (p - origin)
+    cross = plane.ray_crossings(origin, p)
 
     def inside(points: FloatArray) -> FloatArray:
         on = plane.project(points)
         return on[roi.contains(on, pc.grow_limit)]
 
     return Evidence(inside(cross), inside(xyz[near & ~single]), inside(xyz[single]))
-
-
-def pane_echoes(
-    single: NDArray[np.float32], split: NDArray[np.float32], cfg: Config
-) -> NDArray[np.bool_]:
-    """Which single echoes on a plane are the pane's own rather than an opaque surface's.
-
-    Without calibrated intensities, none: a single echo on the plane is taken as opaque. With
-    them (the same rule as the pre-filter's, issue 4), those no brighter than
-    ``behind.opaque_factor`` × the median of the echoes on the plane whose pulse goes on
-    behind it (``split``): glass returns a few per cent, a frame or wall tens of per cent.
-    3DRef: 42 % of the glass's own echoes are single.
-    """
-    out = np.zeros(single.shape[0], np.bool_)
-    factor = cfg.behind.opaque_factor
-    if not cfg.sensor.intensity_calibrated or factor <= 0 or split.size < cfg.checks.min_points:
-        return out
-    limit = factor * float(np.median(split))
-    out[:] = single <= limit
-    return out
 
 
 @dataclass(frozen=True, slots=True)

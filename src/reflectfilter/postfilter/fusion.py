@@ -31,32 +31,22 @@ from reflectfilter.postfilter.evidence import (
     grow_region,
     scan_evidence,
 )
-from reflectfilter.prefilter.checks import CheckResult, TypeChecks
+from reflectfilter.prefilter.checks import (
+    CHECK_NAMES,
+    TypeChecks,
+    check_weights,
+    type_of_score,
+    vote_score,
+)
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
 #: Share of a view's cells (in grown regions) that makes it a view of a region.
 SHARED_VIEW = 0.25
 
 
-def _sign(vote: Vote) -> int:
-    return 1 if vote is Vote.MIRROR else -1 if vote is Vote.GLASS else 0
-
-
-def _check_list(c: TypeChecks) -> list[CheckResult]:
-    return [c.mean_intensity_factor, c.transformation, c.intensity_variation]
-
-
 def detection_score(checks: TypeChecks, cfg: CheckConfig) -> float:
-    """One scan's vote for an object: > 0 mirror, < 0 glass (as :func:`checks.vote`)."""
-    weights = (1.0, cfg.icp_weight, 1.0)
-    if cfg.vote is VoteMode.WEIGHTED:
-        return float(
-            sum(
-                w * min(1.0, c.margin) * _sign(c.vote)
-                for c, w in zip(_check_list(checks), weights, strict=True)
-            )
-        )
-    return float(sum(_sign(c.vote) for c in _check_list(checks)))
+    """One scan's vote for an object: > 0 mirror, < 0 glass (the pre-filter's vote)."""
+    return vote_score(checks.results(), cfg.vote, check_weights(cfg))
 
 
 def type_score(detections: list[Detection], cfg: CheckConfig) -> float:
@@ -69,14 +59,6 @@ def type_score(detections: list[Detection], cfg: CheckConfig) -> float:
     for d in detections:
         per_scan.setdefault(d.scan, []).append(detection_score(d.object.checks, cfg))
     return float(sum(np.mean(v) for v in per_scan.values()))
-
-
-def score_type(score: float) -> ObjectType:
-    if score > 0:
-        return ObjectType.MIRROR
-    if score < 0:
-        return ObjectType.GLASS
-    return ObjectType.UNRESOLVED
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,16 +107,14 @@ class FusedObject:
     def checks_dict(self, cfg: CheckConfig) -> dict[str, Any]:
         """The three checks over all views: the median value and the summed vote of each."""
         out: dict[str, Any] = {}
-        names = ("mean_intensity_factor", "transformation", "intensity_variation")
-        weights = {"mean_intensity_factor": 1.0, "transformation": cfg.icp_weight}
-        for k, name in enumerate(names):
-            results = [_check_list(d.object.checks)[k] for d in self.detections]
+        for k, (name, weight) in enumerate(zip(CHECK_NAMES, check_weights(cfg), strict=True)):
+            results = [d.object.checks.results()[k] for d in self.detections]
             values = [r.value for r in results if r.value is not None]
-            score = sum(min(1.0, r.margin) * _sign(r.vote) for r in results)
+            score = vote_score(results, VoteMode.WEIGHTED)
             entry: dict[str, Any] = {
                 "value": float(np.median(values)) if values else None,
-                "vote": score_type(score).value if score else Vote.ABSTAIN.value,
-                "score": round(float(score) * weights.get(name, 1.0), 6),
+                "vote": type_of_score(score).value if score else Vote.ABSTAIN.value,
+                "score": round(float(score) * weight, 6),
             }
             if name == "transformation":
                 # The registration of the view that the room explained best.
@@ -163,7 +143,7 @@ def fuse(
     """
     pc = cfg.postfilter
     score = type_score(detections, cfg.checks)
-    kind = score_type(score)
+    kind = type_of_score(score)
     plane = group_plane(detections, cfg.objects.refine_distance, kind is ObjectType.MIRROR)
     rects = [d.rectangle for d in detections]
     if not pc.grow:
@@ -198,5 +178,5 @@ def fuse(
         # in one strip at the sensor's height and leave its tilt about that strip loose.
         rect = Rectangle.from_points(plane, grid.centres(cells), sampled=True)
         s = type_score(dets, cfg.checks)
-        out.append(FusedObject(-1, score_type(s), rect, tuple(dets), s, grid, cells))
+        out.append(FusedObject(-1, type_of_score(s), rect, tuple(dets), s, grid, cells))
     return out

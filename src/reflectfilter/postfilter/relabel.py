@@ -23,25 +23,19 @@ seen through (``behind_glass``):
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import Config
-from reflectfilter.labels import Label, ObjectType
+from reflectfilter.labels import BEHIND_LABEL, SURFACE_LABEL, Label, ObjectType
 from reflectfilter.postfilter.detections import ScanEntry
-from reflectfilter.postfilter.evidence import pane_echoes
 from reflectfilter.postfilter.fusion import FusedObject
 from reflectfilter.prefilter.behind import SightLines, decide_behind
 from reflectfilter.prefilter.checks import IcpTarget
-from reflectfilter.prefilter.clean import BEHIND_LABEL, SURFACE_LABEL, in_vision_cone, on_surface
-from reflectfilter.spatial.geometry import FloatArray
-
-#: Earlier forms of the per-point decision took the pulses of the pane's own echoes apart;
-#: the current one reads them off ``pulse``. Either is called right.
-_TAKES_PANE_PULSES = "pane_pulses" in inspect.signature(decide_behind).parameters
+from reflectfilter.prefilter.decision import as_dim_as_pane
+from reflectfilter.spatial.geometry import FloatArray, on_and_behind
 
 #: Labels that an object gives; undone before the fused objects label the scan again.
 OBJECT_LABELS = np.array(
@@ -94,16 +88,18 @@ def relabel(
         if float(rect.plane.signed_distance(origin[None, :])[0]) <= cfg.clean.plane_distance:
             continue  # this scan sees the object's back, or sees it edge-on: not its front
         idx = np.flatnonzero(pool & ~claimed)
-        pts = xyz[idx]
-        on = on_surface(rect, pts, cfg.clean) & measured[idx]
-        on[on] = obj.in_region(rect.plane.project(pts[on]))
-        behind = idx[in_vision_cone(rect, origin, pts, cfg.clean)]
+        on, in_cone = on_and_behind(rect, origin, xyz, idx, cfg.clean)
+        on &= measured[idx]
+        on[on] = obj.in_region(rect.plane.project(xyz[idx[on]]))
+        behind = idx[in_cone]
         surface = idx[on]
         if cfg.sensor.intensity_calibrated:
             # A bright single echo on the plane is a frame or mullion, not the pane.
             split = np.isin(entry.pulse()[surface], entry.pulse()[behind])
             inten = entry.scan.intensity
-            split[~split] = pane_echoes(inten[surface[~split]], inten[surface[split]], cfg)
+            dim = as_dim_as_pane(inten[surface[~split]], inten[surface[split]], cfg)
+            if dim is not None:
+                split[~split] = dim
             surface = surface[split]
         labels[surface] = SURFACE_LABEL[obj.type]
         labels[behind] = BEHIND_LABEL[obj.type]
@@ -112,7 +108,7 @@ def relabel(
         if cfg.behind.per_point and obj.type is not ObjectType.UNRESOLVED:
             for d in obj.detections:
                 if d.scan == entry.index and d.object.type is not ObjectType.UNRESOLVED:
-                    own |= in_vision_cone(d.rectangle, origin, xyz[behind], cfg.clean)
+                    own |= on_and_behind(d.rectangle, origin, xyz, behind, cfg.clean)[1]
             own &= np.isin(before[behind], (Label.MIRRORED, Label.BEHIND_GLASS))
             labels[behind[own]] = before[behind[own]]
         rest = behind[~own]
@@ -127,7 +123,6 @@ def relabel(
                     own_room = IcpTarget(xyz[before == Label.VALID], cfg.checks.icp_target_voxel)
                 room = own_room
             pulse = entry.pulse()
-            extra = {"pane_pulses": pulse[surface]} if _TAKES_PANE_PULSES else {}
             decision = decide_behind(
                 plane=rect.plane,
                 origin=origin,
@@ -139,7 +134,6 @@ def relabel(
                 cfg=cfg.behind,
                 sensor=cfg.sensor,
                 kind=obj.type,
-                **extra,
             )
             real = behind[~own & ~decision.phantom]
             labels[real] = Label.BEHIND_GLASS

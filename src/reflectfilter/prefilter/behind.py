@@ -1,4 +1,4 @@
-"""Beyond the paper: a decision per point behind a detected plane (issue 4).
+"""Beyond the paper: the evidence, point by point, of what lies behind a detected plane.
 
 The paper gives every point behind an object its object's type: all phantoms behind a mirror,
 all real behind glass. Real glass both transmits and reflects, so behind one pane lie phantoms
@@ -59,11 +59,6 @@ from reflectfilter.spatial.nearest import nearest_within
 PHANTOM, NONE, REAL = 1, 0, -1
 
 
-def beam_step(sensor: SensorProfile) -> float:
-    """The coarsest angle between neighbouring beams, radians."""
-    return float(np.deg2rad(max(sensor.line_step_deg, sensor.angular_step_deg)))
-
-
 def landing_tolerance(ranges: FloatArray, cfg: BehindConfig, sensor: SensorProfile) -> FloatArray:
     """How near a valid point must lie to a reflected point at these ranges for it to land.
 
@@ -72,7 +67,7 @@ def landing_tolerance(ranges: FloatArray, cfg: BehindConfig, sensor: SensorProfi
     phantoms land a median 0.14 m from a valid point, at 5–10 m, where the QT64's beams lie
     0.15–0.3 m apart).
     """
-    out: FloatArray = np.maximum(cfg.land_distance, cfg.land_spacings * ranges * beam_step(sensor))
+    out: FloatArray = np.maximum(cfg.land_distance, cfg.land_spacings * ranges * sensor.beam_step)
     return out
 
 
@@ -102,7 +97,7 @@ def _unit_rays(
     n = xyz.shape[0]
     directions = np.empty((n, 3))
     ranges = np.empty(n)
-    kept = np.empty(n, np.float32)
+    selected = np.empty(n, np.float32)
     m = 0
     for i in range(n):
         if not select[i]:
@@ -112,10 +107,10 @@ def _unit_rays(
         if not r > 0:
             continue
         ranges[m] = r
-        kept[m] = intensity[i]
+        selected[m] = intensity[i]
         directions[m, 0], directions[m, 1], directions[m, 2] = x / r, y / r, z / r
         m += 1
-    return directions[:m], ranges[:m], kept[:m]
+    return directions[:m], ranges[:m], selected[:m]
 
 
 class SightLines:
@@ -144,7 +139,7 @@ class SightLines:
         self.ranges: FloatArray = rays[1]
         self.intensity: NDArray[np.float32] = rays[2]
         self.origin = origin
-        self.step = beam_step(sensor)
+        self.step = sensor.beam_step
 
     def look(
         self, points: FloatArray, spacings: float, k: int
@@ -178,7 +173,9 @@ class BehindDecision:
     geometry: NDArray[np.int8]  #: +1 lands on the room, −1 seen free or hidden, 0 neither
     pulse: NDArray[np.int8]  #: +1 / −1 from the other echoes of its pulse behind the plane
     intensity: NDArray[np.int8]  #: −1 brighter than the surface it would mirror
-    prior: float  #: share of phantoms among the points with geometric evidence
+    #: Share of phantoms among the points with geometric evidence (0.5 when none has); its
+    #: log-odds is the prior of every point behind the plane.
+    phantom_share: float
 
     @property
     def n_phantom(self) -> int:

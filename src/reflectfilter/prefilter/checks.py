@@ -1,24 +1,28 @@
 """analyzeObjectType (Algorithm 3): three checks of an object's type and their vote.
 
-How each check is read follows NOTES §1: the mean intensity factor is
-f = mean I(behind) / mean I(on plane), glass above the threshold; the intensity variation
-is the fraction of behind-plane intensities within ``similar`` × median of the median,
-glass at or above ``vary``; the transformation check reflects the behind-plane points
-across the plane and registers them (ICP) against the valid points: a small rigid motion
-means they were a mirror image of the room. A check that cannot run abstains.
+Where the paper contradicts itself, each check is read as Eq. 2 and the authors' code read
+it: the mean intensity factor is f = mean I(behind) / mean I(on plane), glass above the
+threshold; the intensity variation (Algorithm 4) is the *fraction* of behind-plane
+intensities within ``similar`` × median of the median, glass at or above ``vary``; the
+transformation check reflects the behind-plane points across the plane and registers them
+(ICP) against the valid points: a small rigid motion means they were a mirror image of the
+room. A check that cannot run abstains; evaluateResults' undefined ``m_PhongCurve`` is left
+out.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.config import CheckConfig, VoteMode
+from reflectfilter.config import CheckConfig, Config, VoteMode
 from reflectfilter.labels import ObjectType, Vote
+from reflectfilter.scan import ScanTuple
 from reflectfilter.spatial.cells import in_box
-from reflectfilter.spatial.geometry import FloatArray, Plane
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.voxels import voxel_centroids
 
 
@@ -40,6 +44,22 @@ class TransformationResult(CheckResult):
     #: The 4×4 ICP result T (target ← reflected source); T ∘ reflection is the measured mirror.
     matrix: FloatArray = field(default_factory=lambda: np.eye(4))
 
+    def transformed(self, rotation: FloatArray, translation: FloatArray) -> TransformationResult:
+        """The same registration in the frame x ↦ R x + t: T' = P T P⁻¹."""
+        p = np.eye(4)
+        p[:3, :3], p[:3, 3] = rotation, translation
+        t = p @ self.matrix @ np.linalg.inv(p)
+        return replace(
+            self,
+            rotation_deg=rotation_angles_deg(t[:3, :3]),
+            translation_m=(float(t[0, 3]), float(t[1, 3]), float(t[2, 3])),
+            matrix=t,
+        )
+
+
+#: The checks in the paper's order, as named in the objects JSON.
+CHECK_NAMES = ("mean_intensity_factor", "transformation", "intensity_variation")
+
 
 @dataclass(frozen=True, slots=True)
 class TypeChecks:
@@ -47,6 +67,34 @@ class TypeChecks:
     transformation: TransformationResult
     intensity_variation: CheckResult
     type: ObjectType = field(default=ObjectType.UNRESOLVED)
+
+    def results(self) -> list[CheckResult]:
+        """The three checks in the order of :data:`CHECK_NAMES`."""
+        return [self.mean_intensity_factor, self.transformation, self.intensity_variation]
+
+    def transformed(self, rotation: FloatArray, translation: FloatArray) -> TypeChecks:
+        """The checks with the registration in the frame x ↦ R x + t."""
+        return replace(self, transformation=self.transformation.transformed(rotation, translation))
+
+    def to_dict(self) -> dict[str, Any]:
+        t = self.transformation
+        return {
+            "mean_intensity_factor": {
+                "value": self.mean_intensity_factor.value,
+                "vote": self.mean_intensity_factor.vote.value,
+            },
+            "transformation": {
+                "rotation_deg": list(t.rotation_deg),
+                "translation_m": list(t.translation_m),
+                "fitness": t.fitness,
+                "converged": t.converged,
+                "vote": t.vote.value,
+            },
+            "intensity_variation": {
+                "value": self.intensity_variation.value,
+                "vote": self.intensity_variation.vote.value,
+            },
+        }
 
 
 def mean_intensity_factor(
@@ -222,32 +270,65 @@ def transformation_check(
     )
 
 
-def vote(checks: list[CheckResult], mode: VoteMode, weights: tuple[float, ...] = ()) -> ObjectType:
-    """evaluateResults: the object's type from the checks' votes.
+def check_weights(cfg: CheckConfig) -> tuple[float, float, float]:
+    """The weight of each check in the vote, in the order of :data:`CHECK_NAMES`: the
+    geometric check carries the physical proof, so it weighs ``icp_weight``."""
+    return (1.0, cfg.icp_weight, 1.0)
 
-    ``majority``: a type needs more votes than the other among the checks that did not
-    abstain; a tie (or no vote at all) is unresolved. ``weighted``: each vote counts with
-    its margin from its threshold (capped at 1), times the check's weight, so a check
-    sitting on its threshold hardly counts.
+
+def vote_score(checks: list[CheckResult], mode: VoteMode, weights: tuple[float, ...] = ()) -> float:
+    """The checks' votes summed: > 0 mirror, < 0 glass; abstentions count nothing.
+
+    ``majority``: one vote each. ``weighted``: each vote counts with its margin from its
+    threshold (capped at 1), times the check's weight, so a check sitting on its threshold
+    hardly counts.
+    """
+    if mode is VoteMode.WEIGHTED:
+        w = weights or (1.0,) * len(checks)
+        return float(
+            sum(
+                wi * min(1.0, c.margin) * (1 if c.vote is Vote.MIRROR else -1)
+                for c, wi in zip(checks, w, strict=True)
+                if c.vote is not Vote.ABSTAIN
+            )
+        )
+    return float(
+        sum((1 if c.vote is Vote.MIRROR else -1) for c in checks if c.vote is not Vote.ABSTAIN)
+    )
+
+
+def type_of_score(score: float) -> ObjectType:
+    """The type a summed vote says: mirror above 0, glass below, unresolved at 0."""
+    if score > 0:
+        return ObjectType.MIRROR
+    if score < 0:
+        return ObjectType.GLASS
+    return ObjectType.UNRESOLVED
+
+
+def vote(checks: list[CheckResult], mode: VoteMode, weights: tuple[float, ...] = ()) -> ObjectType:
+    """evaluateResults: the object's type from the checks' votes (:func:`vote_score`); a tie
+    or no vote at all is unresolved.
 
     >>> m, g = CheckResult(1, Vote.MIRROR), CheckResult(1, Vote.GLASS)
     >>> a = CheckResult(None, Vote.ABSTAIN)
     >>> vote([m, m, g], VoteMode.MAJORITY).value, vote([m, g, a], VoteMode.MAJORITY).value
     ('mirror', 'unresolved')
     """
-    if mode is VoteMode.WEIGHTED:
-        w = weights or (1.0,) * len(checks)
-        score = sum(
-            wi * min(1.0, c.margin) * (1 if c.vote is Vote.MIRROR else -1)
-            for c, wi in zip(checks, w, strict=True)
-            if c.vote is not Vote.ABSTAIN
-        )
-    else:
-        score = sum(
-            (1 if c.vote is Vote.MIRROR else -1) for c in checks if c.vote is not Vote.ABSTAIN
-        )
-    if score > 0:
-        return ObjectType.MIRROR
-    if score < 0:
-        return ObjectType.GLASS
-    return ObjectType.UNRESOLVED
+    return type_of_score(vote_score(checks, mode, weights))
+
+
+def analyze_object_type(
+    scan: ScanTuple,
+    rect: Rectangle,
+    on_idx: NDArray[np.intp],
+    behind_idx: NDArray[np.intp],
+    target: IcpTarget,
+    cfg: Config,
+) -> TypeChecks:
+    """Algorithm 3: the three checks of the points on the object and behind it, and their vote."""
+    c = cfg.checks
+    mif = mean_intensity_factor(scan.intensity[on_idx], scan.intensity[behind_idx], c)
+    trans = transformation_check(rect.plane, scan.xyz[behind_idx], target, c)
+    var = intensity_variation(scan.intensity[behind_idx], c)
+    return TypeChecks(mif, trans, var, vote([mif, trans, var], c.vote, check_weights(c)))

@@ -1,4 +1,9 @@
-"""identifyObjects (Algorithm 2, line 3): planar objects among the surface candidates.
+"""identifyObjects (Algorithm 2, line 3) and the objects of Algorithm 2 at each stage of life.
+
+A *plane candidate* is a plane found among the surface candidates; Algorithm 2 works on the
+*candidates* of one scan (its points and masks after identifyReflections) and turns a plane
+candidate into a *detected object* once its type is checked and its points are known.
+
 
 Surface candidates are clustered (neighbours within a tolerance that follows the beam
 spacing at their range), a plane is fitted to each cluster by seeded RANSAC, and the
@@ -10,13 +15,17 @@ edges, whose double echoes are the commonest false alarm) are rejected by their 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.config import ObjectConfig, SensorProfile
+from reflectfilter.config import CleanConfig, ObjectConfig, SensorProfile
+from reflectfilter.labels import ObjectType
+from reflectfilter.prefilter.checks import TypeChecks
+from reflectfilter.scan import ScanTuple
 from reflectfilter.spatial.clusters import connected_within
-from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle, on_and_behind
 
 
 @dataclass(frozen=True, slots=True)
@@ -42,10 +51,7 @@ def cluster(
     n = points.shape[0]
     if n == 0:
         return np.zeros(0, np.int64)
-    step = np.deg2rad(max(sensor.line_step_deg, sensor.angular_step_deg))
-    tol = np.maximum(cfg.cluster_tolerance, cfg.cluster_spacings * ranges * step)
-    # Same clusters and numbering as all pairs within tolerance + connected components
-    # (connected_within_reference), found cell by cell (issue 5: speed).
+    tol = np.maximum(cfg.cluster_tolerance, cfg.cluster_spacings * ranges * sensor.beam_step)
     return connected_within(points, tol)
 
 
@@ -116,48 +122,82 @@ def identify_objects(
     return found
 
 
-def plane_crossings(plane: Plane, origin: FloatArray, points: FloatArray) -> FloatArray:
-    """Where the rays from ``origin`` to ``points`` cross the plane (points behind it)."""
-    s_origin = float(plane.signed_distance(origin[None, :])[0])
-    t = s_origin / (s_origin - plane.signed_distance(points))
-    crossing: FloatArray = origin + t[:, None] * (points - origin)
-    return crossing
+@dataclass(frozen=True, slots=True)
+class Candidates:
+    """What Algorithm 2 works on: one scan after identifyReflections (the paper's P5).
 
-
-def joinable_near(rect: Rectangle, joinable: FloatArray, cfg: ObjectConfig) -> NDArray[np.bool_]:
-    """Which ``joinable`` points :func:`grow_extent` considers: within ``grow_limit`` of the
-    rectangle, projected onto its plane."""
-    out: NDArray[np.bool_] = rect.contains(rect.plane.project(joinable), cfg.grow_limit)
-    return out
-
-
-def grow_extent(
-    rect: Rectangle,
-    seeds: FloatArray,
-    joinable: FloatArray,
-    origin: FloatArray,
-    cfg: ObjectConfig,
-    sensor: SensorProfile,
-    considered: NDArray[np.bool_] | None = None,
-) -> Rectangle:
-    """The rectangle grown over the ``joinable`` points connected to the ``seeds``.
-
-    Both sets are projected onto the rectangle's plane; joinable points further than
-    ``grow_limit`` from the rectangle are not considered (``considered``: that mask, if the
-    caller has it, :func:`joinable_near`). Points join across gaps of ``grow_spacings``
-    beam spacings.
+    Masks and indices are over the scan's points.
     """
-    plane = rect.plane
-    if joinable.shape[0] == 0:
-        return rect
-    if considered is None:
-        considered = joinable_near(rect, joinable, cfg)
-    near = plane.project(joinable)[considered]
-    if near.shape[0] == 0:
-        return rect
-    on_seeds = plane.project(seeds)
-    both = np.vstack([on_seeds, near])
-    wide = cfg.model_copy(update={"cluster_spacings": cfg.grow_spacings})
-    labels = cluster(both, np.linalg.norm(both - origin, axis=1), wide, sensor)
-    connected = np.isin(labels, np.unique(labels[: on_seeds.shape[0]]))
-    return Rectangle.from_points(plane, both[connected], sampled=True)
+
+    scan: ScanTuple
+    ranges: FloatArray
+    pulse: NDArray[np.int64]  #: an id per point, equal for the echoes of one pulse
+    measured: NDArray[np.bool_]  #: passed the range, box and outlier filters
+    #: What an object may claim: the measured points and the outlier-dropped ones in range
+    #: (a phantom is a phantom even when isolated).
+    claimable: NDArray[np.bool_]
+    affected: NDArray[np.bool_]  #: the far echoes of pulses with an echo discontinuity
+    surface: NDArray[np.intp]  #: the surface candidates that passed the surface outlier filter
+
+
+@dataclass(frozen=True, slots=True)
+class DetectedObject:
+    """A mirror or glass pane found in one scan, and the points it explains."""
+
+    id: int
+    type: ObjectType
+    rectangle: Rectangle
+    checks: TypeChecks
+    surface: NDArray[np.intp]  #: points on the object's plane inside its rectangle
+    behind: NDArray[np.intp]  #: points behind the plane inside its vision cone
+    #: Per point behind the plane, decided on its own: a phantom (True) or a real surface seen
+    #: through (False); None: the paper's rule, every point behind takes the object's type.
+    phantom: NDArray[np.bool_] | None = None
+
+    @property
+    def width(self) -> float:
+        return self.rectangle.width
+
+    @property
+    def height(self) -> float:
+        return self.rectangle.height
+
+    @property
+    def n_surface(self) -> int:
+        return int(self.surface.size)
+
+    @property
+    def n_behind(self) -> int:
+        return int(self.behind.size)
+
+    def to_dict(self) -> dict[str, Any]:
+        c = self.checks
+        return {
+            "id": self.id,
+            "type": self.type.value,
+            "corners": self.rectangle.corners().round(6).tolist(),
+            "width": round(self.width, 6),
+            "height": round(self.height, 6),
+            "plane": [round(v, 9) for v in self.rectangle.plane.as_tuple()],
+            "n_surface": self.n_surface,
+            "n_behind": self.n_behind,
+            "checks": c.to_dict(),
+        }
+
+
+class Split:
+    """The points on and behind a rectangle among the points ``pool`` not yet claimed."""
+
+    def __init__(
+        self,
+        rect: Rectangle,
+        scan: ScanTuple,
+        pool: NDArray[np.intp],
+        measured: NDArray[np.bool_],
+        cfg: CleanConfig,
+    ) -> None:
+        """``measured``: per point of ``pool``, whether it passed the filters."""
+        on, behind = on_and_behind(rect, scan.origin, scan.xyz, pool, cfg)
+        self.surface = pool[on & measured]
+        self.behind = pool[behind]
+        self.behind_measured = pool[behind & measured]

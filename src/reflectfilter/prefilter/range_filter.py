@@ -1,8 +1,8 @@
 """distanceThresFilter and boxFilter (Algorithm 1, lines 3–4).
 
-:func:`distance_threshold` and :func:`box` work on ranges and sensor-frame points made
-beforehand; :func:`scan_ranges` and :func:`outside_box` give the same masks from the scan in
-one pass over the points each (numba), without the temporary arrays: the pipeline's form.
+Each is one pass over the points (numba): the range of a point and its test, and the
+point in the sensor frame and its test, without temporary arrays. NaN and inf ranges fail
+the distance threshold; a non-finite point is never inside the box.
 """
 
 from __future__ import annotations
@@ -13,27 +13,6 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import BoxFilterConfig, RangeFilterConfig
 from reflectfilter.scan import Pose, ScanTuple
-
-
-def distance_threshold(ranges: NDArray[np.float64], cfg: RangeFilterConfig) -> NDArray[np.bool_]:
-    """Keep points whose range lies in [d_min, d_max]; NaN and inf ranges are dropped.
-
-    >>> distance_threshold(np.array([0.1, 1.0, np.nan, 40.0]), RangeFilterConfig()).tolist()
-    [False, True, False, False]
-    """
-    with np.errstate(invalid="ignore"):
-        keep: NDArray[np.bool_] = (ranges >= cfg.d_min) & (ranges <= cfg.d_max)
-    return keep
-
-
-def box(local_xyz: NDArray[np.float64], cfg: BoxFilterConfig) -> NDArray[np.bool_]:
-    """Keep points outside the robot's footprint box (sensor frame)."""
-    if not cfg.enabled:
-        return np.ones(local_xyz.shape[0], dtype=np.bool_)
-    inside: NDArray[np.bool_] = np.all(
-        (local_xyz >= cfg.min_xyz) & (local_xyz <= cfg.max_xyz), axis=1
-    )
-    return ~inside
 
 
 @nb.njit(cache=True)
@@ -57,7 +36,7 @@ def scan_ranges(
     scan: ScanTuple, cfg: RangeFilterConfig
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Range of each point (inf where a coordinate is not finite) and
-    :func:`distance_threshold` of it.
+    whether it lies in [d_min, d_max].
 
     The ranges are :meth:`ScanTuple.ranges` to the last bit; ranges, finiteness test and
     threshold are one pass over the points instead of four temporary arrays.

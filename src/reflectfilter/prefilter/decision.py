@@ -1,0 +1,287 @@
+"""The decision behind a detected plane: which of the points behind it are phantoms.
+
+Algorithm 2 asks one :class:`BehindRule` four things about each object it finds: whether the
+object's extent grows over its phantoms, which points behind the plane explain it (and how
+far the growth goes), which points on the plane are the pane, and, per point behind the
+plane, phantom or real. Two rules answer, chosen by ``behind.per_point``:
+
+- :class:`PaperRule`, the paper's (Sec. III): every point behind an object takes the
+  object's type; a mirror grows over the phantoms whose reflection lands on the room;
+- :class:`PerPointRule`: each point behind the plane is decided on its own evidence
+  (:mod:`reflectfilter.prefilter.behind`), since real glass both transmits and reflects.
+  A glass pane then grows over its phantoms too, bright single echoes on the plane are
+  frames rather than pane, and further panes of one front are found beyond its pillars.
+
+A new rule implements the same four questions and :meth:`BehindRule.further_panes`.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.config import Config
+from reflectfilter.labels import ObjectType
+from reflectfilter.prefilter.behind import BehindDecision, SightLines, decide_behind, lands_on_room
+from reflectfilter.prefilter.checks import IcpTarget, analyze_object_type
+from reflectfilter.prefilter.extent import grow_extent, grow_until_stable
+from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
+
+
+class BehindRule(Protocol):
+    """What Algorithm 2 asks about the points of one object; see the module text."""
+
+    def grows(self, kind: ObjectType) -> bool:
+        """Whether an object of this type grows over its phantoms."""
+        ...
+
+    def explained(self, plane: Plane, deep: FloatArray) -> NDArray[np.bool_]:
+        """Which points deep behind the plane are phantoms the growth may follow."""
+        ...
+
+    def grow(self, rect: Rectangle, seeds: FloatArray, crossings: FloatArray) -> Rectangle:
+        """The rectangle grown from its ``seeds`` over the phantoms' ``crossings``."""
+        ...
+
+    def pane_surface(
+        self, on_plane: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType
+    ) -> NDArray[np.intp]:
+        """The points on the plane that are the object's surface."""
+        ...
+
+    def decide(
+        self, rect: Rectangle, surface: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType
+    ) -> NDArray[np.bool_] | None:
+        """Per point behind the plane, a phantom or not; None: all take the object's type."""
+        ...
+
+    def further_panes(
+        self, found: list[DetectedObject], claimed: NDArray[np.bool_]
+    ) -> list[DetectedObject]:
+        """Objects on the planes of those found that the loop over candidates did not find
+        (``claimed`` is updated with their points)."""
+        ...
+
+
+def as_dim_as_pane(
+    intensity: NDArray[np.float32], own: NDArray[np.float32], cfg: Config
+) -> NDArray[np.bool_] | None:
+    """Which echoes on a plane are no brighter than the pane's ``own`` echoes allow.
+
+    ``own``: the intensities of the echoes on the plane whose pulse goes on behind it (the
+    pane's for sure). Glass returns a few per cent, a frame, mullion or wall tens of per
+    cent, so an echo brighter than ``behind.opaque_factor`` × their median is opaque. None
+    when that cannot be told: raw intensities (they fall with range), or fewer than
+    ``checks.min_points`` own echoes.
+
+    >>> from reflectfilter.config import Config
+    >>> cfg = Config().updated(sensor={"intensity_calibrated": True}, checks={"min_points": 2})
+    >>> as_dim_as_pane(np.array([20.0, 200.0]), np.array([20.0, 30.0]), cfg).tolist()
+    [True, False]
+    """
+    factor = cfg.behind.opaque_factor
+    if not cfg.sensor.intensity_calibrated or factor <= 0 or own.size < cfg.checks.min_points:
+        return None
+    out: NDArray[np.bool_] = intensity <= factor * float(np.median(own))
+    return out
+
+
+def behind_rule(cands: Candidates, target: IcpTarget, cfg: Config) -> BehindRule:
+    """The rule the configuration chooses."""
+    if cfg.behind.per_point:
+        return PerPointRule(cands, target, cfg)
+    return PaperRule(cands, target, cfg)
+
+
+class PaperRule:
+    """Every point behind an object takes its type; a mirror grows over the phantoms whose
+    reflection lands within ``icp_inlier_distance`` of the room."""
+
+    def __init__(self, cands: Candidates, target: IcpTarget, cfg: Config) -> None:
+        self.cands, self.target, self.cfg = cands, target, cfg
+
+    def grows(self, kind: ObjectType) -> bool:
+        return kind is ObjectType.MIRROR
+
+    def explained(self, plane: Plane, deep: FloatArray) -> NDArray[np.bool_]:
+        near: NDArray[np.bool_] = (
+            self.target.nearest_distance(plane.reflect(deep)) <= self.cfg.checks.icp_inlier_distance
+        )
+        return near
+
+    def grow(self, rect: Rectangle, seeds: FloatArray, crossings: FloatArray) -> Rectangle:
+        cfg = self.cfg
+        return grow_extent(rect, seeds, crossings, self.cands.scan.origin, cfg.objects, cfg.sensor)
+
+    def pane_surface(
+        self, on_plane: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType
+    ) -> NDArray[np.intp]:
+        return on_plane
+
+    def decide(
+        self, rect: Rectangle, surface: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType
+    ) -> NDArray[np.bool_] | None:
+        return None
+
+    def further_panes(
+        self, found: list[DetectedObject], claimed: NDArray[np.bool_]
+    ) -> list[DetectedObject]:
+        return []
+
+
+class PerPointRule:
+    """Each point behind a plane decided on its own evidence; see the module text.
+
+    The scan's returns by direction are gathered on the first decision, once per scan.
+    """
+
+    def __init__(self, cands: Candidates, target: IcpTarget, cfg: Config) -> None:
+        self.cands, self.target, self.cfg = cands, target, cfg
+        self._sight: SightLines | None = None
+
+    def grows(self, kind: ObjectType) -> bool:
+        # Real glass reflects: its phantoms mark where it is, as a mirror's do.
+        return kind is not ObjectType.UNRESOLVED
+
+    def explained(self, plane: Plane, deep: FloatArray) -> NDArray[np.bool_]:
+        """Landing judged at the room's beam spacing (:func:`behind.lands_on_room`)."""
+        cfg = self.cfg
+        return lands_on_room(
+            plane, self.cands.scan.origin, deep, self.target, cfg.behind, cfg.sensor
+        )
+
+    def grow(self, rect: Rectangle, seeds: FloatArray, crossings: FloatArray) -> Rectangle:
+        return grow_until_stable(rect, seeds, crossings, self.cands.scan.origin, self.cfg)
+
+    def pane_surface(
+        self, on_plane: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType
+    ) -> NDArray[np.intp]:
+        """The points on the plane that are the pane, not an opaque part of the front.
+
+        With calibrated intensities, a single echo on the plane brighter than
+        ``opaque_factor`` × the median of the pane's own echoes (those with an echo behind
+        the plane in their pulse) is a frame, mullion or pillar: glass returns a few per
+        cent, a diffuse surface tens of per cent (3DRef: the glass's echoes a median 25,
+        the frames and walls on the plane 170–230). It stays valid.
+        """
+        if kind is ObjectType.UNRESOLVED:
+            return on_plane
+        pulse = self.cands.pulse
+        own = np.isin(pulse[on_plane], pulse[behind])
+        intensity = self.cands.scan.intensity[on_plane]
+        dim = as_dim_as_pane(intensity, intensity[own], self.cfg)
+        if dim is None:
+            return on_plane
+        out: NDArray[np.intp] = on_plane[own | dim]
+        return out
+
+    def decide(
+        self, rect: Rectangle, surface: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType
+    ) -> NDArray[np.bool_] | None:
+        if kind is ObjectType.UNRESOLVED:
+            return None
+        return self.decision(rect, behind, kind).phantom
+
+    def decision(
+        self, rect: Rectangle, behind: NDArray[np.intp], kind: ObjectType
+    ) -> BehindDecision:
+        """The evidence and the decision for the points ``behind`` the rectangle's plane."""
+        scan, cfg = self.cands.scan, self.cfg
+        if self._sight is None:
+            self._sight = SightLines(
+                scan.xyz, scan.intensity, scan.origin, cfg.sensor, select=self.cands.measured
+            )
+        return decide_behind(
+            rect.plane,
+            scan.origin,
+            scan.xyz[behind],
+            scan.intensity[behind],
+            self.cands.pulse[behind],
+            self.target,
+            self._sight,
+            cfg.behind,
+            cfg.sensor,
+            kind,
+        )
+
+    def further_panes(
+        self, found: list[DetectedObject], claimed: NDArray[np.bool_]
+    ) -> list[DetectedObject]:
+        """Further panes on the plane of a found object: a glass front of several panes.
+
+        Between the panes of one front stand pillars and frames, wider than the growth
+        bridges (3DRef: 0.7–2 m), and the phantoms of a pane may mirror a part of the room
+        the sensor did not see (3DRef: 60 % of those beside the first pane), so they cannot
+        be explained. So here every point deep behind the plane counts: its ray passed the
+        plane there. The crossings outside the found rectangles, within ``grow_limit`` of
+        one, are clustered on the plane as the growth does; a cluster of at least
+        ``n_object`` with at least ``checks.min_points`` echoes of its own on the plane (the
+        nearer echo of a pulse with an echo deep behind: an opening in a wall has none) is a
+        pane, with its own checks and per-point decision.
+        """
+        cfg, cands = self.cfg, self.cands
+        if not cfg.behind.coplanar_panes:
+            return []
+        scan, origin = cands.scan, cands.scan.origin
+        out: list[DetectedObject] = []
+        queue = list(found)
+        wide = cfg.objects.model_copy(update={"cluster_spacings": cfg.objects.grow_spacings})
+        while queue and len(found) + len(out) < cfg.objects.max_objects:
+            parent = queue.pop(0)
+            if parent.type is ObjectType.UNRESOLVED:
+                continue
+            plane = parent.rectangle.plane
+            pool = np.flatnonzero(cands.claimable & ~claimed)
+            deep = plane.behind(scan.xyz, pool, cfg.objects.grow_depth)
+            crossings = plane.ray_crossings(origin, scan.xyz[deep])
+            near = parent.rectangle.contains(crossings, cfg.objects.grow_limit)
+            if int(near.sum()) < cfg.objects.n_object:
+                continue
+            joinable = crossings[near]
+            labels = cluster(joinable, np.linalg.norm(joinable - origin, axis=1), wide, cfg.sensor)
+            sizes = np.bincount(labels)
+            for c in np.argsort(-sizes, kind="stable"):
+                if sizes[c] < cfg.objects.n_object:
+                    break
+                seeds = joinable[labels == c]
+                rect = Rectangle.from_points(plane, seeds, sampled=True)
+                if min(rect.width, rect.height) < cfg.objects.min_extent:
+                    continue
+                rect = grow_until_stable(rect, seeds, crossings, origin, cfg)
+                split = Split(rect, scan, pool, cands.measured[pool], cfg.clean)
+                pulse = cands.pulse
+                own = split.surface[np.isin(pulse[split.surface], pulse[deep])]
+                if own.size < cfg.checks.min_points:
+                    continue
+                checks = analyze_object_type(
+                    scan, rect, split.surface, split.behind_measured, self.target, cfg
+                )
+                if checks.type is ObjectType.UNRESOLVED:
+                    continue
+                surface = self.pane_surface(split.surface, split.behind, checks.type)
+                decision = self.decision(rect, split.behind, checks.type)
+                if decision.phantom_share < 0.5:
+                    # Most of what can be decided behind it is real: no reflective pane but
+                    # glass that only lets the room beyond through (or an opening), whose
+                    # continuing walls and floor reflect onto the room's own by symmetry
+                    # (the simulated `paper-glass` doors: 20 % of the stairwell "lands").
+                    # Not a pane of a front.
+                    continue
+                claimed[surface] = True
+                claimed[split.behind] = True
+                pane = DetectedObject(
+                    len(found) + len(out),
+                    checks.type,
+                    rect,
+                    checks,
+                    surface,
+                    split.behind,
+                    decision.phantom,
+                )
+                out.append(pane)
+                queue.extend([pane, parent])  # the parent's plane may hold more panes
+                break
+        return out

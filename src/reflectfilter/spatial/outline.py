@@ -1,0 +1,186 @@
+"""The outline of a rectangular object's hits: sample spacing, convex hull, minimum-area axes."""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.spatial.nearest import keep_nearest
+
+#: Coordinates and other float64 arrays.
+FloatArray = NDArray[np.float64]
+
+
+def sample_spacing(uv: FloatArray, k: int = 8) -> FloatArray:
+    """Typical spacing of 2D samples along each axis.
+
+    For each point, the nearest of its ``k`` neighbours whose offset lies within 45° of the
+    axis; the median over the points. A scanner samples unevenly (fine along a scan line,
+    coarse between lines), so each axis gets its own spacing.
+
+    >>> g = np.stack(np.meshgrid(np.arange(10) * 0.05, np.arange(20) * 0.01), -1).reshape(-1, 2)
+    >>> sample_spacing(g).round(3).tolist()
+    [0.05, 0.01]
+    """
+    n = uv.shape[0]
+    if n < 2:
+        return np.zeros(2)
+    p = np.ascontiguousarray(uv, dtype=np.float64)
+    if not np.isfinite(p).all():
+        nearest = nearest_along_reference(p, min(k, n - 1))
+    else:
+        nearest = _nearest_along(p, min(k, n - 1))
+    out = np.zeros(2)
+    for axis in range(2):
+        d = nearest[:, axis]
+        d = d[np.isfinite(d)]
+        out[axis] = float(np.median(d)) if d.size else 0.0
+    return out
+
+
+def nearest_along_reference(uv: FloatArray, k: int) -> FloatArray:
+    """Per point and axis, the distance to the nearest of its ``k`` nearest neighbours whose
+    offset lies within 45° of the axis (inf if none), from scipy's k-d tree."""
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(uv).query(uv, k=k + 1)
+    offset = np.abs(uv[idx[:, 1:]] - uv[:, None, :])  # (n, k, 2)
+    out = np.empty((uv.shape[0], 2))
+    for axis in range(2):
+        along = offset[..., axis] >= offset[..., 1 - axis]
+        out[:, axis] = np.where(along, dist[:, 1:], np.inf).min(axis=1)
+    return out
+
+
+@nb.njit(cache=True)
+def _nearest_along(uv: FloatArray, k: int) -> FloatArray:
+    """:func:`nearest_along_reference` on a grid of about two points a cell: the rings of
+    cells around a point are searched until no nearer neighbour can lie further out."""
+    n = uv.shape[0]
+    lx, ly, hx, hy = uv[0, 0], uv[0, 1], uv[0, 0], uv[0, 1]
+    for i in range(n):
+        lx, hx = min(lx, uv[i, 0]), max(hx, uv[i, 0])
+        ly, hy = min(ly, uv[i, 1]), max(hy, uv[i, 1])
+    extent = max(hx - lx, hy - ly, 1e-12)
+    cell = max(np.sqrt(max((hx - lx) * (hy - ly), extent * extent / n) * 2.0 / n), 1e-12)
+    nx = min(int((hx - lx) / cell) + 1, 4 * n)
+    ny = min(int((hy - ly) / cell) + 1, 4 * n)
+    cell = max((hx - lx) / nx, (hy - ly) / ny, 1e-12) * (1.0 + 1e-9)
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    start = np.zeros(nx * ny + 1, np.int64)
+    for i in range(n):
+        cx[i] = min(int((uv[i, 0] - lx) / cell), nx - 1)
+        cy[i] = min(int((uv[i, 1] - ly) / cell), ny - 1)
+        start[cy[i] * nx + cx[i] + 1] += 1
+    for c in range(nx * ny):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        c = cy[i] * nx + cx[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    out = np.full((n, 2), np.inf)
+    best_d = np.empty(k)
+    best_j = np.empty(k, np.int64)
+    for i in range(n):
+        m = 0
+        x, y = uv[i, 0], uv[i, 1]
+        ring = 0
+        while True:
+            for gy in range(cy[i] - ring, cy[i] + ring + 1):
+                if gy < 0 or gy >= ny:
+                    continue
+                edge = gy == cy[i] - ring or gy == cy[i] + ring
+                step = 1 if edge else 2 * ring
+                gx = cx[i] - ring
+                while gx <= cx[i] + ring:
+                    if 0 <= gx < nx:
+                        c = gy * nx + gx
+                        for t in range(start[c], start[c + 1]):
+                            j = order[t]
+                            if j == i:
+                                continue
+                            ex = uv[j, 0] - x
+                            ey = uv[j, 1] - y
+                            m = keep_nearest(best_d, best_j, m, ex * ex + ey * ey, j)
+                    gx += step
+            # Every point not yet seen lies at least ``ring`` cells away.
+            reach = ring * cell
+            if m == k and best_d[k - 1] <= reach * reach:
+                break
+            if ring > nx and ring > ny:
+                break
+            ring += 1
+        for s in range(m):
+            j = best_j[s]
+            ax = abs(uv[j, 0] - x)
+            ay = abs(uv[j, 1] - y)
+            d = np.sqrt(best_d[s])
+            if ax >= ay and d < out[i, 0]:
+                out[i, 0] = d
+            if ay >= ax and d < out[i, 1]:
+                out[i, 1] = d
+    return out
+
+
+def convex_hull_2d(uv: FloatArray) -> FloatArray:
+    """The corners of the convex hull of 2D points, counter-clockwise, without the points
+    along its edges (Andrew's monotone chain).
+
+    >>> convex_hull_2d(np.array([[0.0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5], [0.5, 0]])).tolist()
+    [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+    """
+    p = np.ascontiguousarray(uv, dtype=np.float64)
+    order = np.lexsort((p[:, 1], p[:, 0]))
+    out: FloatArray = p[_monotone_chain(p, order)]
+    return out
+
+
+@nb.njit(cache=True)
+def _monotone_chain(p: FloatArray, order: NDArray[np.intp]) -> NDArray[np.intp]:
+    n = order.shape[0]
+    hull = np.empty(2 * n, np.intp)
+    k = 0
+    for half in range(2):  # the lower chain left to right, then the upper one back
+        start = k
+        for t in range(n):
+            i = order[t] if half == 0 else order[n - 1 - t]
+            while k >= start + 2:
+                a, b = hull[k - 2], hull[k - 1]
+                cross = (p[b, 0] - p[a, 0]) * (p[i, 1] - p[a, 1]) - (p[b, 1] - p[a, 1]) * (
+                    p[i, 0] - p[a, 0]
+                )
+                if cross > 0:
+                    break
+                k -= 1
+            hull[k] = i
+            k += 1
+        k -= 1  # the last point of a chain is the first of the next
+    return hull[: max(k, 1)]
+
+
+def min_area_axes(axes: FloatArray, uv: FloatArray) -> FloatArray:
+    """In-plane axes of the minimum-area rectangle around 2D points (rotating calipers).
+
+    ``axes`` are the starting (PCA) axes and ``uv`` the points in them; the result keeps the
+    longer side first. Falls back to ``axes`` for degenerate point sets.
+    """
+    if uv.shape[0] < 3:
+        return axes
+    hull = convex_hull_2d(uv)
+    if hull.shape[0] < 3:  # all on a line
+        return axes
+    edges = np.roll(hull, -1, axis=0) - hull
+    angles = np.unique(np.mod(np.arctan2(edges[:, 1], edges[:, 0]), np.pi / 2))
+    c, s = np.cos(angles), np.sin(angles)
+    # Hull points in each candidate frame: (angles, points, 2).
+    u = hull[None, :, 0] * c[:, None] + hull[None, :, 1] * s[:, None]
+    v = -hull[None, :, 0] * s[:, None] + hull[None, :, 1] * c[:, None]
+    width, height = np.ptp(u, axis=1), np.ptp(v, axis=1)
+    best = int(np.argmin(width * height))
+    a = np.array([c[best], s[best]]) @ axes
+    b = np.array([-s[best], c[best]]) @ axes
+    return np.stack([a, b]) if width[best] >= height[best] else np.stack([b, a])
