@@ -139,7 +139,9 @@ def unoptimised() -> Iterator[None]:
                 "reflectfilter.prefilter.pipeline.scan_ranges": _ranges_unoptimised,
                 "reflectfilter.prefilter.pipeline.outside_box": _outside_box_unoptimised,
                 "reflectfilter.prefilter.outlier.count_neighbours": count_neighbours_reference,
-                "reflectfilter.prefilter.pipeline.identify_reflections": identify_reflections_reference,
+                "reflectfilter.prefilter.pipeline.identify_reflections": (
+                    identify_reflections_reference
+                ),
                 "reflectfilter.prefilter.objects.on_and_behind": _on_and_behind_unoptimised,
                 "reflectfilter.prefilter.objects.connected_within": connected_within_reference,
                 "reflectfilter.prefilter.behind.nearest_within": nearest_within_reference,

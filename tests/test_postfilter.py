@@ -1,4 +1,4 @@
-"""The Post-Filter (issue 7): association, fusion, re-labelling, the online trigger, bounded
+"""The Post-Filter: association, fusion, re-labelling, the online trigger, bounded
 history, poses, output; on small synthetic inputs with known answers, and end to end on
 simulated trajectories at reduced resolution."""
 
@@ -56,7 +56,7 @@ def _checks(kind: ObjectType, strength: float = 1.0) -> TypeChecks:
 
 
 def _cfg(**postfilter: object) -> Config:
-    # The paper's rule behind the planes: the per-point decision (issue 4) has its own tests.
+    # The paper's rule behind the planes: the per-point decision has its own tests.
     return Config().updated(behind={"per_point": False}, postfilter=dict(postfilter))
 
 

@@ -1,5 +1,5 @@
 """Sensor profiles: the hesai-qt64 values, picking a profile from a scan's layout, and the
-order profile → user YAML in the CLI (issue 4)."""
+order profile → user YAML in the CLI."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The 3DRef frames (issue 4): reader, return pairing, profile, and the filter's figures.
+"""The 3DRef frames: reader, return pairing, profile, and the filter's figures.
 
 Test data only, read from ../shared/data/3dref through the ``shared_data`` fixture (skipped
 without it, failing under CI=true); nothing of it is copied into the repository. The metric

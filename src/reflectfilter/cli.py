@@ -305,7 +305,7 @@ def eval_cmd(
     cfg = load_config(config)
     # --- issue 7: post-filter ---
     if trajectory or sequence:
-        from reflectfilter.postfilter.command import run_postfilter_eval
+        from reflectfilter.eval.postfilter import run_postfilter_eval
         from reflectfilter.profiles import profile_for_scan
 
         def cfg_for(scan: object) -> Config:

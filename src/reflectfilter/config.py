@@ -1,6 +1,7 @@
 """One typed configuration for the whole pre-filter, with the authors' effective defaults.
 
-Every parameter of the paper lives here (NOTES §2 gives the reference values). The
+Every parameter of the paper lives here, with the authors' reference values unless a
+comment says why it differs. The
 sensor-dependent ones sit in :class:`SensorProfile`; the rest follow the stages of
 Algorithm 1. YAML in and out:
 
@@ -83,7 +84,7 @@ class OutlierConfig(_Section):
     With ``adaptive`` the radius grows with range so that it spans
     ``adaptive_spacings`` beam spacings of the profile's coarsest angular step:
     r(d) = max(radius, adaptive_spacings · d · line_step). A fixed radius is density-blind
-    (NOTES §6): with 120 lines per half turn a surface ~3.5 m away has too few neighbours in
+    : with 120 lines per half turn a surface ~3.5 m away has too few neighbours in
     0.1 m and would vanish whole.
     """
 
@@ -164,7 +165,8 @@ class VoteMode(StrEnum):
 
 
 class CheckConfig(_Section):
-    """analyzeObjectType: the three checks and their vote (NOTES §1 says how each is read)."""
+    """analyzeObjectType: the three checks and their vote (how each is read: see
+    :mod:`reflectfilter.prefilter.checks`)."""
 
     intensity_factor_threshold: float = Field(0.55, gt=0)
     icp_max_translation: float = Field(0.6, gt=0)
@@ -198,7 +200,8 @@ class CheckConfig(_Section):
     min_points: int = Field(10, ge=1)
     #: ``weighted`` (measured better than the paper's majority: see the README): the
     #: geometric check weighs ``icp_weight`` against 1 for each intensity check. Both
-    #: intensity checks sit near their thresholds in the paper's own table (NOTES §1.5) and
+    #: intensity checks sit near their thresholds in the paper's own table (38 % and 51 % about
+    #: a 0.4 threshold) and
     #: point the wrong way on a mirror that reflects evenly lit walls; the registration of
     #: the reflected points onto the room is the physical proof.
     vote: VoteMode = VoteMode.WEIGHTED
@@ -206,7 +209,7 @@ class CheckConfig(_Section):
 
 
 class PostFilterConfig(_Section):
-    """The Post-Filter (issue 7): the objects of many pre-filtered scans fused into one each.
+    """The Post-Filter: the objects of many pre-filtered scans fused into one each.
 
     Detections of different scans are associated when their planes agree within
     ``associate_angle_deg`` and ``associate_offset`` and their rectangles lie within
@@ -245,12 +248,13 @@ class PostFilterConfig(_Section):
 
 
 class BehindConfig(_Section):
-    """Beyond the paper (issue 4): a decision per point behind each detected plane.
+    """Beyond the paper: a decision per point behind each detected plane.
 
     Real glass both transmits and reflects, so behind one pane lie phantoms of the room and
     real surfaces outside. With ``per_point`` each point behind a mirror or glass plane is
-    decided on its own evidence (:mod:`reflectfilter.prefilter.behind`); the object's type and checks
-    stay the paper's. Off: every point behind a plane takes the object's type (the paper).
+    decided on its own evidence (:mod:`reflectfilter.prefilter.decision`); the object's type
+    and checks stay the paper's. Off: every point behind a plane takes the object's type
+    (the paper).
     """
 
     per_point: bool = True

@@ -18,7 +18,7 @@ from reflectfilter.prefilter.objects import DetectedObject
 from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.sim import SimulatedScan, load_scene, simulate
 
-#: NOTES §4: the paper's Experiment 1 (mirror) and 2 (glass doors).
+#: The paper's Experiment 1 (mirror) and 2 (glass doors), Sec. IV: its table.
 PAPER = {
     "paper-mirror": {
         "real size [cm]": "60 x 40",
@@ -86,7 +86,7 @@ def ours_column(run: DemoRun) -> dict[str, str]:
 
 
 def paper_table(runs: list[DemoRun]) -> Table:
-    table = Table(title="The paper's table (NOTES §4) beside ours", title_justify="left")
+    table = Table(title="The paper's table (Sec. IV) beside ours", title_justify="left")
     table.add_column("row")
     for run in runs:
         table.add_column(f"{run.scene}: paper")

@@ -22,7 +22,7 @@ class Profile:
     overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
-#: Hesai Pandar QT64 (issue 4, measured on the 3DRef frames): 64 rings over 104.8° (-52.7° to
+#: Hesai Pandar QT64 (measured on the 3DRef frames): 64 rings over 104.8° (-52.7° to
 #: +52.1°; 1.46° apart at the horizon, 2.3° at the edges, 1.66° on average), 0.6° azimuth
 #: steps (the median gap between first returns of a ring: 0.6001°), dual return (strongest
 #: and last), reflectivity 0..255 (range-compensated: the phantoms behind a glass front are

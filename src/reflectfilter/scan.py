@@ -1,4 +1,4 @@
-"""The scan model: one scan tuple of a multi-echo laser scanner (SPEC §1).
+"""The scan model: one scan tuple of a multi-echo laser scanner.
 
 A :class:`ScanTuple` holds per-point arrays of equal length: position, intensity,
 echo number (1-based) and, where the format has one, the beam (pulse) id shared by
@@ -125,7 +125,8 @@ class ScanTuple:
         intensity: (n,) float32 intensity in device units.
         echo: (n,) uint8 return number of the point's pulse, 1 = first.
         beam: (n,) int64 pulse id shared by the echoes of one pulse, or ``None`` when the
-            source has none (then pulses are paired by direction, see :mod:`reflectfilter.prefilter.pulses`).
+            source has none (then pulses are paired by direction, see
+            :mod:`reflectfilter.prefilter.pulses`).
         fields: any other per-point field, carried through to the output untouched.
         viewpoint: sensor pose; ranges and rays start at its translation.
     """

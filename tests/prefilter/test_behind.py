@@ -1,4 +1,4 @@
-"""The per-point decision behind a plane (issue 4) on small synthetic scenes with known answers.
+"""The per-point decision behind a plane on small synthetic scenes with known answers.
 
 The scene: the sensor at the origin, a glass plane x = 5 facing it, and a room in front made
 of walls sampled on a grid (a wall at x = 2 straight ahead and one at x = -1 behind the

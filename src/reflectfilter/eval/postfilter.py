@@ -1,4 +1,4 @@
-"""Evaluation of the Post-Filter (issue 7) on simulated trajectories and on real sequences.
+"""Evaluation of the Post-Filter on simulated trajectories and on real sequences.
 
 Simulated: a trajectory is simulated seed by seed, every scan pre-filtered, the sequence
 post-filtered; the figures are pooled over all scans of the history and set beside the
@@ -13,6 +13,7 @@ false alarms).
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -24,7 +25,7 @@ from numpy.typing import NDArray
 from rich.table import Table
 
 from reflectfilter.config import Config
-from reflectfilter.errors import ScanFormatError
+from reflectfilter.errors import ScanDataError, ScanFormatError
 from reflectfilter.eval.metrics import PointReport, point_report
 from reflectfilter.eval.report import fmt, target_table
 from reflectfilter.eval.simulated import truth_labels
@@ -39,6 +40,19 @@ from reflectfilter.spatial.geometry import FloatArray, Rectangle
 #: A fused pane counts where it lies within this distance of the true pane's plane.
 COVER_OFFSET = 0.05
 COVER_STEP = 0.01
+
+
+def _object_summaries(run: PostFilterRun) -> list[dict[str, Any]]:
+    """Type, size and the scans it was seen in, per fused object."""
+    return [
+        {
+            "type": o.type.value,
+            "width": o.rectangle.width,
+            "height": o.rectangle.height,
+            "seen_in": o.seen_in,
+        }
+        for o in run.objects
+    ]
 
 
 def true_samples(obj: TrueObject, step: float = COVER_STEP) -> FloatArray:
@@ -159,15 +173,7 @@ def score_run(
         for t in glass_true
     }
     cov_fused = {t.name: coverage(t, fused_glass) for t in glass_true}
-    objs = [
-        {
-            "type": o.type.value,
-            "width": o.rectangle.width,
-            "height": o.rectangle.height,
-            "seen_in": o.seen_in,
-        }
-        for o in run.objects
-    ]
+    objs = _object_summaries(run)
     return TrajectoryEvaluation(
         name,
         seed,
@@ -426,15 +432,7 @@ def evaluate_real_sequence(
     all_t = np.concatenate(truths)
     single_total = real_figures(all_t, np.concatenate([r.labels for r in results]))
     fused_total = real_figures(all_t, np.concatenate([f.labels for f in run.scans]))
-    objs = [
-        {
-            "type": o.type.value,
-            "width": o.rectangle.width,
-            "height": o.rectangle.height,
-            "seen_in": o.seen_in,
-        }
-        for o in run.objects
-    ]
+    objs = _object_summaries(run)
     return RealEvaluation(names, single, fused, single_total, fused_total, objs)
 
 
@@ -455,3 +453,45 @@ def real_table(ev: RealEvaluation) -> Table:
     ok = ev.no_worse()
     table.add_row("no worse", *("yes" if ok[k] else "NO" for k in REAL_FIGURES))
     return table
+
+
+def run_postfilter_eval(
+    trajectories: Sequence[str],
+    seeds: Sequence[int],
+    cfg: Config,
+    sequence: Sequence[Path],
+    poses: Path | None,
+    cfg_for: Callable[[ScanTuple], Config],
+    mapping: str,
+    json_out: Path | None,
+    console: Any,
+) -> None:
+    """``reflectfilter eval --trajectory ... / --sequence ... --poses ...``: print the figures
+    of the post-filter beside the single scans' and its targets.
+
+    ``cfg``: the configuration of the simulated trajectories; ``cfg_for``: that of a real
+    sequence, from its first scan (the sensor profile its layout implies, the user's YAML on
+    top); ``mapping``: the label mapping of the real scans.
+    """
+    doc: dict[str, Any] = {}
+    if trajectories:
+        evals = [
+            evaluate_trajectory(n, s, cfg) for n in builtin_or_all(trajectories) for s in seeds
+        ]
+        rows = trajectory_target_rows(evals)
+        console.print(trajectory_table(evals))
+        console.print(trajectory_target_table(rows))
+        doc["trajectories"] = [e.as_dict() for e in evals]
+        doc["targets"] = rows
+    if sequence:
+        if poses is None:
+            raise ScanDataError("--sequence needs --poses (the sensor pose of each scan)")
+        real = evaluate_real_sequence(sequence, poses, cfg_for, mapping)
+        console.print(real_table(real))
+        doc["sequence"] = real.as_dict()
+        doc["sequence_no_worse"] = real.no_worse()
+    if json_out is not None:
+        from reflectfilter.io import atomic_write
+
+        with atomic_write(json_out) as tmp:
+            tmp.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")

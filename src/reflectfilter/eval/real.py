@@ -1,4 +1,4 @@
-"""Evaluation on labelled real scans (issue 4): the filter's labels against hand labels.
+"""Evaluation on labelled real scans: the filter's labels against hand labels.
 
 A *label mapping* turns the labels of a data set into the output's label space
 (:class:`~reflectfilter.labels.Label`); labels it does not name are left out of every metric.
@@ -31,7 +31,7 @@ from reflectfilter.scan import ScanTuple
 MAPPINGS: dict[str, dict[int, Label]] = {
     # 3DRef (STAR-Center/Reflection_detection): 1 ordinary surface, 2 glass surface,
     # 5 reflection (phantom behind the glass), 6 real object behind the glass; 0, 3, 4 rare
-    # and unclear (NOTES §5).
+    # and unclear, left out.
     "3dref": {
         1: Label.VALID,
         2: Label.GLASS_SURFACE,
@@ -83,7 +83,7 @@ def per_object_labels(result: Result) -> NDArray[np.uint8]:
 
 @dataclass(frozen=True, slots=True)
 class Figures:
-    """The four target figures of issue 4 (NaN where a class has no point)."""
+    """The five target figures on labelled real frames (NaN where a class has no point)."""
 
     reflections_recall: float  #: label 5 (phantoms) labelled mirrored
     reflections_precision: float  #: of the points labelled mirrored, phantoms
@@ -210,7 +210,7 @@ class RealTarget:
         return not (self.at_most is not None and value > self.at_most)
 
 
-#: The targets of issue 4 (defaults of the sensor profile, all frames pooled).
+#: The targets on the 3DRef frames (defaults of the sensor profile, all frames pooled).
 TARGETS: tuple[RealTarget, ...] = (
     RealTarget("reflections labelled mirrored: recall", ">= 0.85", "reflections_recall", 0.85),
     RealTarget(
@@ -288,7 +288,7 @@ def frame_table(frames: Sequence[FrameEvaluation], total: Mapping[str, Figures])
 
 
 def target_table(rows: Sequence[Mapping[str, Any]]) -> Table:
-    table = Table(title="Targets of issue 4 (all frames pooled)", title_justify="left")
+    table = Table(title="Targets on the labelled frames (all pooled)", title_justify="left")
     for col in ("target", "goal", "per point", "per object (paper)", "met"):
         table.add_column(col)
     for r in rows:

@@ -1,4 +1,4 @@
-"""The targets of the simulated evaluation (issue 3), checked on every evaluated scan."""
+"""The targets of the simulated evaluation, checked on every evaluated scan."""
 
 from __future__ import annotations
 

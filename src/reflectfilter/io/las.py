@@ -265,9 +265,9 @@ def _pulse_counts(scan: ScanTuple) -> NDArray[np.uint8]:
 def write_las(path: StrPath, scan: ScanTuple, *, compress: bool | None = None) -> None:
     """Write a scan as LAS 1.4 (LAZ when the name ends in .laz or ``compress``), atomically.
 
-    A ``label`` field (as :meth:`reflectfilter.prefilter.pipeline.Result.labelled_scan` adds) goes to
-    the classification field with the documented codes; ``rx ry rz`` and other fields to
-    extra bytes. Intensity is rounded to the LAS uint16 range.
+    A ``label`` field (as :meth:`reflectfilter.prefilter.pipeline.Result.labelled_scan`
+    adds) goes to the classification field with the documented codes; ``rx ry rz`` and other
+    fields to extra bytes. Intensity is rounded to the LAS uint16 range.
     """
     laspy = _laspy()
     where = os.fspath(path)

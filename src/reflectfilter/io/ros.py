@@ -9,7 +9,8 @@ wrap into messages. So a ROS node can call these functions on the messages it re
 Pulse pairing of one cloud (SPEC §1): an ``echo``/``return``/``return_number`` field gives
 the echo number and ``beam`` the pulse id; without ``beam``, the echoes of one pulse are
 the points that share ``ring`` and firing time (``t``, ``time``, ...) or ``ring`` and a column
-index; with neither, pairing is left to :func:`reflectfilter.prefilter.pulses.pulse_ids` (direction).
+index; with neither, pairing is left to :func:`reflectfilter.prefilter.pulses.pulse_ids`
+(direction).
 
 >>> import numpy as np
 >>> from types import SimpleNamespace as NS

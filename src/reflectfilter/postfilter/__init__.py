@@ -1,4 +1,4 @@
-"""The Post-Filter (issue 7): many pre-filtered scans with poses fused, every scan re-labelled.
+"""The Post-Filter: many pre-filtered scans with poses fused, every scan re-labelled.
 
 >>> from reflectfilter.postfilter import PostFilter, postfilter_sequence
 """

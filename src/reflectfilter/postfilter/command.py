@@ -10,7 +10,6 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -162,58 +161,3 @@ def _write(
     write_scan(output / map_name, fused_map(run.scans, phantoms))
     with atomic_write(output / "objects.json") as tmp:
         tmp.write_text(json.dumps(objects_json(run, timing), indent=2), encoding="utf-8")
-
-
-# --- evaluation ------------------------------------------------------------------------------
-
-
-def run_postfilter_eval(
-    trajectories: Sequence[str],
-    seeds: Sequence[int],
-    cfg: Config,
-    sequence: Sequence[Path],
-    poses: Path | None,
-    cfg_for: Callable[[ScanTuple], Config],
-    mapping: str,
-    json_out: Path | None,
-    console: Any,
-) -> None:
-    """``reflectfilter eval --trajectory ... / --sequence ... --poses ...``: print the figures
-    of the post-filter beside the single scans' and its targets.
-
-    ``cfg``: the configuration of the simulated trajectories; ``cfg_for``: that of a real
-    sequence, from its first scan (the sensor profile its layout implies, the user's YAML on
-    top); ``mapping``: the label mapping of the real scans.
-    """
-    from reflectfilter.eval.postfilter import (
-        builtin_or_all,
-        evaluate_real_sequence,
-        evaluate_trajectory,
-        real_table,
-        trajectory_table,
-        trajectory_target_rows,
-        trajectory_target_table,
-    )
-
-    doc: dict[str, Any] = {}
-    if trajectories:
-        evals = [
-            evaluate_trajectory(n, s, cfg) for n in builtin_or_all(trajectories) for s in seeds
-        ]
-        rows = trajectory_target_rows(evals)
-        console.print(trajectory_table(evals))
-        console.print(trajectory_target_table(rows))
-        doc["trajectories"] = [e.as_dict() for e in evals]
-        doc["targets"] = rows
-    if sequence:
-        if poses is None:
-            raise ScanDataError("--sequence needs --poses (the sensor pose of each scan)")
-        real = evaluate_real_sequence(sequence, poses, cfg_for, mapping)
-        console.print(real_table(real))
-        doc["sequence"] = real.as_dict()
-        doc["sequence_no_worse"] = real.no_worse()
-    if json_out is not None:
-        from reflectfilter.io import atomic_write
-
-        with atomic_write(json_out) as tmp:
-            tmp.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")

@@ -58,7 +58,7 @@ class FinalScan:
     counts: dict[int, tuple[int, int]] = field(default_factory=dict)
 
     def labelled_scan(self) -> ScanTuple:
-        """The scan with ``label`` and ``rx ry rz`` (SPEC §2)."""
+        """The scan with ``label`` and ``rx ry rz``, as the pre-filter writes it."""
         r = Result(self.labels, self.corrected, [], {}, self.prefilter.config)
         return r.labelled_scan(self.scan)
 

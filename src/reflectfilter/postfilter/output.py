@@ -1,6 +1,7 @@
 """What a post-filtered sequence gives out: the fused objects (JSON) and the cleaned map.
 
-The objects follow SPEC §2 (``id type corners width height plane n_surface n_behind checks``)
+The objects follow the pre-filter's objects JSON
+(``id type corners width height plane n_surface n_behind checks``)
 and add the scans each was seen in. The map is one cloud of every scan's points in the common
 frame: phantoms moved back to where the real surface is (or removed), glass surfaces kept as
 the obstacles they are, points behind glass kept, filtered and undecided points left out.
@@ -29,7 +30,7 @@ class Phantoms(StrEnum):
 
 
 def objects_json(run: PostFilterRun, timing_ms: dict[str, float] | None = None) -> dict[str, Any]:
-    """The fused objects in the SPEC §2 layout plus the scans each was seen in."""
+    """The fused objects in the pre-filter's layout plus the scans each was seen in."""
     names = [f.name for f in run.scans]
     by_index = {f.index: f.name for f in run.scans}
     objects = []

@@ -7,13 +7,13 @@ behind its plane inside this scan's own vision cone of it. Behind the plane a po
 phantom (``mirrored``, ``rx ry rz`` reflected back across the fused plane) or a real surface
 seen through (``behind_glass``):
 
-- where this scan's pre-filter already decided the point, point by point (issue 4), behind an
+- where this scan's pre-filter already decided the point, point by point, behind an
   object of the same type that is part of the fused one, its decision stands: it was made on
   the scan's own geometry, which pose errors cannot spoil; the fusion widens an object and
   settles its type, it does not overrule a scan on its own points;
 - elsewhere, behind a mirror: with ``behind.per_point``, decided point by point by
-  :func:`reflectfilter.prefilter.behind.decide_behind` on the fused plane, "lands on the room" asking
-  the valid points of *every* scan of the history; without, all phantoms (the paper);
+  :func:`reflectfilter.prefilter.behind.decide_behind` on the fused plane, "lands on the
+  room" asking the valid points of *every* scan of the history; without, all phantoms (the paper);
 - elsewhere, behind glass: real (the paper). The landing test cannot tell a real floor,
   ceiling or side wall behind a vertical pane from its reflection (both lie where the other
   would), and behind glass such surfaces are real far more often than not. Measured on the

@@ -20,7 +20,7 @@ def outlier_radius(
     base = np.full(ranges.shape, cfg.radius)
     if not cfg.adaptive:
         return base
-    spacing = ranges * np.deg2rad(max(sensor.line_step_deg, sensor.angular_step_deg))
+    spacing = ranges * sensor.beam_step
     radius: NDArray[np.float64] = np.maximum(base, cfg.adaptive_spacings * spacing)
     return radius
 
@@ -30,15 +30,13 @@ def outlier(
     ranges: NDArray[np.float64],
     cfg: OutlierConfig,
     sensor: SensorProfile,
-    reference: NDArray[np.float64] | None = None,
 ) -> NDArray[np.bool_]:
-    """Keep the points with at least ``n_inlier`` other points of ``reference`` within the radius.
+    """Keep the points with at least ``n_inlier`` other points within the radius.
 
-    ``reference`` defaults to the points themselves (each then counts itself, hence ``+ 1``).
+    Each point counts itself among its neighbours, hence ``+ 1``.
     """
     if cfg.n_inlier == 0 or xyz.shape[0] == 0:
         return np.ones(xyz.shape[0], dtype=np.bool_)
-    ref = xyz if reference is None else reference
-    need = cfg.n_inlier + (1 if reference is None else 0)
-    counts = count_neighbours(xyz, ref, outlier_radius(ranges, cfg, sensor), stop_at=need)
+    need = cfg.n_inlier + 1
+    counts = count_neighbours(xyz, xyz, outlier_radius(ranges, cfg, sensor), stop_at=need)
     return counts >= need

@@ -50,7 +50,7 @@ class Result:
         return {lab.name.lower(): int(hist[lab]) for lab in Label}
 
     def labelled_scan(self, scan: ScanTuple) -> ScanTuple:
-        """The input scan with ``label`` and ``rx ry rz`` added (SPEC §2)."""
+        """The input scan with ``label`` and ``rx ry rz`` added: the output scan."""
         fields = {(f"{k}_input" if k in OUTPUT_FIELDS else k): v for k, v in scan.fields.items()}
         fields["label"] = self.labels
         for axis, name in enumerate(("rx", "ry", "rz")):

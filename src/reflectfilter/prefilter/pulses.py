@@ -1,4 +1,4 @@
-"""Grouping the echoes of one emitted pulse (SPEC §1).
+"""Grouping the echoes of one emitted pulse.
 
 With a beam id, the echoes of one pulse share it. Without one (dual-return sensors that
 publish every return as its own point), echoes are paired by direction from the sensor:

@@ -92,6 +92,21 @@ def box_around(
     return lo - r_max, hi + r_max, r_max
 
 
+#: A built cell grid: hash table, cell ids, cell keys, sorted reference coordinates (3, n),
+#: reference start per cell, query start per cell, query order, reference index per sorted
+#: point.
+Grid = tuple[
+    NDArray[np.int64],
+    NDArray[np.int64],
+    NDArray[np.int64],
+    NDArray[np.float64],
+    NDArray[np.int64],
+    NDArray[np.int64],
+    NDArray[np.int64],
+    NDArray[np.int64],
+]
+
+
 @nb.njit(cache=True)
 def build_grid(
     ref: NDArray[np.float64],
@@ -101,16 +116,7 @@ def build_grid(
     lo: NDArray[np.float64],
     hi: NDArray[np.float64],
     shared: bool = False,
-) -> tuple[
-    NDArray[np.int64],
-    NDArray[np.int64],
-    NDArray[np.int64],
-    NDArray[np.float64],
-    NDArray[np.int64],
-    NDArray[np.int64],
-    NDArray[np.int64],
-    NDArray[np.int64],
-]:
+) -> Grid:
     """Cells of ``ref`` and of the queries ``sel``: hash table, per-cell ranges, sorted points.
 
     ``ref`` points outside the box [lo, hi] cannot be neighbours of any query and are left
@@ -190,21 +196,6 @@ def build_grid(
         q_fill[c] += 1
     keys = cell_key[:n_cells].copy()
     return table, ids, keys, ref_sorted, r_start, q_start, q_order, r_index
-
-
-#: A built cell grid: hash table, cell ids, cell keys, sorted reference coordinates (3, n),
-#: reference start per cell, query start per cell, query order, reference index per sorted
-#: point.
-Grid = tuple[
-    NDArray[np.int64],
-    NDArray[np.int64],
-    NDArray[np.int64],
-    NDArray[np.float64],
-    NDArray[np.int64],
-    NDArray[np.int64],
-    NDArray[np.int64],
-    NDArray[np.int64],
-]
 
 
 def in_box(

@@ -1,7 +1,7 @@
 """Radius neighbour counting on cell grids (numba): the kernel of the outlier filters.
 
 Exact counts, stopped as soon as a point has enough neighbours: a point only needs to know
-whether it has ``n`` neighbours, not how many (NOTES §6). How it stays fast:
+whether it has ``n`` neighbours, not how many. How it stays fast:
 
 * one O(n) build per cell size: every occupied cell gets a dense id from an open-addressing
   hash table, and a counting sort puts the points of each cell next to each other, so no
