@@ -189,6 +189,18 @@ class ScanTuple:
         """Sensor position in the frame of the points."""
         return self.viewpoint.translation
 
+    def fits_float32(self) -> bool:
+        """Whether float32 holds every coordinate exactly (a scan read from float32 fields
+        does; one in UTM coordinates or computed in float64 does not).
+
+        >>> ScanTuple.from_arrays(np.array([[0.5, 1.0, 2.0]])).fits_float32()
+        True
+        >>> ScanTuple.from_arrays(np.array([[500000.123, 1.0, 2.0]])).fits_float32()
+        False
+        """
+        narrow = self.xyz.astype(np.float32).astype(np.float64)
+        return bool(np.array_equal(narrow, self.xyz, equal_nan=True))
+
     def rays(self) -> FloatArray:
         """Vectors from the sensor to each point."""
         return self.xyz - self.origin

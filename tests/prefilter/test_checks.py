@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from reflectfilter.config import CheckConfig, VoteMode
 from reflectfilter.labels import ObjectType, Vote
@@ -100,3 +101,28 @@ def test_intensity_checks_abstain_without_intensities() -> None:
     zeros = np.zeros(100, np.float32)
     assert intensity_variation(zeros, CFG).vote is Vote.ABSTAIN
     assert mean_intensity_factor(zeros, zeros, CFG).vote is Vote.ABSTAIN
+
+
+def test_non_finite_intensities_are_left_out_and_never_reach_the_json() -> None:
+    import json
+
+    from reflectfilter.prefilter.checks import TransformationResult, TypeChecks
+
+    cfg = CheckConfig()
+    on = np.full(20, 100.0, np.float32)
+    behind = np.full(20, 90.0, np.float32)
+    behind[:5] = np.nan
+    behind[5] = np.inf
+    mif = mean_intensity_factor(on, behind, cfg)
+    assert mif.value == pytest.approx(0.9)  # 14 finite values of 90 over 100
+    var = intensity_variation(behind, cfg)
+    assert var.value == pytest.approx(1.0)
+    # All intensities NaN: the checks cannot run and abstain.
+    nan = np.full(20, np.nan, np.float32)
+    assert mean_intensity_factor(on, nan, cfg).vote is Vote.ABSTAIN
+    assert intensity_variation(nan, cfg).vote is Vote.ABSTAIN
+    doc = TypeChecks(
+        CheckResult(float("nan"), Vote.ABSTAIN), TransformationResult(None, Vote.ABSTAIN), var
+    ).to_dict()
+    text = json.dumps(doc, allow_nan=False)  # raises on a NaN
+    assert json.loads(text)["mean_intensity_factor"]["value"] is None

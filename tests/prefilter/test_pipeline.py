@@ -123,3 +123,29 @@ def test_majority_vote_is_the_papers_rule(sims) -> None:  # type: ignore[no-unty
     cfg = Config().updated(checks={"vote": "majority"})
     res = PreFilter(cfg).process(sims["paper-glass"].scan)
     assert res.objects and all(o.type is ObjectType.GLASS for o in res.objects)
+
+
+def test_far_from_the_origin_corrected_points_keep_float64(sims) -> None:  # type: ignore[no-untyped-def]
+    """A scan in UTM coordinates: x y z do not fit float32, so neither may rx ry rz; every
+    phantom's corrected point is its reflection across the mirror's plane (by hand)."""
+    sim = sims["paper-mirror"]
+    shift = np.array([512_345.678, 5_401_234.567, 310.25])
+    pose = Pose(sim.scan.viewpoint.translation + shift, sim.scan.viewpoint.rotation)
+    moved = ScanTuple(
+        sim.scan.xyz + shift, sim.scan.intensity, sim.scan.echo, sim.scan.beam, {}, pose
+    )
+    assert not moved.fits_float32()
+    res = PreFilter().process(moved)
+    out = res.labelled_scan(moved)
+    assert out.fields["rx"].dtype == np.float64
+    (mirror,) = [o for o in res.objects if o.type is ObjectType.MIRROR]
+    a, b, c, d = mirror.rectangle.plane.as_tuple()
+    n = np.array([a, b, c])
+    phantoms = np.flatnonzero(res.labels == Label.MIRRORED)
+    assert phantoms.size > 100
+    p = moved.xyz[phantoms]
+    by_hand = p - 2 * (p @ n + d)[:, None] * n
+    got = np.stack([out.fields[k][phantoms] for k in ("rx", "ry", "rz")], axis=1)
+    np.testing.assert_allclose(got, by_hand, rtol=0, atol=1e-6)
+    unmoved = res.labels != Label.MIRRORED
+    assert np.array_equal(out.fields["rx"][unmoved], moved.xyz[unmoved, 0])

@@ -80,21 +80,32 @@ class TypeChecks:
         t = self.transformation
         return {
             "mean_intensity_factor": {
-                "value": self.mean_intensity_factor.value,
+                "value": _number(self.mean_intensity_factor.value),
                 "vote": self.mean_intensity_factor.vote.value,
             },
             "transformation": {
-                "rotation_deg": list(t.rotation_deg),
-                "translation_m": list(t.translation_m),
-                "fitness": t.fitness,
+                "rotation_deg": [_number(v) for v in t.rotation_deg],
+                "translation_m": [_number(v) for v in t.translation_m],
+                "fitness": _number(t.fitness),
                 "converged": t.converged,
                 "vote": t.vote.value,
             },
             "intensity_variation": {
-                "value": self.intensity_variation.value,
+                "value": _number(self.intensity_variation.value),
                 "vote": self.intensity_variation.vote.value,
             },
         }
+
+
+def _finite(intensity: NDArray[np.float32]) -> NDArray[np.float32]:
+    """The intensities a check can use: a NaN or inf says nothing about the surface."""
+    ok = np.isfinite(intensity)
+    return intensity if ok.all() else intensity[ok]
+
+
+def _number(value: float | None) -> float | None:
+    """A value for the JSON, which has no NaN or inf: those become null."""
+    return value if value is None or np.isfinite(value) else None
 
 
 def mean_intensity_factor(
@@ -105,6 +116,7 @@ def mean_intensity_factor(
     >>> mean_intensity_factor(np.full(10, 100.0), np.full(10, 90.0), CheckConfig()).vote.value
     'glass'
     """
+    on_plane, behind = _finite(on_plane), _finite(behind)
     if on_plane.size < cfg.min_points or behind.size < cfg.min_points:
         return CheckResult(None, Vote.ABSTAIN)
     denom = float(np.mean(on_plane, dtype=np.float64))
@@ -124,6 +136,7 @@ def intensity_variation(behind: NDArray[np.float32], cfg: CheckConfig) -> CheckR
     >>> intensity_variation(np.array([10.0, 10, 10, 11, 50]), CheckConfig()).value
     0.8
     """
+    behind = _finite(behind)
     if behind.size < cfg.min_points // 2 or behind.size == 0:
         return CheckResult(None, Vote.ABSTAIN)
     med = float(np.median(behind))

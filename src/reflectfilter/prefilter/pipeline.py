@@ -53,8 +53,11 @@ class Result:
         """The input scan with ``label`` and ``rx ry rz`` added: the output scan."""
         fields = {(f"{k}_input" if k in OUTPUT_FIELDS else k): v for k, v in scan.fields.items()}
         fields["label"] = self.labels
+        # float32 as x y z when they fit it exactly; else the corrected points keep float64,
+        # or a scan in UTM coordinates would move by up to 0.25 m.
+        dtype = np.float32 if scan.fits_float32() else np.float64
         for axis, name in enumerate(("rx", "ry", "rz")):
-            fields[name] = self.corrected[:, axis].astype(np.float32)
+            fields[name] = self.corrected[:, axis].astype(dtype)
         return ScanTuple(
             scan.xyz, scan.intensity, scan.echo, scan.beam, fields, scan.viewpoint, scan.aliases
         )
