@@ -149,7 +149,7 @@ def print_report(doc: dict[str, Any], console: Any) -> None:
             "(largest single process)"
         )
     if doc["targets"]:
-        t = Table(title="targets (issue 5)")
+        t = Table(title="targets")
         for col in ("target", "wanted", "measured", "met"):
             t.add_column(col)
         for r in doc["targets"]:

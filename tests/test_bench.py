@@ -39,13 +39,17 @@ def test_in_process_bench_checks_labels_and_prints_a_table() -> None:
     assert "wall (whole call)" in out.getvalue() and "targets" in out.getvalue()
 
 
-def test_options_and_help(capsys: pytest.CaptureFixture[str]) -> None:
+def test_options_and_help(capfd: pytest.CaptureFixture[str]) -> None:
     opts, json_out = parse(["--repeat", "3", "--batch-jobs", "1,2", "--json"])
     assert opts.repeat == 3 and opts.batch_jobs == [1, 2] and json_out == "-"
-    with pytest.raises(SystemExit) as exc:
-        main(["bench", "--help"])
-    assert exc.value.code == 0
-    assert "--ref-repeat" in capsys.readouterr().out
+    # `reflectfilter bench` runs `python -m benchmarks` in a process of its own: its exit
+    # code comes back, and this process has not imported the benchmark through the CLI.
+    before = set(sys.modules)
+    assert main(["bench", "--help"]) == 0
+    assert "--ref-repeat" in capfd.readouterr().out
+    assert main(["bench", "--batch-jobs", "x"]) == 2
+    assert "--batch-jobs" in capfd.readouterr().err
+    assert not {m for m in set(sys.modules) - before if m.startswith("benchmarks")}
 
 
 def test_open3d_reference_runs_the_same_stages() -> None:

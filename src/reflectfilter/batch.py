@@ -22,47 +22,45 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from reflectfilter.errors import ConfigError, MissingExtraError, ReflectFilterError
+from reflectfilter.io.atomic import defer_sync, durable_at_end
+from reflectfilter.io.formats import read_scan
+from reflectfilter.io.outputs import Target, summary_line, write_outputs
+from reflectfilter.pipeline import PreFilter
+from reflectfilter.profiles import load_config, profile_for_scan
 
 if TYPE_CHECKING:
     from rich.progress import Progress
 
-    from reflectfilter.pipeline import PreFilter
-
-#: (input scan, output scan, objects JSON or None)
-Target = tuple[Path, Path, Path | None]
 #: Tasks kept in flight per worker: enough to keep it busy, few enough for constant memory.
 _IN_FLIGHT_PER_WORKER = 2
 
 _filters: dict[tuple[str | None, str | None], PreFilter] = {}
 
 
-def filter_one(target: Target, config: Path | None, profile: str | None) -> str:
-    """Filter one scan file and write its outputs; the summary line the CLI prints.
+def prefilter_for(config: Path | None, profile: str | None) -> PreFilter:
+    """The pre-filter of a YAML configuration and a sensor profile, made once per process.
 
-    The pre-filter for each (config, profile) pair is made once per process and reused.
+    Keyed by the YAML's text too, not its path alone: a file edited between two runs in one
+    process (tests, a notebook) is read anew.
     """
-    from reflectfilter.cli import _summary, _write_outputs, load_config
-    from reflectfilter.io import read_scan
-    from reflectfilter.pipeline import PreFilter
-    from reflectfilter.profiles import profile_for_scan
-
-    path, out_path, json_path = target
-    scan = read_scan(path)
-    name = profile or profile_for_scan(scan)
-    # Keyed by the YAML's text too, not its path alone: a file edited between two runs in
-    # one process (tests, a notebook) is read anew.
     try:
         text = None if config is None else config.read_text(encoding="utf-8")
     except OSError:
-        load_config(config, name)  # raises the ConfigError that names the file
+        load_config(config, profile)  # raises the ConfigError that names the file
         raise
-    key = (None if config is None else f"{config}\n{text}", name)
+    key = (None if config is None else f"{config}\n{text}", profile)
     if key not in _filters:
-        _filters[key] = PreFilter(load_config(config, name))
-    result = _filters[key].process(scan)
-    doc = result.objects_json()
-    _write_outputs(out_path, json_path, result.labelled_scan(scan), doc)
-    return _summary(path.name, len(scan), doc["objects"], result.timing_ms["total"])
+        _filters[key] = PreFilter(load_config(config, profile))
+    return _filters[key]
+
+
+def filter_one(target: Target, config: Path | None, profile: str | None) -> str:
+    """Filter one scan file and write its outputs; the summary line the CLI prints."""
+    path, out_path, json_path = target
+    scan = read_scan(path)
+    result = prefilter_for(config, profile or profile_for_scan(scan)).process(scan)
+    write_outputs(out_path, json_path, result.labelled_scan(scan), result.objects_json())
+    return summary_line(path.name, len(scan), result.objects, result.timing_ms["total"])
 
 
 def _task(target: Target, config: Path | None, profile: str | None) -> str:
@@ -79,11 +77,9 @@ def _init_worker(threads: int) -> None:
 
     import numba
 
-    from reflectfilter import io
-
     numba.set_num_threads(threads)
     # The process that hands out the scans makes their outputs durable at the end.
-    io._deferred_sync = True
+    defer_sync()
     # Registered last, run first at exit: the worker has handed back every result by then,
     # and the interpreter's teardown of numba and LLVM (0.3 s a process, measured) is
     # skipped; the batch waits for it otherwise.
@@ -124,8 +120,6 @@ def filter_scans(
         # Remote workers sync each output themselves: this process may not see their disks.
         yield from _on_dask(targets, config, profile, scheduler, bar)
         return
-    from reflectfilter.io import durable_at_end
-
     with durable_at_end([p for t in targets for p in t[1:] if p is not None]):
         if jobs == 1 or len(targets) <= 1:
             for target in targets:

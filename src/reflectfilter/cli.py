@@ -6,7 +6,8 @@ here once and becomes one line on stderr with exit code 2.
 
 from __future__ import annotations
 
-import json
+import os
+import subprocess
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -14,7 +15,9 @@ from typing import Annotated
 import typer
 
 from reflectfilter.config import Config
-from reflectfilter.errors import ConfigError, OutputError, ReflectFilterError, ScanFormatError
+from reflectfilter.errors import ConfigError, OutputError, ReflectFilterError
+from reflectfilter.io.sources import expand_inputs
+from reflectfilter.profiles import load_config
 
 app = typer.Typer(
     add_completion=False,
@@ -24,53 +27,9 @@ app = typer.Typer(
     help="Find mirrors and glass in multi-echo lidar scans and clean the scans.",
 )
 
-SCAN_SUFFIXES = (".pcd", ".ply", ".las", ".laz")
-
 
 def _echo_err(message: str) -> None:
     typer.echo(message, err=True)
-
-
-def load_config(path: Path | None, profile: str | None = None) -> Config:
-    """The configuration: defaults, a sensor profile, then the user's YAML on top."""
-    from reflectfilter.profiles import apply_profile
-
-    cfg = apply_profile(Config(), profile) if profile else Config()
-    if path is None:
-        return cfg
-    user = Config.load(path)  # validated on its own first: errors name the file
-    if not profile:
-        return user
-    # Only what the file sets overrides the profile (issue 4: the profile used to win).
-    import yaml
-
-    data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    return cfg.updated(**data)
-
-
-def expand_inputs(inputs: list[Path]) -> list[Path]:
-    """Files as given; folders expand to the scans they hold, sorted by name."""
-    out: list[Path] = []
-    for p in inputs:
-        if p.is_dir() and not (p / "metadata.yaml").is_file():  # a ROS 2 bag is a folder
-            found = sorted(f for f in p.iterdir() if f.suffix.lower() in SCAN_SUFFIXES)
-            if not found:
-                raise ScanFormatError(f"{p}: folder holds no .pcd, .ply, .las or .laz scans")
-            out.extend(found)
-        elif p.exists():
-            out.append(p)
-        else:
-            raise ScanFormatError(f"{p}: no such file or folder")
-    return out
-
-
-def _summary(name: str, n: int, objects: list[dict[str, object]], ms: float) -> str:
-    objs = ", ".join(f"{o['type']} {o['width']:.2f} x {o['height']:.2f} m" for o in objects)
-    return (
-        f"{name}: {n} points, {len(objects)} objects"
-        + (f" ({objs})" if objs else "")
-        + (f", {ms:.0f} ms")
-    )
 
 
 @app.command("filter")
@@ -88,7 +47,6 @@ def filter_cmd(
     profile: Annotated[
         str | None, typer.Option("--profile", help="Sensor profile (see `reflectfilter profiles`).")
     ] = None,
-    # --- issue 6: bag options ---
     topic: Annotated[
         list[str] | None,
         typer.Option("--topic", "-t", help="Bag: scan topic(s); two for one cloud per return."),
@@ -102,8 +60,6 @@ def filter_cmd(
     storage: Annotated[
         str | None, typer.Option("--storage", help="Bag: ROS 2 output storage, sqlite3 or mcap.")
     ] = None,
-    # --- end issue 6 ---
-    # --- issue 5: batches ---
     jobs: Annotated[
         int, typer.Option("--jobs", "-j", help="Scans filtered at once, in worker processes.")
     ] = 1,
@@ -111,34 +67,32 @@ def filter_cmd(
         str | None,
         typer.Option("--scheduler", help="Dask scheduler address: one task per scan there."),
     ] = None,
-    # --- end issue 5 ---
 ) -> None:
     """Pre-filter scans: label every point, find mirrors and glass."""
-    from reflectfilter.io.bag import is_bag  # issue 6
+    from reflectfilter.io.bag import is_bag
 
-    # --- issue 6: a bag in, a bag out (every message copied, results added) ---
+    # A bag in, a bag out: every message copied, the results added.
     if any(is_bag(p) for p in inputs):
         if len(inputs) != 1 or objects is not None:
             raise OutputError("a bag is filtered on its own, its objects go into the output bag")
         _filter_bag(inputs[0], output, load_config(config, profile), topic, joint, frame, storage)
         return
-    # --- end issue 6 ---
+    from reflectfilter.batch import filter_scans, prefilter_for, progress_bar
+    from reflectfilter.io.outputs import plan
+
     files = expand_inputs(inputs)
     many = len(files) > 1 or any(p.is_dir() for p in inputs)
     if many and objects is not None:
         raise OutputError("--objects takes one input; with many, each scan's JSON goes beside it")
-    load_config(config, None)  # a bad config fails before any scan is read
-    targets = _plan(files, output, objects, many)
-    from reflectfilter.batch import filter_scans, progress_bar  # issue 5
-
+    # Made before any folder is made or scan read, so that a bad config fails first; the
+    # scans filtered in this process use it.
+    prefilter_for(config, profile)
+    targets = plan(files, output, objects, many)
     with progress_bar(many) as bar:
         for line in filter_scans(
             targets, config, profile, jobs=jobs, scheduler=scheduler, progress=bar
         ):
             typer.echo(line)
-
-
-# --- issue 6: bags ---------------------------------------------------------------------------
 
 
 def _filter_bag(
@@ -150,9 +104,9 @@ def _filter_bag(
     frame: str | None,
     storage: str | None,
 ) -> None:
-    from reflectfilter.io.bag import filter_bag
     from reflectfilter.io.console import bag_feedback
     from reflectfilter.pipeline import PreFilter
+    from reflectfilter.stream import filter_bag
 
     with bag_feedback(f"filtering {src.name}") as (progress, on_problem):
         summary = filter_bag(
@@ -180,40 +134,6 @@ def info_cmd(
     from reflectfilter.io.bag import bag_info, format_info
 
     typer.echo(format_info(bag_info(bag, topic or (), joint=joint, fixed_frame=frame)))
-
-
-# --- end issue 6 ---
-
-
-def _plan(
-    files: list[Path], output: Path, objects: Path | None, many: bool
-) -> list[tuple[Path, Path, Path | None]]:
-    """(input, output scan, objects JSON) per scan; with many, the output folder is made."""
-    if not many:
-        return [(files[0], output, objects)]
-    if output.exists() and not output.is_dir():
-        raise OutputError(f"{output}: with many inputs the output must be a folder")
-    try:
-        output.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"{output}: cannot create folder ({exc.strerror})") from None
-    return [(f, output / f.name, output / f"{f.stem}.objects.json") for f in files]
-
-
-def _write_outputs(
-    out_path: Path, json_path: Path | None, labelled: object, doc: dict[str, object]
-) -> None:
-    """Write the scan and its JSON; both or neither (atomic renames)."""
-    from reflectfilter.io import atomic_write, write_scan
-    from reflectfilter.scan import ScanTuple
-
-    assert isinstance(labelled, ScanTuple)
-    if json_path is None:
-        write_scan(out_path, labelled)
-        return
-    with atomic_write(json_path) as tmp_json:
-        tmp_json.write_text(json.dumps(doc, indent=2), encoding="utf-8")
-        write_scan(out_path, labelled)
 
 
 @app.command("config")
@@ -264,7 +184,6 @@ def eval_cmd(
     json_out: Annotated[
         Path | None, typer.Option("--json", help="Write the figures as JSON.")
     ] = None,
-    # --- issue 7: post-filter ---
     trajectory: Annotated[
         list[str] | None,
         typer.Option(
@@ -279,8 +198,6 @@ def eval_cmd(
         Path | None,
         typer.Option("--poses", help="With --sequence: pose file 't x y z qx qy qz qw'."),
     ] = None,
-    # --- end issue 7 ---
-    # --- issue 4: labelled real scans ---
     mapping: Annotated[
         str, typer.Option("--mapping", help="Label mapping of labelled real scans (3dref).")
     ] = "3dref",
@@ -288,12 +205,11 @@ def eval_cmd(
         str | None,
         typer.Option("--profile", help="Sensor profile of real scans (default: from the layout)."),
     ] = None,
-    # --- end issue 4 ---
 ) -> None:
     """Simulate scenes (or read labelled real scans), filter them, print metrics and targets."""
     from rich.console import Console
 
-    if scenes and _are_scan_paths(scenes):  # issue 4: labelled real data
+    if scenes and _are_scan_paths(scenes):  # labelled real data
         _eval_real([Path(s) for s in scenes], mapping, config, profile, json_out)
         return
 
@@ -303,7 +219,6 @@ def eval_cmd(
 
     seed_list = _parse_seeds(seeds)
     cfg = load_config(config)
-    # --- issue 7: post-filter ---
     if trajectory or sequence:
         from reflectfilter.postfilter.command import run_postfilter_eval
         from reflectfilter.profiles import profile_for_scan
@@ -327,7 +242,6 @@ def eval_cmd(
             Console(width=200),
         )
         return
-    # --- end issue 7 ---
     names = scenes or list(TARGET_SCENES)
     evals = [evaluate_scene(s, seed, cfg) for s in names for seed in seed_list]
     rows = target_rows(evals)
@@ -335,14 +249,9 @@ def eval_cmd(
     console.print(point_table(evals))
     console.print(target_table(rows))
     if json_out is not None:
-        from reflectfilter.io import atomic_write
+        from reflectfilter.io.outputs import write_json
 
-        doc = {"scans": [e.as_dict() for e in evals], "targets": rows}
-        with atomic_write(json_out) as tmp:
-            tmp.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
-
-
-# --- issue 7: post-filter -------------------------------------------------------------------
+        write_json(json_out, {"scans": [e.as_dict() for e in evals], "targets": rows})
 
 
 @app.command("postfilter")
@@ -402,30 +311,30 @@ def _is_bag_path(path: Path) -> bool:
     return bool(is_bag(path))
 
 
-# --- end issue 7 ---
-
-
 @app.command(
     "bench",
     context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
     add_help_option=False,
 )
 def bench_cmd(ctx: typer.Context) -> None:
-    """Speed: stage timings beside an Open3D-built reference, cold start, batches (issue 5).
+    """Speed: stage timings beside an Open3D-built reference, cold start, batches.
 
     The options are those of `python -m benchmarks` (see `reflectfilter bench --help`).
     """
+    # The benchmark is a tool of the source tree, not part of the package (an installed
+    # package may ship a top-level `benchmarks` of its own): it runs as `python -m
+    # benchmarks` in a process of its own with the checkout first on that process's path,
+    # so this one neither imports it nor changes its own import path; relative paths in
+    # its options still mean the user's working folder.
     root = Path(__file__).resolve().parents[2]  # src layout: the checkout holds benchmarks/
-    if (root / "benchmarks" / "__init__.py").is_file():
-        # First on the path: some installed packages ship a top-level `benchmarks` of theirs.
-        sys.path.insert(0, str(root))
-    try:
-        from benchmarks.cli import main as bench_main
-    except ImportError:
+    if not (root / "benchmarks" / "__main__.py").is_file():
         raise ReflectFilterError(
             "the benchmark lives in the source tree (benchmarks/): run it from a checkout"
-        ) from None
-    raise typer.Exit(bench_main(list(ctx.args)))
+        )
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, (str(root), env.get("PYTHONPATH"))))
+    done = subprocess.run([sys.executable, "-m", "benchmarks", *ctx.args], env=env, check=False)
+    raise typer.Exit(done.returncode)
 
 
 @app.command("demo")
@@ -439,9 +348,6 @@ def demo_cmd(
     from reflectfilter.demo import run_demo
 
     run_demo(out, seed=seed, console=Console(width=200))
-
-
-# --- issue 4: labelled real scans ---------------------------------------------------------
 
 
 def _are_scan_paths(args: list[str]) -> bool:
@@ -461,7 +367,7 @@ def _eval_real(
     profile: str | None,
     json_out: Path | None,
 ) -> None:
-    """Evaluate labelled real scans per frame and pooled, under both rules (issue 4)."""
+    """Evaluate labelled real scans per frame and pooled, under both rules."""
     from rich.console import Console
 
     from reflectfilter.eval.real import (
@@ -489,7 +395,7 @@ def _eval_real(
     console.print(frame_table(frames, total))
     console.print(target_table(rows))
     if json_out is not None:
-        from reflectfilter.io import atomic_write
+        from reflectfilter.io.outputs import write_json
 
         doc = {
             "mapping": mapping,
@@ -497,11 +403,7 @@ def _eval_real(
             "total": {rule: figs.as_dict() for rule, figs in total.items()},
             "targets": rows,
         }
-        with atomic_write(json_out) as tmp:
-            tmp.write_text(json.dumps(doc, indent=2, default=float), encoding="utf-8")
-
-
-# --- end issue 4 ----------------------------------------------------------------------------
+        write_json(json_out, doc)
 
 
 def _parse_seeds(text: str) -> list[int]:
@@ -517,7 +419,8 @@ def _parse_seeds(text: str) -> list[int]:
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, turning every known error into one line and exit code 2."""
     try:
-        app(args=argv, standalone_mode=False)
+        # Outside standalone mode, click hands back a command's typer.Exit code as the value.
+        code = app(args=argv, standalone_mode=False)
     except ReflectFilterError as exc:
         _echo_err(f"reflectfilter: error: {exc}")
         return 2
@@ -533,7 +436,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         _echo_err(f"reflectfilter: error: {message}")
         return 2
-    return 0
+    return code if isinstance(code, int) else 0
 
 
 if __name__ == "__main__":

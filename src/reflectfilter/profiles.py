@@ -1,12 +1,17 @@
-"""Sensor profiles: the parameters that depend on the scanner, by name.
+"""Sensor profiles: the parameters that depend on the scanner, by name; and the
+configuration a command runs with.
 
 A profile is a partial configuration applied over the defaults; the user's YAML
-can still override any of its values.
+can still override any of its values. :func:`load_config` lives here, not in
+:mod:`reflectfilter.config`: it puts the two together (defaults, then a profile, then the
+user's file), and this module already stands on ``config`` while ``config`` knows nothing of
+profiles, so neither has to import the other both ways.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -22,7 +27,7 @@ class Profile:
     overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
-#: Hesai Pandar QT64 (issue 4, measured on the 3DRef frames): 64 rings over 104.8° (-52.7° to
+#: Hesai Pandar QT64 (measured on the 3DRef frames): 64 rings over 104.8° (-52.7° to
 #: +52.1°; 1.46° apart at the horizon, 2.3° at the edges, 1.66° on average), 0.6° azimuth
 #: steps (the median gap between first returns of a ring: 0.6001°), dual return (strongest
 #: and last), reflectivity 0..255 (range-compensated: the phantoms behind a glass front are
@@ -81,6 +86,22 @@ def apply_profile(cfg: Config, name: str) -> Config:
         known = ", ".join(sorted(PROFILES))
         raise ConfigError(f"unknown sensor profile '{name}' (known: {known})") from None
     return cfg.updated(**prof.overrides)
+
+
+def load_config(path: Path | None, profile: str | None = None) -> Config:
+    """The configuration: defaults, a sensor profile, then the user's YAML on top."""
+    cfg = apply_profile(Config(), profile) if profile else Config()
+    if path is None:
+        return cfg
+    user = Config.load(path)  # validated on its own first: errors name the file
+    if not profile:
+        return user
+    # Only what the file sets overrides the profile: the file's values win, the profile's
+    # stay where the file says nothing.
+    import yaml
+
+    data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    return cfg.updated(**data)
 
 
 #: The per-point fields of a 3DRef frame besides x y z intensity and the echo (``return``).

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import reflectfilter.io as rio
+import reflectfilter.io.atomic as rio
 from reflectfilter.errors import OutputError, ScanFormatError
 from reflectfilter.io import atomic_write, read_scan, write_scan
 from reflectfilter.scan import ScanTuple

@@ -17,10 +17,11 @@ from rosbags.highlevel import AnyReader
 from reflectfilter.cli import main
 from reflectfilter.errors import MissingExtraError, OutputError
 from reflectfilter.io import read_scan, write_scan
-from reflectfilter.io.bag import bag_info, filter_bag, iter_bag_scans
+from reflectfilter.io.bag import bag_info, iter_bag_scans
 from reflectfilter.io.sources import iter_scans
 from reflectfilter.pipeline import PreFilter
 from reflectfilter.scan import ScanTuple
+from reflectfilter.stream import filter_bag
 
 FORMATS = ("ros1", "sqlite3", "mcap")
 OURS = ("/reflectfilter/labelled", "/reflectfilter/valid", "/reflectfilter/objects")

@@ -12,16 +12,11 @@ import pytest
 
 from reflectfilter.errors import ScanFormatError
 from reflectfilter.io import write_scan
+from reflectfilter.io.keys import ScanKey
+from reflectfilter.io.laserscan import MultiEchoLine, parse_multi_echo
 from reflectfilter.io.multiecho import JointStateMount, MultiEchoAssembler
-from reflectfilter.io.ros import (
-    MessageDecodeError,
-    MultiEchoLine,
-    cloud_to_scan,
-    encode_cloud,
-    parse_multi_echo,
-)
-from reflectfilter.io.sources import ScanKey, StreamFilter, iter_scans
-from reflectfilter.pipeline import PreFilter
+from reflectfilter.io.ros import MessageDecodeError, cloud_to_scan, encode_cloud
+from reflectfilter.io.sources import iter_scans
 from reflectfilter.scan import ScanTuple
 
 
@@ -58,27 +53,6 @@ def test_iter_scans_over_files_and_folders(kit: ModuleType, tmp_path: Path) -> N
     with pytest.raises(ScanFormatError, match="apply to bags"):
         list(iter_scans(tmp_path / "a.pcd", topics=["/x"]))
     assert str(ScanKey("run.bag", 3, "/points", 1_500_000_000)) == "run.bag:/points@1.500000"
-
-
-def test_stream_filter_equals_prefilter_and_is_lazy(kit: ModuleType) -> None:
-    scans = [kit.make_sweep(i, lines=30).scan() for i in range(2)]
-    stream = StreamFilter()
-    seen: list[int] = []
-
-    def source() -> Any:
-        for i, s in enumerate(scans):
-            seen.append(i)
-            yield i, s
-
-    run = stream.run(source())
-    assert seen == []  # nothing read before asked
-    for key, labelled, result in run:
-        np.testing.assert_array_equal(
-            labelled.fields["label"], PreFilter().process(scans[key]).labels
-        )
-        assert len(labelled) == len(scans[key]) and result.labels is labelled.fields["label"]
-    assert stream.scans == 2 and stream.points == sum(len(s) for s in scans)
-    assert stream.rate > 0
 
 
 def test_cloud_codec_round_trip_with_padded_rows_and_big_endian() -> None:

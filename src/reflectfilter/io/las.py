@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.errors import MissingExtraError, OutputError, ScanDataError, ScanFormatError
-from reflectfilter.io import StrPath, atomic_write
+from reflectfilter.io.atomic import StrPath, atomic_write
 from reflectfilter.labels import Label
 from reflectfilter.scan import Pose, ScanTuple
 

@@ -18,16 +18,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.errors import OutputError, ScanFormatError
-from reflectfilter.io import (
-    StrPath,
-    _ascii_rows,
+from reflectfilter.io.ascii import _ascii_rows, _parse_ascii
+from reflectfilter.io.atomic import StrPath, atomic_write
+from reflectfilter.io.columns import (
     _columns_for_write,
-    _parse_ascii,
     _read_bytes,
     _require_fields,
     _scan_from_columns,
     _viewpoint,
-    atomic_write,
 )
 from reflectfilter.scan import ScanTuple
 

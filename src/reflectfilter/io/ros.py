@@ -1,12 +1,14 @@
-"""ROS messages ↔ scans, without ROS: PointCloud2, MultiEchoLaserScan lines and markers.
+"""PointCloud2 messages ↔ scans, without ROS.
 
 Nothing here imports ``rosbags`` or ``rclpy``: clouds are read from any object with the
 ``sensor_msgs/PointCloud2`` attributes (a rosbags message, an rclpy message, a namespace),
-MultiEchoLaserScan lines from their serialized bytes (ROS 1 or CDR), and what is written
-back comes out as plain arrays for :mod:`reflectfilter.io.bag` (or a user's own node) to
-wrap into messages. So a ROS node can call these functions on the messages it receives.
+and what is written back comes out as plain arrays for :mod:`reflectfilter.io.bag` (or a
+user's own node) to wrap into messages. So a ROS node can call these functions on the
+messages it receives. MultiEchoLaserScan lines are decoded in
+:mod:`reflectfilter.io.laserscan`, markers of the found objects made in
+:mod:`reflectfilter.io.markers`.
 
-Pulse pairing of one cloud (SPEC §1): an ``echo``/``return``/``return_number`` field gives
+Pulse pairing of one cloud: an ``echo``/``return``/``return_number`` field gives
 the echo number and ``beam`` the pulse id; without ``beam``, the echoes of one pulse are
 the points that share ``ring`` and firing time (``t``, ``time``, ...) or ``ring`` and a column
 index; with neither, pairing is left to :func:`reflectfilter.pulses.pulse_ids` (direction).
@@ -26,18 +28,15 @@ index; with neither, pairing is left to :func:`reflectfilter.pulses.pulse_ids` (
 
 from __future__ import annotations
 
-import struct
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.errors import ScanFormatError
-from reflectfilter.io import ECHO_NAMES
-from reflectfilter.labels import Label, ObjectType
+from reflectfilter.io.columns import ECHO_NAMES
+from reflectfilter.labels import Label
 from reflectfilter.scan import Pose, ScanTuple
 
 __all__ = [
@@ -45,14 +44,11 @@ __all__ = [
     "CloudData",
     "CloudField",
     "MessageDecodeError",
-    "MultiEchoLine",
-    "RectangleMarker",
     "cloud_arrays",
     "cloud_to_scan",
     "dual_clouds_to_scan",
     "encode_cloud",
-    "object_markers",
-    "parse_multi_echo",
+    "stamp_of",
     "valid_cloud_scan",
 ]
 
@@ -336,211 +332,6 @@ def valid_cloud_scan(labelled: ScanTuple) -> ScanTuple:
     fields = {k: v for k, v in kept.fields.items() if k not in ("label", "rx", "ry", "rz")}
     return ScanTuple(
         kept.xyz, kept.intensity, kept.echo, kept.beam, fields, kept.viewpoint, kept.aliases
-    )
-
-
-# --- objects -> markers ----------------------------------------------------------------------
-
-#: RGBA per object type: mirrors blue, glass cyan, undecided orange.
-MARKER_COLORS: Mapping[str, tuple[float, float, float, float]] = {
-    ObjectType.MIRROR.value: (0.1, 0.3, 1.0, 1.0),
-    ObjectType.GLASS.value: (0.0, 0.9, 0.9, 1.0),
-    ObjectType.UNRESOLVED.value: (1.0, 0.6, 0.0, 1.0),
-}
-
-
-@dataclass(frozen=True, slots=True)
-class RectangleMarker:
-    """One found object as a closed outline (LINE_STRIP) and a translucent fill
-    (TRIANGLE_LIST): what :mod:`reflectfilter.io.bag` turns into visualization_msgs/Marker."""
-
-    id: int
-    type: str
-    corners: NDArray[np.float64]  # (4, 3)
-    color: tuple[float, float, float, float]
-    text: str
-
-    def outline(self) -> NDArray[np.float64]:
-        out: NDArray[np.float64] = np.vstack([self.corners, self.corners[:1]])
-        return out
-
-    def triangles(self) -> NDArray[np.float64]:
-        c = self.corners
-        out: NDArray[np.float64] = np.vstack([c[0], c[1], c[2], c[0], c[2], c[3]])
-        return out
-
-
-def object_markers(objects_json: Mapping[str, Any]) -> list[RectangleMarker]:
-    """Markers of the objects of :meth:`reflectfilter.pipeline.Result.objects_json`."""
-    out: list[RectangleMarker] = []
-    for obj in objects_json.get("objects", []):
-        kind = str(obj["type"])
-        corners = np.asarray(obj["corners"], np.float64).reshape(4, 3)
-        text = f"{kind} {float(obj['width']):.2f} x {float(obj['height']):.2f} m"
-        out.append(
-            RectangleMarker(
-                int(obj["id"]), kind, corners, MARKER_COLORS.get(kind, (1, 1, 1, 1)), text
-            )
-        )
-    return out
-
-
-# --- MultiEchoLaserScan ----------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class MultiEchoLine:
-    """One sensor_msgs/MultiEchoLaserScan: a 2D line of pulses with up to k echoes each.
-
-    ``ranges`` and ``intensities`` are ``(steps, k)`` float32, NaN where a pulse has fewer
-    echoes (intensities all NaN when the message has none).
-    """
-
-    stamp_ns: int
-    frame_id: str
-    angle_min: float
-    angle_increment: float
-    time_increment: float
-    range_min: float
-    range_max: float
-    ranges: NDArray[np.float32]
-    intensities: NDArray[np.float32]
-    seq: int = 0
-
-    @property
-    def steps(self) -> int:
-        return int(self.ranges.shape[0])
-
-    def points(
-        self,
-    ) -> tuple[NDArray[np.float64], NDArray[np.float32], NDArray[np.uint8], NDArray[np.int64]]:
-        """The echoes as 3D points in the laser frame: xyz, intensity, echo, step.
-
-        Echoes outside ``[range_min, range_max]`` or not finite are no measurement (the driver's
-        error codes) and are dropped; the others keep their echo number (index + 1).
-        """
-        r = self.ranges
-        with np.errstate(invalid="ignore"):
-            ok = np.isfinite(r) & (r > 0) & (r >= self.range_min) & (r <= self.range_max)
-        step, echo_index = np.nonzero(ok)
-        rng = r[step, echo_index].astype(np.float64)
-        theta = self.angle_min + step * self.angle_increment
-        xyz = np.column_stack([rng * np.cos(theta), rng * np.sin(theta), np.zeros_like(rng)])
-        inten = self.intensities[step, echo_index]
-        inten = np.where(np.isfinite(inten), inten, 0.0).astype(np.float32)
-        return xyz, inten, (echo_index + 1).astype(np.uint8), step.astype(np.int64)
-
-
-@numba.njit(cache=True)
-def _walk_echo_arrays(
-    buf: NDArray[np.uint8], pos: int, big: bool
-) -> tuple[NDArray[np.int64], NDArray[np.int64], int]:  # pragma: no cover - compiled
-    """Walk a serialized ``LaserEcho[]``: per element its echo count and the byte offset of
-    its first float32, and the offset after the array (-1 when the buffer ends early)."""
-    size = buf.size
-    empty = np.zeros(0, np.int64)
-    if pos + 4 > size:
-        return empty, empty, -1
-    if big:
-        n = (buf[pos] << 24) | (buf[pos + 1] << 16) | (buf[pos + 2] << 8) | buf[pos + 3]
-    else:
-        n = buf[pos] | (buf[pos + 1] << 8) | (buf[pos + 2] << 16) | (buf[pos + 3] << 24)
-    pos += 4
-    # Each element needs at least its 4-byte length: a larger n is garbage.
-    if n > (size - pos) // 4:
-        return empty, empty, -1
-    counts = np.empty(n, np.int64)
-    starts = np.empty(n, np.int64)
-    for i in range(n):
-        if pos + 4 > size:
-            return empty, empty, -1
-        if big:
-            c = (buf[pos] << 24) | (buf[pos + 1] << 16) | (buf[pos + 2] << 8) | buf[pos + 3]
-        else:
-            c = buf[pos] | (buf[pos + 1] << 8) | (buf[pos + 2] << 16) | (buf[pos + 3] << 24)
-        pos += 4
-        if c > (size - pos) // 4:
-            return empty, empty, -1
-        counts[i] = c
-        starts[i] = pos
-        pos += 4 * c
-    return counts, starts, pos
-
-
-def _gather_echoes(
-    raw: NDArray[np.uint8], counts: NDArray[np.int64], starts: NDArray[np.int64], big: bool, k: int
-) -> NDArray[np.float32]:
-    """The ``(n, k)`` NaN-padded float32 table of walked echo arrays (one fancy index)."""
-    n = counts.size
-    out = np.full((n, k), np.nan, np.float32)
-    total = int(counts.sum())
-    if total == 0:
-        return out
-    elem = np.repeat(np.arange(n), counts)
-    first = np.repeat(np.cumsum(counts) - counts, counts)
-    slot = np.arange(total) - first
-    addr = starts[elem] + 4 * slot
-    values = raw[addr[:, None] + np.arange(4)].reshape(-1).view(">f4" if big else "<f4")
-    keep = slot < k
-    out[elem[keep], slot[keep]] = values[keep]
-    return out
-
-
-def parse_multi_echo(raw: bytes | memoryview | NDArray[np.uint8], *, cdr: bool) -> MultiEchoLine:
-    """Decode a serialized sensor_msgs/MultiEchoLaserScan (ROS 1, or ROS 2 CDR).
-
-    Read straight from the bytes with numpy and a compiled walk over the echo arrays: a
-    generic deserializer builds one Python object per pulse and echo.
-    """
-    buf = np.frombuffer(raw, np.uint8) if not isinstance(raw, np.ndarray) else raw
-    data = bytes(buf[: min(len(buf), 4096)])
-    try:
-        if cdr:
-            if len(data) < 4 or data[1] not in (0, 1):
-                raise MessageDecodeError("not a CDR message (bad encapsulation header)")
-            big = data[1] == 0
-            e = ">" if big else "<"
-            sec, nsec, slen = struct.unpack_from(e + "iII", data, 4)
-            frame = data[16 : 16 + slen].rstrip(b"\0").decode("utf-8")
-            pos = 16 + slen
-            pos += (-(pos - 4)) % 4  # CDR aligns to the field size, from after the header
-            seq = 0
-        else:
-            big, e = False, "<"
-            seq, sec, nsec, slen = struct.unpack_from("<IIII", data, 0)
-            frame = data[16 : 16 + slen].decode("utf-8")
-            pos = 16 + slen
-        if pos + 28 > len(buf):
-            raise MessageDecodeError("message ends inside its header")
-        head = struct.unpack_from(e + "7f", bytes(buf[pos : pos + 28]), 0)
-    except (struct.error, UnicodeDecodeError) as exc:
-        raise MessageDecodeError(f"bad MultiEchoLaserScan header ({exc})") from None
-    angle_min, _angle_max, angle_inc, time_inc, _scan_time, range_min, range_max = head
-    pos += 28
-    counts, starts, end = _walk_echo_arrays(buf, pos, big)
-    if end < 0:
-        raise MessageDecodeError("MultiEchoLaserScan ranges are truncated")
-    icounts, istarts, iend = _walk_echo_arrays(buf, end, big)
-    if iend < 0:
-        raise MessageDecodeError("MultiEchoLaserScan intensities are truncated")
-    k = int(max(counts.max(initial=0), icounts.max(initial=0), 1))
-    ranges = _gather_echoes(buf, counts, starts, big, k)
-    if icounts.size == counts.size:
-        intens = _gather_echoes(buf, icounts, istarts, big, k)
-    else:
-        # Drivers that measure no intensity send an empty array.
-        intens = np.full_like(ranges, np.nan)
-    return MultiEchoLine(
-        stamp_ns=int(sec) * 1_000_000_000 + int(nsec),
-        frame_id=frame,
-        angle_min=float(angle_min),
-        angle_increment=float(angle_inc),
-        time_increment=float(time_inc),
-        range_min=float(range_min),
-        range_max=float(range_max),
-        ranges=ranges,
-        intensities=intens,
-        seq=int(seq),
     )
 
 

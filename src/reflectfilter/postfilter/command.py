@@ -144,13 +144,9 @@ def _write(
     timing: dict[str, float],
 ) -> None:
     from reflectfilter.io import atomic_write, write_scan
+    from reflectfilter.io.outputs import make_folder
 
-    if output.exists() and not output.is_dir():
-        raise OutputError(f"{output}: the post-filter writes a folder; this is a file")
-    try:
-        output.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"{output}: cannot create folder ({exc.strerror})") from None
+    make_folder(output, "the post-filter writes a folder; this is a file")
     names = {f"{s.name}{s.suffix if s.suffix in _WRITABLE else '.pcd'}" for s in inputs}
     if map_name in names or map_name == "objects.json":
         raise OutputError(f"{output / map_name}: the map would overwrite a scan or objects.json")
