@@ -62,16 +62,36 @@ def test_process_pool_gives_the_same_files(
     _same_outputs(serial_out, out)
 
 
-def test_a_broken_scan_in_the_pool_is_one_error_line(
-    folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_a_broken_scan_is_one_error_line_and_the_others_go_on(
+    folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], jobs: str
 ) -> None:
-    bad = tmp_path / "in"
-    bad.mkdir()
-    (bad / "a.pcd").write_bytes((folder / "scan0.pcd").read_bytes())
-    (bad / "b.pcd").write_text("not a pcd file\n")
-    assert main(["filter", str(bad), "-o", str(tmp_path / "out"), "-j", "2"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    src = tmp_path / "in"
+    src.mkdir()
+    (src / "a.pcd").write_bytes((folder / "scan0.pcd").read_bytes())
+    (src / "b.pcd").write_text("not a pcd file\n")
+    (src / "c.pcd").write_bytes((folder / "scan1.pcd").read_bytes())
+    out = tmp_path / "out"
+    assert main(["filter", str(src), "-o", str(out), "-j", jobs]) == 2
+    captured = capsys.readouterr()
+    err = captured.err.splitlines()
     assert len(err) == 1 and err[0].startswith("reflectfilter: error: ") and "b.pcd" in err[0]
+    assert _summary_names(captured.out) == ["a.pcd", "c.pcd"]  # the scans after it too
+    assert sorted(p.name for p in out.iterdir()) == [
+        "a.objects.json",
+        "a.pcd",
+        "c.objects.json",
+        "c.pcd",
+    ]  # nothing of b, no temporary file
+    for name, original in (("a.pcd", "scan0.pcd"), ("c.pcd", "scan1.pcd")):
+        assert len(read_scan(out / name)) == len(read_scan(folder / original))
+
+
+def test_folder_mode_leaves_stderr_empty(
+    folder: Path, tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["filter", str(folder), "-o", str(tmp_path / "out")]) == 0
+    assert capfd.readouterr().err == ""
 
 
 def test_jobs_must_be_positive(

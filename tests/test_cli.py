@@ -136,3 +136,97 @@ def test_scan_with_nan_coordinates(tmp_path: Path) -> None:
     out = tmp_path / "o.pcd"
     assert main(["filter", str(path), "-o", str(out)]) == 0
     assert (read_scan(out).fields["label"][:10] == 5).all()
+
+
+def _bytes_of(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["-o", "{scan}"], "overwrite the input"),
+        (["-o", "{tmp}/o.pcd", "--objects", "{scan}"], "overwrite the input"),
+        (["-o", "{tmp}/o.pcd", "--objects", "{tmp}/o.pcd"], "two outputs"),
+        (["-o", "{tmp}/./o.pcd", "--objects", "{tmp}/o.pcd"], "two outputs"),
+    ],
+)
+def test_outputs_never_replace_an_input_or_each_other(
+    mirror_pcd: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    args: list[str],
+    fragment: str,
+) -> None:
+    scan = tmp_path / "in" / "a.pcd"
+    scan.parent.mkdir()
+    scan.write_bytes(mirror_pcd.read_bytes())
+    before = scan.read_bytes()
+    words = [a.format(scan=scan, tmp=tmp_path) for a in args]
+    assert main(["filter", str(scan), *words]) == 2
+    assert fragment in _one_error_line(capsys)
+    assert scan.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in"]  # nothing made
+
+
+def test_an_input_reached_through_a_link_is_not_overwritten(
+    mirror_pcd: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scan = tmp_path / "a.pcd"
+    scan.write_bytes(mirror_pcd.read_bytes())
+    (tmp_path / "hard.pcd").hardlink_to(scan)
+    (tmp_path / "soft.pcd").symlink_to(scan)
+    before = _bytes_of(tmp_path)
+    for link in ("hard.pcd", "soft.pcd"):
+        assert main(["filter", str(scan), "-o", str(tmp_path / link)]) == 2
+        assert "overwrite the input" in _one_error_line(capsys)
+    assert _bytes_of(tmp_path) == before
+
+
+def test_a_folder_is_not_filtered_into_itself_but_may_be_into_a_subfolder(
+    mirror_pcd: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    src = tmp_path / "scans"
+    src.mkdir()
+    for name in ("a.pcd", "b.pcd"):
+        (src / name).write_bytes(mirror_pcd.read_bytes())
+    before = _bytes_of(src)
+    for out in (src, src / ".", tmp_path / "scans"):
+        assert main(["filter", str(src), "-o", str(out)]) == 2
+        assert "overwrite the input" in _one_error_line(capsys)
+        assert _bytes_of(src) == before
+    # Inside it, names cannot collide: a folder's scans are the files directly in it.
+    assert main(["filter", str(src), "-o", str(src / "out")]) == 0
+    assert sorted(p.name for p in (src / "out").iterdir()) == [
+        "a.objects.json",
+        "a.pcd",
+        "b.objects.json",
+        "b.pcd",
+    ]
+    assert _bytes_of(src) == before
+
+
+def test_a_scan_out_of_range_says_so_in_one_warning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from reflectfilter.scan import ScanTuple
+
+    # A wall 3000 units away: a scan in millimetres read as metres (the filter keeps 0.3..30 m).
+    rng = np.random.default_rng(0)
+    xyz = np.c_[rng.uniform(-2000, 2000, 3000), np.full(3000, 3000.0), rng.uniform(0, 2000, 3000)]
+    path = tmp_path / "far.pcd"
+    write_scan(path, ScanTuple.from_arrays(xyz, intensity=np.ones(3000), echo=np.ones(3000)))
+    out = tmp_path / "o.pcd"
+    assert main(["filter", str(path), "-o", str(out)]) == 0
+    captured = capsys.readouterr()
+    err = captured.err.splitlines()
+    assert len(err) == 1 and err[0].startswith("reflectfilter: warning: ")
+    assert "far.pcd" in err[0] and "0.3..30 m" in err[0]
+    assert (read_scan(out).fields["label"] == 5).all()  # every point filtered, as warned
+    # A scan with points in range gives no warning.
+    near = tmp_path / "near.pcd"
+    write_scan(
+        near, ScanTuple.from_arrays(xyz / 1000.0, intensity=np.ones(3000), echo=np.ones(3000))
+    )
+    assert main(["filter", str(near), "-o", str(tmp_path / "n.pcd")]) == 0
+    assert capsys.readouterr().err == ""

@@ -18,15 +18,22 @@ import sys
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import AbstractContextManager, nullcontext
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from reflectfilter.errors import ConfigError, MissingExtraError, ReflectFilterError
+import numpy as np
+
+from reflectfilter.config import Config
+from reflectfilter.errors import ConfigError, MissingExtraError, ReflectFilterError, ScanDataError
 from reflectfilter.io.atomic import defer_sync, durable_at_end
 from reflectfilter.io.formats import read_scan
 from reflectfilter.io.outputs import Target, summary_line, write_outputs
-from reflectfilter.pipeline import PreFilter
+from reflectfilter.labels import Label
+from reflectfilter.pipeline import PreFilter, Result
 from reflectfilter.profiles import load_config, profile_for_scan
+from reflectfilter.range_filter import scan_ranges
+from reflectfilter.scan import ScanTuple
 
 if TYPE_CHECKING:
     from rich.progress import Progress
@@ -54,22 +61,51 @@ def prefilter_for(config: Path | None, profile: str | None) -> PreFilter:
     return _filters[key]
 
 
-def filter_one(target: Target, config: Path | None, profile: str | None) -> str:
+@dataclass(frozen=True, slots=True)
+class Done:
+    """One scan's outcome: its summary line, or the one line that says why it failed; and
+    warnings about it, one line each."""
+
+    line: str
+    failed: bool = False
+    warnings: tuple[str, ...] = ()
+
+
+def filter_one(target: Target, config: Path | None, profile: str | None) -> Done:
     """Filter one scan file and write its outputs; the summary line the CLI prints."""
     path, out_path, json_path = target
     scan = read_scan(path)
-    result = prefilter_for(config, profile or profile_for_scan(scan)).process(scan)
+    prefilter = prefilter_for(config, profile or profile_for_scan(scan))
+    try:
+        result = prefilter.process(scan)
+    except ScanDataError as exc:  # the pipeline's word on the scan: say which file held it
+        raise ScanDataError(f"{path}: {exc}") from None
     write_outputs(out_path, json_path, result.labelled_scan(scan), result.objects_json())
-    return summary_line(path.name, len(scan), result.objects, result.timing_ms["total"])
+    line = summary_line(path.name, len(scan), result.objects, result.timing_ms["total"])
+    return Done(line, warnings=_out_of_range(path, scan, result, prefilter.config))
 
 
-def _task(target: Target, config: Path | None, profile: str | None) -> str:
-    """:func:`filter_one` in a worker; errors come back as plain ReflectFilterError (their
-    message is what the CLI prints, and every subclass then survives pickling)."""
+def _out_of_range(path: Path, scan: ScanTuple, result: Result, cfg: Config) -> tuple[str, ...]:
+    """A warning when no point of the scan lies within the range filter's distances: a
+    scan in other units, or one whose sensor pose is missing, loses every point so."""
+    if not np.all(result.labels == Label.FILTERED):
+        return ()
+    if scan_ranges(scan, cfg.range_filter)[1].any():
+        return ()
+    rf = cfg.range_filter
+    return (
+        f"{path}: every point lies outside the range filter's {rf.d_min:g}..{rf.d_max:g} m "
+        "from the sensor (range_filter.d_min, d_max); check the units and the sensor pose",
+    )
+
+
+def _task(target: Target, config: Path | None, profile: str | None) -> Done:
+    """:func:`filter_one`, its error caught: a bad scan does not stop the others, whichever
+    way they run (only the message travels back, so every error survives pickling)."""
     try:
         return filter_one(target, config, profile)
     except ReflectFilterError as exc:
-        raise ReflectFilterError(str(exc)) from None
+        return Done(str(exc), failed=True)
 
 
 def _init_worker(threads: int) -> None:
@@ -105,8 +141,11 @@ def filter_scans(
     jobs: int = 1,
     scheduler: str | None = None,
     progress: Progress | None = None,
-) -> Iterator[str]:
-    """Filter every target; yields each scan's summary line as it is done.
+) -> Iterator[Done]:
+    """Filter every target; yields each scan's outcome as it is done.
+
+    A scan that cannot be read, filtered or written fails alone: its outcome says why, and
+    the other scans go on.
 
     ``jobs`` > 1 runs that many worker processes; ``scheduler`` (a Dask scheduler address)
     runs one task per scan on that cluster instead: the workers read and write the paths
@@ -123,7 +162,7 @@ def filter_scans(
     with durable_at_end([p for t in targets for p in t[1:] if p is not None]):
         if jobs == 1 or len(targets) <= 1:
             for target in targets:
-                yield filter_one(target, config, profile)
+                yield _task(target, config, profile)
                 bar.advance()
         else:
             yield from _on_pool(targets, config, profile, jobs, bar)
@@ -141,13 +180,13 @@ class _Bar:
 
 def _on_pool(
     targets: Sequence[Target], config: Path | None, profile: str | None, jobs: int, bar: _Bar
-) -> Iterator[str]:
+) -> Iterator[Done]:
     import multiprocessing
 
     # spawn: a forked child of a process that ran OpenMP threads (numba) can hang.
     context = multiprocessing.get_context("spawn")
     pending = iter(targets)
-    running: set[Future[str]] = set()
+    running: set[Future[Done]] = set()
     with ProcessPoolExecutor(
         jobs, mp_context=context, initializer=_init_worker, initargs=(worker_threads(jobs),)
     ) as pool:
@@ -171,7 +210,7 @@ def _on_pool(
 
 def _on_dask(
     targets: Sequence[Target], config: Path | None, profile: str | None, address: str, bar: _Bar
-) -> Iterator[str]:
+) -> Iterator[Done]:
     try:
         from distributed import Client, as_completed
     except ImportError:
@@ -201,4 +240,6 @@ def progress_bar(enabled: bool) -> AbstractContextManager[Progress | None]:
     from rich.console import Console
     from rich.progress import Progress
 
-    return Progress(transient=True, console=Console(stderr=True))
+    console = Console(stderr=True)
+    # A bar only on a terminal: in logs and pipes it would leave a blank line behind.
+    return Progress(transient=True, console=console, disable=not console.is_terminal)

@@ -88,11 +88,20 @@ def filter_cmd(
     # scans filtered in this process use it.
     prefilter_for(config, profile)
     targets = plan(files, output, objects, many)
+    failed = 0
     with progress_bar(many) as bar:
-        for line in filter_scans(
+        for done in filter_scans(
             targets, config, profile, jobs=jobs, scheduler=scheduler, progress=bar
         ):
-            typer.echo(line)
+            for warning in done.warnings:
+                _echo_err(f"reflectfilter: warning: {warning}")
+            if done.failed:
+                failed += 1
+                _echo_err(f"reflectfilter: error: {done.line}")
+            else:
+                typer.echo(done.line)
+    if failed:
+        raise typer.Exit(2)
 
 
 def _filter_bag(

@@ -43,6 +43,7 @@ from reflectfilter.io.bag.info import DEFAULT_PREFIX, _default_store, _rosbags, 
 from reflectfilter.io.bag.read import BagScan, BagScans, Problem
 from reflectfilter.io.bag.write import BagSummary, _Publisher, bag_writer, output_format
 from reflectfilter.io.keys import K
+from reflectfilter.io.outputs import check_outputs
 from reflectfilter.pipeline import DetectedObject, PreFilter, Result
 from reflectfilter.scan import ScanTuple
 
@@ -123,8 +124,7 @@ def filter_bag(
     """
     rb = _rosbags()
     src_path, dst_path = Path(src), Path(dst)
-    if dst_path.absolute() == src_path.absolute():
-        raise OutputError(f"{dst_path}: the output would overwrite the input")
+    check_outputs([src_path], [dst_path])
     fmt = output_format(bag_format(src_path), dst_path, storage)
     t0 = time.perf_counter()
     summary = BagSummary(dst_path, fmt)

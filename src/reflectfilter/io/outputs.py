@@ -22,7 +22,15 @@ from reflectfilter.scan import ScanTuple
 if TYPE_CHECKING:
     from reflectfilter.pipeline import DetectedObject
 
-__all__ = ["Target", "make_folder", "plan", "summary_line", "write_json", "write_outputs"]
+__all__ = [
+    "Target",
+    "check_outputs",
+    "make_folder",
+    "plan",
+    "summary_line",
+    "write_json",
+    "write_outputs",
+]
 
 #: (input scan, output scan, objects JSON or None)
 Target = tuple[Path, Path, Path | None]
@@ -40,11 +48,45 @@ def make_folder(folder: Path, not_a_file: str) -> None:
 
 
 def plan(files: list[Path], output: Path, objects: Path | None, many: bool) -> list[Target]:
-    """(input, output scan, objects JSON) per scan; with many, the output folder is made."""
-    if not many:
-        return [(files[0], output, objects)]
-    make_folder(output, "with many inputs the output must be a folder")
-    return [(f, output / f.name, output / f"{f.stem}.objects.json") for f in files]
+    """(input, output scan, objects JSON) per scan; with many, the output folder is made.
+
+    Refused before anything is read or made: an output that is one of the inputs, and two
+    outputs that are one file (``-o`` equal to ``--objects``). So an output folder equal to
+    the input folder is refused (every scan would replace itself); one inside it is not, as
+    a folder's scans are the files directly in it.
+    """
+    targets: list[Target]
+    if many:
+        targets = [(f, output / f.name, output / f"{f.stem}.objects.json") for f in files]
+    else:
+        targets = [(files[0], output, objects)]
+    check_outputs(files, [p for t in targets for p in t[1:] if p is not None])
+    if many:
+        make_folder(output, "with many inputs the output must be a folder")
+    return targets
+
+
+def _identity(path: Path) -> tuple[object, ...]:
+    """What makes two names one file: the device and inode of an existing file (hard and
+    symbolic links too), else the resolved path."""
+    try:
+        st = path.stat()
+    except OSError:
+        return ("path", str(path.resolve()))
+    return ("inode", st.st_dev, st.st_ino)
+
+
+def check_outputs(inputs: Iterable[Path], outputs: Iterable[Path]) -> None:
+    """Refuse an output that would replace an input, and two outputs that are one file."""
+    ins = {_identity(p): p for p in inputs}
+    seen: dict[tuple[object, ...], Path] = {}
+    for out in outputs:
+        key = _identity(out)
+        if key in ins:
+            raise OutputError(f"{out}: the output would overwrite the input {ins[key]}")
+        if key in seen:
+            raise OutputError(f"{out}: two outputs would be this one file ({seen[key]} too)")
+        seen[key] = out
 
 
 def _json_text(doc: dict[str, Any]) -> str:
