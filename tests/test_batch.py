@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
 import sys
 from pathlib import Path
 
@@ -128,3 +131,45 @@ def test_dask_local_cluster_one_task_per_scan(
         assert main(args) == 0
     assert _summary_names(capsys.readouterr().out) == [f"scan{i}.pcd" for i in range(N_SCANS)]
     _same_outputs(serial_out, out)
+
+
+@pytest.mark.parametrize(
+    ("jobs", "signum", "group"),
+    [("1", signal.SIGINT, True), ("2", signal.SIGINT, True), ("2", signal.SIGTERM, False)],
+)
+def test_a_signal_stops_the_batch_with_every_finished_output_whole(
+    folder: Path, tmp_path: Path, jobs: str, signum: int, group: bool
+) -> None:
+    src = tmp_path / "in"
+    src.mkdir()
+    for k in range(8):
+        (src / f"s{k}.pcd").write_bytes((folder / f"scan{k % N_SCANS}.pcd").read_bytes())
+    before = {p.name: p.read_bytes() for p in src.iterdir()}
+    out = tmp_path / "out"
+    cli = Path(sys.executable).with_name("reflectfilter")
+    proc = subprocess.Popen(
+        [str(cli), "filter", str(src), "-o", str(out), "-j", jobs],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # a group of its own, as a terminal gives (Ctrl-C: all of it)
+    )
+    first = proc.stdout.readline() if proc.stdout else ""
+    assert first.startswith("s"), first
+    if group:
+        os.killpg(proc.pid, signum)
+    else:
+        os.kill(proc.pid, signum)
+    rest, err = proc.communicate(timeout=600)
+    assert proc.returncode == 128 + signum
+    lines = err.splitlines()
+    assert len(lines) == 1, lines  # no traceback from any worker
+    done = int(lines[0].removeprefix("reflectfilter: interrupted: ").split(" of 8 ")[0])
+    assert 1 <= done < 8
+    names = _summary_names(first + rest)
+    assert len(names) == done
+    made = sorted(p.name for p in out.iterdir())
+    assert made == sorted(names + [n.replace(".pcd", ".objects.json") for n in names])
+    for name in names:  # whole: every point of its input, labelled
+        assert len(read_scan(out / name).fields["label"]) == len(read_scan(src / name))
+    assert {p.name: p.read_bytes() for p in src.iterdir()} == before

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
@@ -110,9 +110,14 @@ def _task(target: Target, config: Path | None, profile: str | None) -> Done:
 
 def _init_worker(threads: int) -> None:
     import atexit
+    import signal
 
     import numba
 
+    # Ctrl-C reaches every process of the terminal's group: the process that hands out the
+    # scans decides, and a worker finishes the scan it has (its outputs whole).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     numba.set_num_threads(threads)
     # The process that hands out the scans makes their outputs durable at the end.
     defer_sync()
@@ -141,6 +146,7 @@ def filter_scans(
     jobs: int = 1,
     scheduler: str | None = None,
     progress: Progress | None = None,
+    stop: Callable[[], bool] = lambda: False,
 ) -> Iterator[Done]:
     """Filter every target; yields each scan's outcome as it is done.
 
@@ -150,22 +156,25 @@ def filter_scans(
     ``jobs`` > 1 runs that many worker processes; ``scheduler`` (a Dask scheduler address)
     runs one task per scan on that cluster instead: the workers read and write the paths
     themselves, so the output folder must be reachable from them. With ``progress``, a
-    rich progress bar advances per finished scan.
+    rich progress bar advances per finished scan. Once ``stop()`` is true no further scan
+    is started; those in progress finish, with their outputs, and are yielded.
     """
     if jobs < 1:
         raise ConfigError(f"--jobs: expected a number of processes >= 1, got {jobs}")
     bar = _Bar(progress, len(targets))
     if scheduler is not None:
         # Remote workers sync each output themselves: this process may not see their disks.
-        yield from _on_dask(targets, config, profile, scheduler, bar)
+        yield from _on_dask(targets, config, profile, scheduler, bar, stop)
         return
     with durable_at_end([p for t in targets for p in t[1:] if p is not None]):
         if jobs == 1 or len(targets) <= 1:
             for target in targets:
+                if stop():
+                    return
                 yield _task(target, config, profile)
                 bar.advance()
         else:
-            yield from _on_pool(targets, config, profile, jobs, bar)
+            yield from _on_pool(targets, config, profile, jobs, bar, stop)
 
 
 class _Bar:
@@ -179,7 +188,12 @@ class _Bar:
 
 
 def _on_pool(
-    targets: Sequence[Target], config: Path | None, profile: str | None, jobs: int, bar: _Bar
+    targets: Sequence[Target],
+    config: Path | None,
+    profile: str | None,
+    jobs: int,
+    bar: _Bar,
+    stop: Callable[[], bool],
 ) -> Iterator[Done]:
     import multiprocessing
 
@@ -192,7 +206,7 @@ def _on_pool(
     ) as pool:
         try:
             while True:
-                while len(running) < jobs * _IN_FLIGHT_PER_WORKER:
+                while len(running) < jobs * _IN_FLIGHT_PER_WORKER and not stop():
                     target = next(pending, None)
                     if target is None:
                         break
@@ -200,6 +214,8 @@ def _on_pool(
                 if not running:
                     return
                 done, running = wait(running, return_when=FIRST_COMPLETED)
+                if stop():  # what was queued but not started is not started
+                    running = {f for f in running if not f.cancel()}
                 for fut in done:
                     yield fut.result()
                     bar.advance()
@@ -209,7 +225,12 @@ def _on_pool(
 
 
 def _on_dask(
-    targets: Sequence[Target], config: Path | None, profile: str | None, address: str, bar: _Bar
+    targets: Sequence[Target],
+    config: Path | None,
+    profile: str | None,
+    address: str,
+    bar: _Bar,
+    stop: Callable[[], bool],
 ) -> Iterator[Done]:
     try:
         from distributed import Client, as_completed
@@ -227,6 +248,8 @@ def _on_dask(
         futures = client.map(_task, list(targets), config=config, profile=profile, pure=False)
         try:
             for fut in as_completed(futures):  # type: ignore[no-untyped-call]
+                if stop():
+                    return  # the cluster's tasks are cancelled below
                 yield fut.result()
                 bar.advance()
         finally:

@@ -6,9 +6,13 @@ here once and becomes one line on stderr with exit code 2.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import subprocess
 import sys
+import threading
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated
 
@@ -30,6 +34,42 @@ app = typer.Typer(
 
 def _echo_err(message: str) -> None:
     typer.echo(message, err=True)
+
+
+class _Interrupts:
+    """Ctrl-C (SIGINT) and SIGTERM: at once an exception, so that every output being written
+    is removed whole; while a batch runs, the first asks it to stop after the scans in
+    progress (their outputs complete), and only a second one breaks off at once."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.batch = False
+        self.reported = False
+
+    def __call__(self, signum: int, frame: object) -> None:
+        first = self.signum is None
+        self.signum = signum if first else self.signum
+        if not (self.batch and first):
+            raise KeyboardInterrupt
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + (self.signum or signal.SIGINT)
+
+    @contextlib.contextmanager
+    def installed(self) -> Iterator[None]:
+        if threading.current_thread() is not threading.main_thread():
+            yield  # only the main thread may handle signals
+            return
+        before = {sig: signal.signal(sig, self) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield
+        finally:
+            for sig, handler in before.items():
+                signal.signal(sig, handler)
+
+
+_interrupts = _Interrupts()
 
 
 @app.command("filter")
@@ -88,18 +128,35 @@ def filter_cmd(
     # scans filtered in this process use it.
     prefilter_for(config, profile)
     targets = plan(files, output, objects, many)
-    failed = 0
-    with progress_bar(many) as bar:
-        for done in filter_scans(
-            targets, config, profile, jobs=jobs, scheduler=scheduler, progress=bar
-        ):
-            for warning in done.warnings:
-                _echo_err(f"reflectfilter: warning: {warning}")
-            if done.failed:
-                failed += 1
-                _echo_err(f"reflectfilter: error: {done.line}")
-            else:
-                typer.echo(done.line)
+    finished = failed = 0
+    _interrupts.batch = True
+    try:
+        with progress_bar(many) as bar:
+            for done in filter_scans(
+                targets,
+                config,
+                profile,
+                jobs=jobs,
+                scheduler=scheduler,
+                progress=bar,
+                stop=lambda: _interrupts.signum is not None,
+            ):
+                finished += 1
+                for warning in done.warnings:
+                    _echo_err(f"reflectfilter: warning: {warning}")
+                if done.failed:
+                    failed += 1
+                    _echo_err(f"reflectfilter: error: {done.line}")
+                else:
+                    typer.echo(done.line)
+    except KeyboardInterrupt:
+        pass  # a second signal: the scans in progress were given up, their outputs removed
+    finally:
+        _interrupts.batch = False
+    if _interrupts.signum is not None:
+        _echo_err(f"reflectfilter: interrupted: {finished} of {len(targets)} scans done")
+        _interrupts.reported = True
+        raise typer.Exit(_interrupts.exit_code)
     if failed:
         raise typer.Exit(2)
 
@@ -427,17 +484,19 @@ def _parse_seeds(text: str) -> list[int]:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, turning every known error into one line and exit code 2."""
+    _interrupts.signum, _interrupts.reported = None, False
     try:
-        # Outside standalone mode, click hands back a command's typer.Exit code as the value.
-        code = app(args=argv, standalone_mode=False)
+        with _interrupts.installed():
+            # Outside standalone mode, click hands back a command's typer.Exit code as value.
+            code = app(args=argv, standalone_mode=False)
     except ReflectFilterError as exc:
         _echo_err(f"reflectfilter: error: {exc}")
         return 2
     except typer.Exit as exc:
         return int(exc.exit_code)
-    except typer.Abort:
+    except (typer.Abort, KeyboardInterrupt):
         _echo_err("reflectfilter: aborted")
-        return 130
+        return _interrupts.exit_code
     except typer.TyperException as exc:  # usage errors: bad option, missing argument, ...
         message = exc.format_message() if hasattr(exc, "format_message") else str(exc)
         if type(exc).__name__ == "NoArgsIsHelpError":  # bare `reflectfilter`: the help
@@ -445,6 +504,10 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         _echo_err(f"reflectfilter: error: {message}")
         return 2
+    if _interrupts.signum is not None and not _interrupts.reported:
+        # typer turns the KeyboardInterrupt of a signal into exit code 130 on its own.
+        _echo_err("reflectfilter: aborted")
+        return _interrupts.exit_code
     return code if isinstance(code, int) else 0
 
 
