@@ -113,7 +113,7 @@ def _start_writeback(path: Path) -> None:
             os.close(fd)
 
 
-def _fsync(path: Path) -> None:
+def _sync(path: str | Path) -> None:
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -121,14 +121,14 @@ def _fsync(path: Path) -> None:
         os.close(fd)
 
 
+def _fsync(path: Path) -> None:
+    _sync(path)
+
+
 def _fsync_folder(folder: str) -> None:
     # Makes the rename itself durable; not every platform can open a folder, so best effort.
     with contextlib.suppress(OSError):
-        fd = os.open(folder, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        _sync(folder)
 
 
 def _output_mode(target: str) -> int:

@@ -123,34 +123,24 @@ class _Writer:
         out = self.copies.get(key)
         if out is not None:
             return out
-        w = self.writer
         have_def = conn.msgdef.data and conn.digest and conn.msgdef.format.name != "NONE"
+        # The input's own definition and hash go along when it has them; ROS 2 names the
+        # hash rihs01, ROS 1 md5sum, and each has connection metadata of its own.
         if self.fmt.is2:
-            defs: dict[str, Any] = (
-                {"msgdef": conn.msgdef.data, "rihs01": conn.digest}
-                if have_def
-                else {"typestore": reader_store}
-            )
-            out = w.add_connection(
-                conn.topic,
-                conn.msgtype,
-                serialization_format=conn.ext.serialization_format,
-                offered_qos_profiles=conn.ext.offered_qos_profiles,
-                **defs,
-            )
+            digest = "rihs01"
+            ext = {
+                "serialization_format": conn.ext.serialization_format,
+                "offered_qos_profiles": conn.ext.offered_qos_profiles,
+            }
         else:
-            defs = (
-                {"msgdef": conn.msgdef.data, "md5sum": conn.digest}
-                if have_def
-                else {"typestore": reader_store}
-            )
-            out = w.add_connection(
-                conn.topic,
-                conn.msgtype,
-                callerid=conn.ext.callerid,
-                latching=conn.ext.latching,
-                **defs,
-            )
+            digest = "md5sum"
+            ext = {"callerid": conn.ext.callerid, "latching": conn.ext.latching}
+        defs: dict[str, Any] = (
+            {"msgdef": conn.msgdef.data, digest: conn.digest}
+            if have_def
+            else {"typestore": reader_store}
+        )
+        out = self.writer.add_connection(conn.topic, conn.msgtype, **ext, **defs)
         self.copies[key] = out
         return out
 
