@@ -21,7 +21,7 @@ import typer
 from reflectfilter.config import Config
 from reflectfilter.errors import ConfigError, OutputError, ReflectFilterError
 from reflectfilter.io.sources import expand_inputs
-from reflectfilter.profiles import load_config
+from reflectfilter.profiles import config_for, load_config
 
 app = typer.Typer(
     add_completion=False,
@@ -287,13 +287,6 @@ def eval_cmd(
     cfg = load_config(config)
     if trajectory or sequence:
         from reflectfilter.postfilter.command import run_postfilter_eval
-        from reflectfilter.profiles import profile_for_scan
-
-        def cfg_for(scan: object) -> Config:
-            from reflectfilter.scan import ScanTuple
-
-            assert isinstance(scan, ScanTuple)
-            return load_config(config, profile or profile_for_scan(scan))
 
         files = expand_inputs(sequence) if sequence else []
         run_postfilter_eval(
@@ -302,7 +295,7 @@ def eval_cmd(
             cfg,
             files,
             poses,
-            cfg_for,
+            config_for(config, profile),
             mapping,
             json_out,
             Console(width=200),
@@ -351,30 +344,19 @@ def postfilter_cmd(
     scans each was seen in) and OUT/map.pcd (all scans in the common frame, phantoms moved
     back or removed, glass kept as an obstacle).
     """
+    from reflectfilter.io.bag import is_bag
     from reflectfilter.postfilter.command import read_inputs, run_postfilter
     from reflectfilter.postfilter.output import Phantoms
-    from reflectfilter.profiles import profile_for_scan
 
     try:
         mode = Phantoms(phantoms)
     except ValueError:
         raise ConfigError(f"--phantoms: expected 'restore' or 'remove', got '{phantoms}'") from None
-    files = [q for p in inputs for q in ([p] if _is_bag_path(p) else expand_inputs([p]))]
+    files = [q for p in inputs for q in ([p] if is_bag(p) else expand_inputs([p]))]
     scans = read_inputs(files, poses, topic or (), frame)
 
-    def cfg_for(scan: object) -> Config:
-        from reflectfilter.scan import ScanTuple
-
-        assert isinstance(scan, ScanTuple)
-        return load_config(config, profile or profile_for_scan(scan))
-
+    cfg_for = config_for(config, profile)
     run_postfilter(scans, output, cfg_for, mode, map_name, typer.echo, _echo_err)
-
-
-def _is_bag_path(path: Path) -> bool:
-    from reflectfilter.io.bag import is_bag
-
-    return bool(is_bag(path))
 
 
 @app.command(

@@ -10,6 +10,7 @@ profiles, so neither has to import the other both ways.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -102,6 +103,16 @@ def load_config(path: Path | None, profile: str | None = None) -> Config:
 
     data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
     return cfg.updated(**data)
+
+
+def config_for(path: Path | None, profile: str | None) -> Callable[[ScanTuple], Config]:
+    """The configuration of each scan: the profile given, else the one its layout implies
+    (:func:`profile_for_scan`), the user's YAML on top."""
+
+    def of(scan: ScanTuple) -> Config:
+        return load_config(path, profile or profile_for_scan(scan))
+
+    return of
 
 
 #: The per-point fields of a 3DRef frame besides x y z intensity and the echo (``return``).

@@ -125,6 +125,9 @@ def filter_bag(
     rb = _rosbags()
     src_path, dst_path = Path(src), Path(dst)
     check_outputs([src_path], [dst_path])
+    if src_path.is_dir() and dst_path.resolve().is_relative_to(src_path.resolve()):
+        # A ROS 2 bag is its folder: an output inside it would change the input.
+        raise OutputError(f"{dst_path}: the output would be written inside the input bag")
     fmt = output_format(bag_format(src_path), dst_path, storage)
     t0 = time.perf_counter()
     summary = BagSummary(dst_path, fmt)

@@ -318,6 +318,30 @@ def test_broken_bags_exit_2_with_one_line_and_no_output(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.bag", "garbage.bag", "good.bag"]
 
 
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_a_bag_is_never_written_over_or_into_its_input(
+    kit: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str], fmt: str
+) -> None:
+    src = kit.bag_path(tmp_path, fmt, "in")
+    _cloud_bag(kit, src, fmt, [_small(kit, 0)])
+    before = _tree(tmp_path)
+    same = [src, tmp_path / "." / src.name]
+    if src.is_dir():
+        same.append(src / "inner")  # a ROS 2 bag is its folder
+    else:
+        (tmp_path / "link.bag").symlink_to(src)
+        same.append(tmp_path / "link.bag")
+        before = _tree(tmp_path)
+    for dst in same:
+        assert main(["filter", str(src), "-o", str(dst)]) == 2
+        assert "input" in _one_error_line(capsys)
+        assert _tree(tmp_path) == before  # nothing read into, nothing left beside
+
+
 def test_failure_mid_run_leaves_no_output(kit: ModuleType, tmp_path: Path) -> None:
     src, dst = tmp_path / "in", tmp_path / "out"
     _cloud_bag(kit, src, "mcap", [_small(kit, 0), _small(kit, 1)])
