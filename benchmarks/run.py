@@ -29,7 +29,7 @@ from reflectfilter.pipeline import PreFilter, Result
 from reflectfilter.profiles import apply_profile, profile_for_scan
 from reflectfilter.scan import ScanTuple
 
-#: The issue's targets (2-core machine, medians).
+#: The speed targets (2-core machine, medians).
 TARGET_WARM_MS = 50.0
 TARGET_RATIO = 8.0
 TARGET_COLD_S = 2.0
@@ -348,7 +348,7 @@ def _open3d_available(notes: list[str]) -> bool:
 
 
 def targets(doc: dict[str, Any]) -> list[dict[str, Any]]:
-    """The issue's targets against the measured figures."""
+    """The speed targets against the measured figures."""
     rows: list[dict[str, Any]] = []
     first = doc["scans"][0] if doc["scans"] else None
     if first:

@@ -160,7 +160,8 @@ def test_a_signal_stops_the_batch_with_every_finished_output_whole(
         os.killpg(proc.pid, signum)
     else:
         os.kill(proc.pid, signum)
-    rest, err = proc.communicate(timeout=600)
+    rest = proc.stdout.read() if proc.stdout else ""  # what readline buffered beyond a line too
+    err = proc.communicate(timeout=600)[1]
     assert proc.returncode == 128 + signum
     lines = err.splitlines()
     assert len(lines) == 1, lines  # no traceback from any worker

@@ -1,4 +1,4 @@
-"""The command line: outputs as SPEC §2, and one line + exit 2 for every bad input."""
+"""The command line: the outputs of `filter`, and one line + exit 2 for every bad input."""
 
 from __future__ import annotations
 

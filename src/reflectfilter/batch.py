@@ -17,7 +17,7 @@ import os
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from contextlib import AbstractContextManager, nullcontext
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -254,15 +254,3 @@ def _on_dask(
                 bar.advance()
         finally:
             client.cancel(futures)
-
-
-def progress_bar(enabled: bool) -> AbstractContextManager[Progress | None]:
-    """A transient rich progress bar on stderr, or nothing."""
-    if not enabled:
-        return nullcontext(None)
-    from rich.console import Console
-    from rich.progress import Progress
-
-    console = Console(stderr=True)
-    # A bar only on a terminal: in logs and pipes it would leave a blank line behind.
-    return Progress(transient=True, console=console, disable=not console.is_terminal)

@@ -117,7 +117,8 @@ def filter_cmd(
             raise OutputError("a bag is filtered on its own, its objects go into the output bag")
         _filter_bag(inputs[0], output, load_config(config, profile), topic, joint, frame, storage)
         return
-    from reflectfilter.batch import filter_scans, prefilter_for, progress_bar
+    from reflectfilter.batch import filter_scans, prefilter_for
+    from reflectfilter.io.console import progress_bar
     from reflectfilter.io.outputs import plan
 
     files = expand_inputs(inputs)

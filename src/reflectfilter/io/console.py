@@ -1,8 +1,10 @@
-"""Terminal feedback for long runs over bags: a progress bar and warnings on stderr.
+"""Terminal feedback for long runs: progress bars and warnings on stderr.
 
-Kept out of the library functions (they take callbacks) and out of the CLI module (which
-stays a thin layer): :func:`bag_feedback` yields the two callbacks
-:func:`reflectfilter.io.bag.filter_bag` takes.
+Kept out of the library functions (they take callbacks or a progress bar) and out of the
+CLI module (which stays a thin layer): :func:`bag_feedback` yields the two callbacks
+:func:`reflectfilter.stream.filter_bag` takes, :func:`progress_bar` the bar
+:func:`reflectfilter.batch.filter_scans` advances. A bar is drawn only on a terminal: in
+logs and pipes it would be noise (and leave a blank line behind).
 """
 
 from __future__ import annotations
@@ -10,12 +12,15 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from rich.progress import Progress
+
     from reflectfilter.io.bag import Problem
 
-__all__ = ["bag_feedback"]
+__all__ = ["bag_feedback", "progress_bar"]
 
 #: Warnings printed one by one; past this many only the summary counts them.
 MAX_WARNINGS = 20
@@ -38,7 +43,6 @@ def bag_feedback(
         TextColumn("messages, {task.fields[scans]} scans, {task.fields[rate]:.1f} scans/s"),
         console=console,
         transient=True,
-        # A bar only on a terminal: in logs and pipes it would be noise.
         disable=not (enabled and console.is_terminal),
     )
     task = bar.add_task(label, total=None, scans=0, rate=0.0)
@@ -59,3 +63,14 @@ def bag_feedback(
 
     with bar:
         yield progress, on_problem
+
+
+def progress_bar(enabled: bool) -> AbstractContextManager[Progress | None]:
+    """A transient rich progress bar on stderr, or nothing."""
+    if not enabled:
+        return contextlib.nullcontext(None)
+    from rich.console import Console
+    from rich.progress import Progress
+
+    console = Console(stderr=True)
+    return Progress(transient=True, console=console, disable=not console.is_terminal)
