@@ -146,3 +146,14 @@ def test_modules_stay_small() -> None:
         if (n := len(path.read_text(encoding="utf-8").splitlines())) > MAX_LINES
     }
     assert long == {}
+
+
+def test_package_fronts_only_gather_names() -> None:
+    """A package's ``__init__`` re-exports; the work lives in the modules it names."""
+    fronts = [p for p in SRC.rglob("__init__.py") if p.parent != SRC]
+    assert fronts
+    for path in fronts:
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        body = tree.body[1:] if ast.get_docstring(tree) is not None else tree.body
+        kinds = {type(node).__name__ for node in body}
+        assert kinds <= {"ImportFrom", "Import", "Assign"}, path

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
 import sys
 from pathlib import Path
 
@@ -62,16 +65,36 @@ def test_process_pool_gives_the_same_files(
     _same_outputs(serial_out, out)
 
 
-def test_a_broken_scan_in_the_pool_is_one_error_line(
-    folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_a_broken_scan_is_one_error_line_and_the_others_go_on(
+    folder: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], jobs: str
 ) -> None:
-    bad = tmp_path / "in"
-    bad.mkdir()
-    (bad / "a.pcd").write_bytes((folder / "scan0.pcd").read_bytes())
-    (bad / "b.pcd").write_text("not a pcd file\n")
-    assert main(["filter", str(bad), "-o", str(tmp_path / "out"), "-j", "2"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
+    src = tmp_path / "in"
+    src.mkdir()
+    (src / "a.pcd").write_bytes((folder / "scan0.pcd").read_bytes())
+    (src / "b.pcd").write_text("not a pcd file\n")
+    (src / "c.pcd").write_bytes((folder / "scan1.pcd").read_bytes())
+    out = tmp_path / "out"
+    assert main(["filter", str(src), "-o", str(out), "-j", jobs]) == 2
+    captured = capsys.readouterr()
+    err = captured.err.splitlines()
     assert len(err) == 1 and err[0].startswith("reflectfilter: error: ") and "b.pcd" in err[0]
+    assert _summary_names(captured.out) == ["a.pcd", "c.pcd"]  # the scans after it too
+    assert sorted(p.name for p in out.iterdir()) == [
+        "a.objects.json",
+        "a.pcd",
+        "c.objects.json",
+        "c.pcd",
+    ]  # nothing of b, no temporary file
+    for name, original in (("a.pcd", "scan0.pcd"), ("c.pcd", "scan1.pcd")):
+        assert len(read_scan(out / name)) == len(read_scan(folder / original))
+
+
+def test_folder_mode_leaves_stderr_empty(
+    folder: Path, tmp_path: Path, capfd: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["filter", str(folder), "-o", str(tmp_path / "out")]) == 0
+    assert capfd.readouterr().err == ""
 
 
 def test_jobs_must_be_positive(
@@ -108,3 +131,46 @@ def test_dask_local_cluster_one_task_per_scan(
         assert main(args) == 0
     assert _summary_names(capsys.readouterr().out) == [f"scan{i}.pcd" for i in range(N_SCANS)]
     _same_outputs(serial_out, out)
+
+
+@pytest.mark.parametrize(
+    ("jobs", "signum", "group"),
+    [("1", signal.SIGINT, True), ("2", signal.SIGINT, True), ("2", signal.SIGTERM, False)],
+)
+def test_a_signal_stops_the_batch_with_every_finished_output_whole(
+    folder: Path, tmp_path: Path, jobs: str, signum: int, group: bool
+) -> None:
+    src = tmp_path / "in"
+    src.mkdir()
+    for k in range(8):
+        (src / f"s{k}.pcd").write_bytes((folder / f"scan{k % N_SCANS}.pcd").read_bytes())
+    before = {p.name: p.read_bytes() for p in src.iterdir()}
+    out = tmp_path / "out"
+    cli = Path(sys.executable).with_name("reflectfilter")
+    proc = subprocess.Popen(
+        [str(cli), "filter", str(src), "-o", str(out), "-j", jobs],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # a group of its own, as a terminal gives (Ctrl-C: all of it)
+    )
+    first = proc.stdout.readline() if proc.stdout else ""
+    assert first.startswith("s"), first
+    if group:
+        os.killpg(proc.pid, signum)
+    else:
+        os.kill(proc.pid, signum)
+    rest = proc.stdout.read() if proc.stdout else ""  # what readline buffered beyond a line too
+    err = proc.communicate(timeout=600)[1]
+    assert proc.returncode == 128 + signum
+    lines = err.splitlines()
+    assert len(lines) == 1, lines  # no traceback from any worker
+    done = int(lines[0].removeprefix("reflectfilter: interrupted: ").split(" of 8 ")[0])
+    assert 1 <= done < 8
+    names = _summary_names(first + rest)
+    assert len(names) == done
+    made = sorted(p.name for p in out.iterdir())
+    assert made == sorted(names + [n.replace(".pcd", ".objects.json") for n in names])
+    for name in names:  # whole: every point of its input, labelled
+        assert len(read_scan(out / name).fields["label"]) == len(read_scan(src / name))
+    assert {p.name: p.read_bytes() for p in src.iterdir()} == before

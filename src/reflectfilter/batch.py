@@ -15,75 +15,112 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from contextlib import AbstractContextManager, nullcontext
+from contextlib import AbstractContextManager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from reflectfilter.errors import ConfigError, MissingExtraError, ReflectFilterError
+import numpy as np
+
+from reflectfilter.config import Config
+from reflectfilter.errors import ConfigError, MissingExtraError, ReflectFilterError, ScanDataError
+from reflectfilter.io.atomic import defer_sync, durable_at_end
+from reflectfilter.io.formats import read_scan
+from reflectfilter.io.outputs import Target, summary_line, write_outputs
+from reflectfilter.labels import Label
+from reflectfilter.prefilter.pipeline import PreFilter, Result
+from reflectfilter.prefilter.range_filter import scan_ranges
+from reflectfilter.profiles import load_config, profile_for_scan
+from reflectfilter.scan import ScanTuple
 
 if TYPE_CHECKING:
     from rich.progress import Progress
 
-    from reflectfilter.prefilter.pipeline import PreFilter
-
-#: (input scan, output scan, objects JSON or None)
-Target = tuple[Path, Path, Path | None]
 #: Tasks kept in flight per worker: enough to keep it busy, few enough for constant memory.
 _IN_FLIGHT_PER_WORKER = 2
 
 _filters: dict[tuple[str | None, str | None], PreFilter] = {}
 
 
-def filter_one(target: Target, config: Path | None, profile: str | None) -> str:
-    """Filter one scan file and write its outputs; the summary line the CLI prints.
+def prefilter_for(config: Path | None, profile: str | None) -> PreFilter:
+    """The pre-filter of a YAML configuration and a sensor profile, made once per process.
 
-    The pre-filter for each (config, profile) pair is made once per process and reused.
+    Keyed by the YAML's text too, not its path alone: a file edited between two runs in one
+    process (tests, a notebook) is read anew.
     """
-    from reflectfilter.cli import _summary, _write_outputs, load_config
-    from reflectfilter.io import read_scan
-    from reflectfilter.prefilter.pipeline import PreFilter
-    from reflectfilter.profiles import profile_for_scan
-
-    path, out_path, json_path = target
-    scan = read_scan(path)
-    name = profile or profile_for_scan(scan)
-    # Keyed by the YAML's text too, not its path alone: a file edited between two runs in
-    # one process (tests, a notebook) is read anew.
     try:
         text = None if config is None else config.read_text(encoding="utf-8")
     except OSError:
-        load_config(config, name)  # raises the ConfigError that names the file
+        load_config(config, profile)  # raises the ConfigError that names the file
         raise
-    key = (None if config is None else f"{config}\n{text}", name)
+    key = (None if config is None else f"{config}\n{text}", profile)
     if key not in _filters:
-        _filters[key] = PreFilter(load_config(config, name))
-    result = _filters[key].process(scan)
-    doc = result.objects_json()
-    _write_outputs(out_path, json_path, result.labelled_scan(scan), doc)
-    return _summary(path.name, len(scan), doc["objects"], result.timing_ms["total"])
+        _filters[key] = PreFilter(load_config(config, profile))
+    return _filters[key]
 
 
-def _task(target: Target, config: Path | None, profile: str | None) -> str:
-    """:func:`filter_one` in a worker; errors come back as plain ReflectFilterError (their
-    message is what the CLI prints, and every subclass then survives pickling)."""
+@dataclass(frozen=True, slots=True)
+class Done:
+    """One scan's outcome: its summary line, or the one line that says why it failed; and
+    warnings about it, one line each."""
+
+    line: str
+    failed: bool = False
+    warnings: tuple[str, ...] = ()
+
+
+def filter_one(target: Target, config: Path | None, profile: str | None) -> Done:
+    """Filter one scan file and write its outputs; the summary line the CLI prints."""
+    path, out_path, json_path = target
+    scan = read_scan(path)
+    prefilter = prefilter_for(config, profile or profile_for_scan(scan))
+    try:
+        result = prefilter.process(scan)
+    except ScanDataError as exc:  # the pipeline's word on the scan: say which file held it
+        raise ScanDataError(f"{path}: {exc}") from None
+    write_outputs(out_path, json_path, result.labelled_scan(scan), result.objects_json())
+    line = summary_line(path.name, len(scan), result.objects, result.timing_ms["total"])
+    return Done(line, warnings=_out_of_range(path, scan, result, prefilter.config))
+
+
+def _out_of_range(path: Path, scan: ScanTuple, result: Result, cfg: Config) -> tuple[str, ...]:
+    """A warning when no point of the scan lies within the range filter's distances: a
+    scan in other units, or one whose sensor pose is missing, loses every point so."""
+    if not np.all(result.labels == Label.FILTERED):
+        return ()
+    if scan_ranges(scan, cfg.range_filter)[1].any():
+        return ()
+    rf = cfg.range_filter
+    return (
+        f"{path}: every point lies outside the range filter's {rf.d_min:g}..{rf.d_max:g} m "
+        "from the sensor (range_filter.d_min, d_max); check the units and the sensor pose",
+    )
+
+
+def _task(target: Target, config: Path | None, profile: str | None) -> Done:
+    """:func:`filter_one`, its error caught: a bad scan does not stop the others, whichever
+    way they run (only the message travels back, so every error survives pickling)."""
     try:
         return filter_one(target, config, profile)
     except ReflectFilterError as exc:
-        raise ReflectFilterError(str(exc)) from None
+        return Done(str(exc), failed=True)
 
 
 def _init_worker(threads: int) -> None:
     import atexit
+    import signal
 
     import numba
 
-    from reflectfilter import io
-
+    # Ctrl-C reaches every process of the terminal's group: the process that hands out the
+    # scans decides, and a worker finishes the scan it has (its outputs whole).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     numba.set_num_threads(threads)
     # The process that hands out the scans makes their outputs durable at the end.
-    io._deferred_sync = True
+    defer_sync()
     # Registered last, run first at exit: the worker has handed back every result by then,
     # and the interpreter's teardown of numba and LLVM (0.3 s a process, measured) is
     # skipped; the batch waits for it otherwise.
@@ -109,30 +146,35 @@ def filter_scans(
     jobs: int = 1,
     scheduler: str | None = None,
     progress: Progress | None = None,
-) -> Iterator[str]:
-    """Filter every target; yields each scan's summary line as it is done.
+    stop: Callable[[], bool] = lambda: False,
+) -> Iterator[Done]:
+    """Filter every target; yields each scan's outcome as it is done.
+
+    A scan that cannot be read, filtered or written fails alone: its outcome says why, and
+    the other scans go on.
 
     ``jobs`` > 1 runs that many worker processes; ``scheduler`` (a Dask scheduler address)
     runs one task per scan on that cluster instead: the workers read and write the paths
     themselves, so the output folder must be reachable from them. With ``progress``, a
-    rich progress bar advances per finished scan.
+    rich progress bar advances per finished scan. Once ``stop()`` is true no further scan
+    is started; those in progress finish, with their outputs, and are yielded.
     """
     if jobs < 1:
         raise ConfigError(f"--jobs: expected a number of processes >= 1, got {jobs}")
     bar = _Bar(progress, len(targets))
     if scheduler is not None:
         # Remote workers sync each output themselves: this process may not see their disks.
-        yield from _on_dask(targets, config, profile, scheduler, bar)
+        yield from _on_dask(targets, config, profile, scheduler, bar, stop)
         return
-    from reflectfilter.io import durable_at_end
-
     with durable_at_end([p for t in targets for p in t[1:] if p is not None]):
         if jobs == 1 or len(targets) <= 1:
             for target in targets:
-                yield filter_one(target, config, profile)
+                if stop():
+                    return
+                yield _task(target, config, profile)
                 bar.advance()
         else:
-            yield from _on_pool(targets, config, profile, jobs, bar)
+            yield from _on_pool(targets, config, profile, jobs, bar, stop)
 
 
 class _Bar:
@@ -146,20 +188,25 @@ class _Bar:
 
 
 def _on_pool(
-    targets: Sequence[Target], config: Path | None, profile: str | None, jobs: int, bar: _Bar
-) -> Iterator[str]:
+    targets: Sequence[Target],
+    config: Path | None,
+    profile: str | None,
+    jobs: int,
+    bar: _Bar,
+    stop: Callable[[], bool],
+) -> Iterator[Done]:
     import multiprocessing
 
     # spawn: a forked child of a process that ran OpenMP threads (numba) can hang.
     context = multiprocessing.get_context("spawn")
     pending = iter(targets)
-    running: set[Future[str]] = set()
+    running: set[Future[Done]] = set()
     with ProcessPoolExecutor(
         jobs, mp_context=context, initializer=_init_worker, initargs=(worker_threads(jobs),)
     ) as pool:
         try:
             while True:
-                while len(running) < jobs * _IN_FLIGHT_PER_WORKER:
+                while len(running) < jobs * _IN_FLIGHT_PER_WORKER and not stop():
                     target = next(pending, None)
                     if target is None:
                         break
@@ -167,6 +214,8 @@ def _on_pool(
                 if not running:
                     return
                 done, running = wait(running, return_when=FIRST_COMPLETED)
+                if stop():  # what was queued but not started is not started
+                    running = {f for f in running if not f.cancel()}
                 for fut in done:
                     yield fut.result()
                     bar.advance()
@@ -176,8 +225,13 @@ def _on_pool(
 
 
 def _on_dask(
-    targets: Sequence[Target], config: Path | None, profile: str | None, address: str, bar: _Bar
-) -> Iterator[str]:
+    targets: Sequence[Target],
+    config: Path | None,
+    profile: str | None,
+    address: str,
+    bar: _Bar,
+    stop: Callable[[], bool],
+) -> Iterator[Done]:
     try:
         from distributed import Client, as_completed
     except ImportError:
@@ -194,17 +248,9 @@ def _on_dask(
         futures = client.map(_task, list(targets), config=config, profile=profile, pure=False)
         try:
             for fut in as_completed(futures):  # type: ignore[no-untyped-call]
+                if stop():
+                    return  # the cluster's tasks are cancelled below
                 yield fut.result()
                 bar.advance()
         finally:
             client.cancel(futures)
-
-
-def progress_bar(enabled: bool) -> AbstractContextManager[Progress | None]:
-    """A transient rich progress bar on stderr, or nothing."""
-    if not enabled:
-        return nullcontext(None)
-    from rich.console import Console
-    from rich.progress import Progress
-
-    return Progress(transient=True, console=Console(stderr=True))

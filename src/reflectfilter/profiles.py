@@ -1,12 +1,18 @@
-"""Sensor profiles: the parameters that depend on the scanner, by name.
+"""Sensor profiles: the parameters that depend on the scanner, by name; and the
+configuration a command runs with.
 
 A profile is a partial configuration applied over the defaults; the user's YAML
-can still override any of its values.
+can still override any of its values. :func:`load_config` lives here, not in
+:mod:`reflectfilter.config`: it puts the two together (defaults, then a profile, then the
+user's file), and this module already stands on ``config`` while ``config`` knows nothing of
+profiles, so neither has to import the other both ways.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -81,6 +87,32 @@ def apply_profile(cfg: Config, name: str) -> Config:
         known = ", ".join(sorted(PROFILES))
         raise ConfigError(f"unknown sensor profile '{name}' (known: {known})") from None
     return cfg.updated(**prof.overrides)
+
+
+def load_config(path: Path | None, profile: str | None = None) -> Config:
+    """The configuration: defaults, a sensor profile, then the user's YAML on top."""
+    cfg = apply_profile(Config(), profile) if profile else Config()
+    if path is None:
+        return cfg
+    user = Config.load(path)  # validated on its own first: errors name the file
+    if not profile:
+        return user
+    # Only what the file sets overrides the profile: the file's values win, the profile's
+    # stay where the file says nothing.
+    import yaml
+
+    data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    return cfg.updated(**data)
+
+
+def config_for(path: Path | None, profile: str | None) -> Callable[[ScanTuple], Config]:
+    """The configuration of each scan: the profile given, else the one its layout implies
+    (:func:`profile_for_scan`), the user's YAML on top."""
+
+    def of(scan: ScanTuple) -> Config:
+        return load_config(path, profile or profile_for_scan(scan))
+
+    return of
 
 
 #: The per-point fields of a 3DRef frame besides x y z intensity and the echo (``return``).

@@ -17,10 +17,11 @@ from rosbags.highlevel import AnyReader
 from reflectfilter.cli import main
 from reflectfilter.errors import MissingExtraError, OutputError
 from reflectfilter.io import read_scan, write_scan
-from reflectfilter.io.bag import bag_info, filter_bag, iter_bag_scans
+from reflectfilter.io.bag import bag_info, iter_bag_scans
 from reflectfilter.io.sources import iter_scans
 from reflectfilter.prefilter.pipeline import PreFilter
 from reflectfilter.scan import ScanTuple
+from reflectfilter.stream import filter_bag
 
 FORMATS = ("ros1", "sqlite3", "mcap")
 OURS = ("/reflectfilter/labelled", "/reflectfilter/valid", "/reflectfilter/objects")
@@ -315,6 +316,30 @@ def test_broken_bags_exit_2_with_one_line_and_no_output(
     assert main(["filter", str(good), "-o", str(tmp_path / "o4")]) == 2  # ROS 1 → ROS 2
     _one_error_line(capsys)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.bag", "garbage.bag", "good.bag"]
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_a_bag_is_never_written_over_or_into_its_input(
+    kit: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str], fmt: str
+) -> None:
+    src = kit.bag_path(tmp_path, fmt, "in")
+    _cloud_bag(kit, src, fmt, [_small(kit, 0)])
+    before = _tree(tmp_path)
+    same = [src, tmp_path / "." / src.name]
+    if src.is_dir():
+        same.append(src / "inner")  # a ROS 2 bag is its folder
+    else:
+        (tmp_path / "link.bag").symlink_to(src)
+        same.append(tmp_path / "link.bag")
+        before = _tree(tmp_path)
+    for dst in same:
+        assert main(["filter", str(src), "-o", str(dst)]) == 2
+        assert "input" in _one_error_line(capsys)
+        assert _tree(tmp_path) == before  # nothing read into, nothing left beside
 
 
 def test_failure_mid_run_leaves_no_output(kit: ModuleType, tmp_path: Path) -> None:

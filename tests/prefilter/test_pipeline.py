@@ -126,15 +126,15 @@ def test_majority_vote_is_the_papers_rule(sims) -> None:  # type: ignore[no-unty
 
 
 def test_far_from_the_origin_corrected_points_keep_float64(sims) -> None:  # type: ignore[no-untyped-def]
-    """A scan in UTM coordinates: x y z do not fit float32, so neither may rx ry rz; every
-    phantom's corrected point is its reflection across the mirror's plane (by hand)."""
+    """A scan in UTM coordinates: float32 would round rx ry rz by centimetres, so they stay
+    float64; every phantom's corrected point is its reflection across the mirror's plane
+    (by hand)."""
     sim = sims["paper-mirror"]
     shift = np.array([512_345.678, 5_401_234.567, 310.25])
     pose = Pose(sim.scan.viewpoint.translation + shift, sim.scan.viewpoint.rotation)
     moved = ScanTuple(
         sim.scan.xyz + shift, sim.scan.intensity, sim.scan.echo, sim.scan.beam, {}, pose
     )
-    assert not moved.fits_float32()
     res = PreFilter().process(moved)
     out = res.labelled_scan(moved)
     assert out.fields["rx"].dtype == np.float64

@@ -32,6 +32,20 @@ from reflectfilter.spatial.geometry import FloatArray
 
 #: Output fields the filter adds; input fields of these names are kept as ``<name>_input``.
 OUTPUT_FIELDS = ("label", "rx", "ry", "rz")
+#: Beyond this distance from the origin (metres) float32 rounds a coordinate by more than half
+#: a millimetre, the range resolution of the scanners (integer millimetres): corrected points
+#: there are written as float64 (a scan in UTM coordinates would move by up to 0.25 m).
+FLOAT32_REACH = 8192.0
+
+
+def _needs_float64(points: FloatArray) -> bool:
+    """Whether float32 would round some finite coordinate by more than half a millimetre.
+
+    >>> _needs_float64(np.array([[100.0, 5.0, 1.0]])), _needs_float64(np.array([[5e5, 0, 0]]))
+    (False, True)
+    """
+    finite = points[np.isfinite(points)]
+    return bool(finite.size and float(np.abs(finite).max()) >= FLOAT32_REACH)
 
 
 @dataclass(slots=True)
@@ -53,9 +67,7 @@ class Result:
         """The input scan with ``label`` and ``rx ry rz`` added: the output scan."""
         fields = {(f"{k}_input" if k in OUTPUT_FIELDS else k): v for k, v in scan.fields.items()}
         fields["label"] = self.labels
-        # float32 as x y z when they fit it exactly; else the corrected points keep float64,
-        # or a scan in UTM coordinates would move by up to 0.25 m.
-        dtype = np.float32 if scan.fits_float32() else np.float64
+        dtype = np.float64 if _needs_float64(self.corrected) else np.float32
         for axis, name in enumerate(("rx", "ry", "rz")):
             fields[name] = self.corrected[:, axis].astype(dtype)
         return ScanTuple(
