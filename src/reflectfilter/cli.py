@@ -441,6 +441,49 @@ def demo_cmd(
     run_demo(out, seed=seed, console=Console(width=200))
 
 
+@app.command("view")
+def view_cmd(
+    paths: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Filtered scans (.pcd, .ply, .las, .laz with label, rx ry rz), raw scans "
+            "(filtered first), or one post-filter output folder.",
+            metavar="PATH...",
+        ),
+    ],
+    objects: Annotated[
+        Path | None,
+        typer.Option("--objects", help="Objects JSON of one filtered scan (default: beside it)."),
+    ] = None,
+    config: Annotated[
+        Path | None, typer.Option("--config", help="YAML configuration for raw scans.")
+    ] = None,
+    port: Annotated[int, typer.Option("--port", help="Port (the next free one if taken).")] = 8080,
+    host: Annotated[
+        str, typer.Option("--host", help="Address to listen on (0.0.0.0: every interface).")
+    ] = "127.0.0.1",
+) -> None:
+    """A 3D view in the browser: labels switchable, phantoms movable, objects and sensor pose.
+
+    Prints the address and serves until Ctrl-C (optional extra: pip install 'reflectfilter[view]').
+    """
+    import time
+
+    from reflectfilter.view.model import load_view
+    from reflectfilter.view.server import Viewer, _viser
+
+    _viser()  # a missing extra fails before any scan is read
+    model = load_view(paths, objects, load_config(config) if config else None)
+    viewer = Viewer(model, host=host, port=port)
+    typer.echo(f"reflectfilter view: {viewer.url} (Ctrl-C to stop)")
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        viewer.close()
+        raise typer.Abort() from None  # main's one line, exit code 130
+
+
 # --- issue 4: labelled real scans ---------------------------------------------------------
 
 
