@@ -9,6 +9,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -266,6 +267,31 @@ def test_postfilter_folder(tmp_path: Path) -> None:
         load_view([out])
 
 
+def test_slider_over_a_sequence(tmp_path: Path) -> None:
+    """Two scan files: a slider picks the one on the page, with its counts and objects."""
+    pytest.importorskip("viser")
+    from reflectfilter.view.server import Viewer
+
+    scan, doc = mirror_scene()
+    first = _write(tmp_path, "a", scan, doc)
+    keep = np.asarray(scan.fields["label"]) == Label.VALID
+    valid_only = ScanTuple.from_arrays(
+        scan.xyz[keep], fields={k: np.asarray(v)[keep] for k, v in scan.fields.items()}
+    )
+    second = _write(tmp_path, "b", valid_only, {"objects": [], "timing_ms": {}, "config": {}})
+    viewer = Viewer(load_view([first, second]), port=0)
+    try:
+        assert viewer.slider is not None and viewer.slider.max == 1
+        assert set(viewer.clouds) == {Label.VALID, Label.MIRRORED, Label.FILTERED}
+        assert "mirrored: 1,600" in viewer.legend.content
+        viewer.slider.value = 1
+        assert viewer.index == 1 and set(viewer.clouds) == {Label.VALID}
+        assert "mirrored: 0" in viewer.legend.content
+        assert viewer.objects_text.content == "no objects"
+    finally:
+        viewer.close()
+
+
 # --- the command -----------------------------------------------------------------------------
 
 
@@ -345,18 +371,13 @@ def _chromium() -> str:
 WINDOW = (1000, 700)
 
 
-def _screenshot(browser: str, url: str, tmp: Path, name: str) -> NDArray[np.uint8]:
-    """A screenshot of the page in headless Chromium, software WebGL (SwiftShader)."""
-    from PIL import Image
+class HeadlessPage:
+    """One page of headless Chromium (software WebGL), driven over the DevTools protocol: the
+    test polls screenshots until the scene shows what it waits for, instead of guessing a
+    fixed delay."""
 
-    out = tmp / f"{name}.png"
-    profile = tmp / f"profile-{name}"
-    last = ""
-    # The scene comes over a websocket after the page loads; on a loaded machine it can take
-    # longer than the first budget: try again with more time until points are drawn.
-    for budget in (4000, 10000, 25000):
-        out.unlink(missing_ok=True)
-        run = subprocess.run(
+    def __init__(self, browser: str, profile: Path) -> None:
+        self.proc = subprocess.Popen(
             [
                 browser,
                 "--headless",
@@ -370,24 +391,82 @@ def _screenshot(browser: str, url: str, tmp: Path, name: str) -> NDArray[np.uint
                 "--hide-scrollbars",
                 "--use-gl=swiftshader",
                 "--enable-unsafe-swiftshader",
+                "--remote-debugging-port=0",
                 f"--user-data-dir={profile}",
-                f"--screenshot={out}",
                 f"--window-size={WINDOW[0]},{WINDOW[1]}",
-                f"--virtual-time-budget={budget}",
-                url,
+                "about:blank",
             ],
-            capture_output=True,
-            text=True,
-            timeout=120,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
         )
-        last = run.stderr[-2000:]
-        if out.is_file():
-            img = np.asarray(Image.open(out).convert("RGB"))
-            if _scene_pixels(img).sum() > 2000:
+        try:
+            self._connect(profile)
+        except BaseException:
+            self.close()
+            raise
+
+    def _connect(self, profile: Path) -> None:
+        port_file = profile / "DevToolsActivePort"
+        deadline = time.monotonic() + 60
+        while not (port_file.is_file() and port_file.read_text().count("\n") >= 1):
+            if time.monotonic() > deadline or self.proc.poll() is not None:
+                raise AssertionError("chromium did not open its DevTools port")
+            time.sleep(0.1)
+        port = int(port_file.read_text().split()[0])
+        import urllib.request
+
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=30) as r:
+            targets = json.loads(r.read())
+        page = next(t for t in targets if t["type"] == "page")
+        from websockets.sync.client import connect
+
+        self.ws = connect(page["webSocketDebuggerUrl"], max_size=None)
+        self.next_id = 0
+
+    def call(self, method: str, **params: Any) -> dict[str, Any]:
+        self.next_id += 1
+        self.ws.send(json.dumps({"id": self.next_id, "method": method, "params": params}))
+        while True:  # events come in between; skip them
+            msg = json.loads(self.ws.recv(timeout=60))
+            if msg.get("id") == self.next_id:
+                if "error" in msg:
+                    raise AssertionError(f"{method}: {msg['error']}")
+                result: dict[str, Any] = msg["result"]
+                return result
+
+    def screenshot(self) -> NDArray[np.uint8]:
+        import base64
+        import io
+
+        from PIL import Image
+
+        data = base64.b64decode(self.call("Page.captureScreenshot", format="png")["data"])
+        return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+
+    def wait_for(self, ok: Any, timeout: float = 90.0) -> NDArray[np.uint8]:
+        """Screenshots until ``ok(picture)``; the last one when time runs out."""
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                img = self.screenshot()
+            except AssertionError:  # the page is still being swapped in by the navigation
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.3)
+                continue
+            if ok(img) or time.monotonic() > deadline:
                 return img
-    if out.is_file():
-        return np.asarray(Image.open(out).convert("RGB"))
-    raise AssertionError(f"chromium wrote no screenshot: {last}")
+            time.sleep(0.3)
+
+    def close(self) -> None:
+        if hasattr(self, "ws"):
+            self.ws.close()
+        self.proc.terminate()
+        try:
+            self.proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
 
 
 def _scene(img: NDArray[np.uint8]) -> NDArray[np.int32]:
@@ -423,25 +502,32 @@ def _reds(img: NDArray[np.uint8]) -> int:
 def test_page_in_headless_chromium(tmp_path: Path) -> None:
     browser = _chromium()
     pytest.importorskip("viser")
+    from PIL import Image
+
     from reflectfilter.view.server import Viewer
 
     scan, doc = mirror_scene()
     viewer = Viewer(load_view([_write(tmp_path, "m", scan, doc)]), port=0)
+    page = HeadlessPage(browser, tmp_path / "profile")
     try:
-        url = f"http://127.0.0.1:{viewer.server.get_port()}/"
-        first = _screenshot(browser, url, tmp_path, "all")
+        page.call("Page.navigate", url=f"http://127.0.0.1:{viewer.server.get_port()}/")
+        first = page.wait_for(lambda im: _greys(im) > 5000 and _reds(im) > 1000)
+        Image.fromarray(first).save(tmp_path / "all.png")  # to look at when it fails
         assert _scene_pixels(first).sum() > 0.02 * first.shape[0] * first.shape[1], "blank"
         greys, reds = _greys(first), _reds(first)
         assert greys > 5000 and reds > 1000, (greys, reds)
 
         viewer.label_boxes[Label.VALID].value = False  # as a click on the checkbox does
-        second = _screenshot(browser, url, tmp_path, "no-valid")
+        second = page.wait_for(lambda im: _greys(im) < 0.1 * greys, timeout=30)
+        Image.fromarray(second).save(tmp_path / "no-valid.png")
         assert _greys(second) < 0.1 * greys, (_greys(second), greys)
         assert _reds(second) > 0.5 * reds
 
         # The phantoms to their real place: one metre nearer the camera, so they look larger.
         viewer.phantoms.value = True
-        third = _screenshot(browser, url, tmp_path, "moved")
+        third = page.wait_for(lambda im: _reds(im) > 1.2 * _reds(second), timeout=30)
+        Image.fromarray(third).save(tmp_path / "moved.png")
         assert _reds(third) > 1.2 * _reds(second), (_reds(third), _reds(second))
     finally:
+        page.close()
         viewer.close()

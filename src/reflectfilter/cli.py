@@ -448,7 +448,7 @@ def view_cmd(
         typer.Argument(
             help="Filtered scans (.pcd, .ply, .las, .laz with label, rx ry rz), raw scans "
             "(filtered first), or one post-filter output folder.",
-            metavar="PATH...",
+            metavar="PATH",
         ),
     ],
     objects: Annotated[
@@ -470,9 +470,9 @@ def view_cmd(
     import time
 
     from reflectfilter.view.model import load_view
-    from reflectfilter.view.server import Viewer, _viser
+    from reflectfilter.view.server import Viewer, require_viser
 
-    _viser()  # a missing extra fails before any scan is read
+    require_viser()  # a missing extra fails before any scan is read
     model = load_view(paths, objects, load_config(config) if config else None)
     viewer = Viewer(model, host=host, port=port)
     typer.echo(f"reflectfilter view: {viewer.url} (Ctrl-C to stop)")

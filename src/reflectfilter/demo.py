@@ -131,6 +131,13 @@ def run_demo(
         pictures += intensity_plots(run.sim.scan, run.result, out, run.scene)
         pictures.append(label_views(run.sim.scan, run.result, out, run.scene))
     console.print("pictures: " + ", ".join(str(p) for p in pictures))
+    scan = out / "paper-mirror.pcd"
+    console.print(
+        f"in 3D (pip install 'reflectfilter[view]'): reflectfilter simulate paper-mirror "
+        f"--seed {seed} -o {scan} && reflectfilter view {scan}",
+        soft_wrap=True,
+        markup=False,
+    )
     return runs
 
 

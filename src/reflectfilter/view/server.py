@@ -27,7 +27,7 @@ POINT_SIZE = 0.025
 _TYPE_LABEL = {"mirror": Label.MIRROR_SURFACE, "glass": Label.GLASS_SURFACE}
 
 
-def _viser() -> Any:
+def require_viser() -> Any:
     try:
         import viser
     except ImportError:
@@ -39,7 +39,7 @@ class Viewer:
     """A running page: the viser server and the handles of its controls."""
 
     def __init__(self, model: ViewModel, host: str = "127.0.0.1", port: int = 8080) -> None:
-        vs = _viser()
+        vs = require_viser()
         self.model = model
         self.colours = label_colours()
         with contextlib.redirect_stdout(io.StringIO()):  # viser's banner: the command prints one
