@@ -354,6 +354,11 @@ def test_cli_serves_until_ctrl_c(tmp_path: Path) -> None:
     assert proc.returncode == 130
     assert err.strip().splitlines() == ["reflectfilter: aborted"]
     assert out == ""
+    # Ctrl-C the moment the address is out: the same one line and exit code.
+    proc, _ = _start_view([str(tmp_path / "m.pcd"), "--port", "0"])
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and err.strip().splitlines() == ["reflectfilter: aborted"]
 
 
 # --- in the browser --------------------------------------------------------------------------

@@ -473,15 +473,18 @@ def view_cmd(
     from reflectfilter.view.server import Viewer, require_viser
 
     require_viser()  # a missing extra fails before any scan is read
-    model = load_view(paths, objects, load_config(config) if config else None)
-    viewer = Viewer(model, host=host, port=port)
-    typer.echo(f"reflectfilter view: {viewer.url} (Ctrl-C to stop)")
+    viewer: Viewer | None = None
+    # Ctrl-C at any moment (reading, filtering, serving) is main's one line and exit code 130.
     try:
+        model = load_view(paths, objects, load_config(config) if config else None)
+        viewer = Viewer(model, host=host, port=port)
+        typer.echo(f"reflectfilter view: {viewer.url} (Ctrl-C to stop)")
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:
-        viewer.close()
-        raise typer.Abort() from None  # main's one line, exit code 130
+        if viewer is not None:
+            viewer.close()
+        raise typer.Abort() from None
 
 
 # --- issue 4: labelled real scans ---------------------------------------------------------
