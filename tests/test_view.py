@@ -208,7 +208,7 @@ def test_bad_label_values_name_the_file(tmp_path: Path) -> None:
 
 def test_raw_scan_is_filtered_first(tmp_path: Path) -> None:
     """A scan without labels goes through the pre-filter: the points too close to the sensor
-    (inside the ±0.1 m box, NOTES' default) come out filtered."""
+    (inside the default box filter of ±0.1 m) come out filtered."""
     wall2 = _grid(np.arange(-1.0, 1.0, 0.02), np.arange(0.0, 1.0, 0.02))
     wall = np.column_stack([np.full(len(wall2), 2.0), wall2])
     near = np.array([[0.05, 0.0, 0.0], [0.0, 0.05, 0.0]])

@@ -221,7 +221,8 @@ def _fmt(value: Any, digits: int = 3) -> str:
 
 
 def objects_from_json(path: Path, doc: Any) -> list[ViewObject]:
-    """The objects of an objects JSON document (SPEC §2 layout); errors name ``path``."""
+    """The objects of an objects JSON document (as `filter --objects` writes it); errors name
+    ``path``."""
     try:
         out = []
         for o in doc["objects"]:
