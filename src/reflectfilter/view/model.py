@@ -388,10 +388,11 @@ def load_postfilter_folder(folder: Path, limit: int = MAX_DISPLAY_POINTS) -> Vie
             corrected = corrected @ r.T + to_map.translation
             pose = to_map.compose(pose)
         clouds.append(cloud_view(path.name, xyz, labels, corrected, pose, objs, limit))
-    if fused is not None and maps:
+    if fused is not None:
         mlabels = _labels_of(maps[0], fused)
         clouds.append(cloud_view(maps[0].name, fused.xyz, mlabels, None, None, objs, limit))
-    return ViewModel(f"{folder.name}: {len(scan_files)} scans, fused map", clouds)
+    title = f"{folder.name}: {len(scan_files)} scans" + (", fused map" if fused is not None else "")
+    return ViewModel(title, clouds)
 
 
 def _pose_from_map(
