@@ -277,7 +277,9 @@ def eval_cmd(
     from rich.console import Console
 
     if scenes and _are_scan_paths(scenes):  # labelled real data
-        _eval_real([Path(s) for s in scenes], mapping, config, profile, json_out)
+        from reflectfilter.eval.real import evaluate_and_print
+
+        evaluate_and_print([Path(s) for s in scenes], mapping, config, profile, json_out)
         return
 
     from reflectfilter.eval.report import point_table, target_rows, target_table
@@ -399,6 +401,52 @@ def demo_cmd(
     run_demo(out, seed=seed, console=Console(width=200))
 
 
+@app.command("view")
+def view_cmd(
+    paths: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Filtered scans (.pcd, .ply, .las, .laz with label, rx ry rz), raw scans "
+            "(filtered first), or one post-filter output folder.",
+            metavar="PATH",
+        ),
+    ],
+    objects: Annotated[
+        Path | None,
+        typer.Option("--objects", help="Objects JSON of one filtered scan (default: beside it)."),
+    ] = None,
+    config: Annotated[
+        Path | None, typer.Option("--config", help="YAML configuration for raw scans.")
+    ] = None,
+    port: Annotated[int, typer.Option("--port", help="Port (the next free one if taken).")] = 8080,
+    host: Annotated[
+        str, typer.Option("--host", help="Address to listen on (0.0.0.0: every interface).")
+    ] = "127.0.0.1",
+) -> None:
+    """A 3D view in the browser: labels switchable, phantoms movable, objects and sensor pose.
+
+    Prints the address and serves until Ctrl-C (optional extra: pip install 'reflectfilter[view]').
+    """
+    import time
+
+    from reflectfilter.view.model import load_view
+    from reflectfilter.view.server import Viewer, require_viser
+
+    require_viser()  # a missing extra fails before any scan is read
+    viewer: Viewer | None = None
+    # Ctrl-C at any moment (reading, filtering, serving) is main's one line and exit code 130.
+    try:
+        model = load_view(paths, objects, load_config(config) if config else None)
+        viewer = Viewer(model, host=host, port=port)
+        typer.echo(f"reflectfilter view: {viewer.url} (Ctrl-C to stop)")
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        if viewer is not None:
+            viewer.close()
+        raise typer.Abort() from None
+
+
 def _are_scan_paths(args: list[str]) -> bool:
     """Whether the arguments name scans (folders, or files other than scene YAML)."""
     real = [
@@ -407,52 +455,6 @@ def _are_scan_paths(args: list[str]) -> bool:
     if any(real) and not all(real):
         raise ConfigError("eval: give either scene names or scan files and folders, not both")
     return all(real)
-
-
-def _eval_real(
-    inputs: list[Path],
-    mapping: str,
-    config: Path | None,
-    profile: str | None,
-    json_out: Path | None,
-) -> None:
-    """Evaluate labelled real scans per frame and pooled, under both rules."""
-    from rich.console import Console
-
-    from reflectfilter.eval.real import (
-        FrameEvaluation,
-        evaluate_scan,
-        frame_table,
-        mapping_named,
-        pooled,
-        target_rows,
-        target_table,
-    )
-    from reflectfilter.io import read_scan
-    from reflectfilter.profiles import profile_for_scan
-
-    labels = mapping_named(mapping)
-    frames: list[FrameEvaluation] = []
-    for path in expand_inputs(inputs):
-        scan = read_scan(path)
-        name = profile or profile_for_scan(scan)
-        cfg = load_config(config, name)
-        frames.append(evaluate_scan(scan, cfg, labels, path.name, name or cfg.sensor.name))
-    total = pooled(frames)
-    rows = target_rows(total)
-    console = Console(width=200)
-    console.print(frame_table(frames, total))
-    console.print(target_table(rows))
-    if json_out is not None:
-        from reflectfilter.io.outputs import write_json
-
-        doc = {
-            "mapping": mapping,
-            "frames": [f.as_dict() for f in frames],
-            "total": {rule: figs.as_dict() for rule, figs in total.items()},
-            "targets": rows,
-        }
-        write_json(json_out, doc)
 
 
 def _parse_seeds(text: str) -> list[int]:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -300,3 +301,41 @@ def target_table(rows: Sequence[Mapping[str, Any]]) -> Table:
             "yes" if r["met"] else "NO",
         )
     return table
+
+
+def evaluate_and_print(
+    inputs: list[Path],
+    mapping: str,
+    config: Path | None,
+    profile: str | None,
+    json_out: Path | None,
+) -> None:
+    """``reflectfilter eval SCANS --mapping NAME``: evaluate labelled real scans per frame
+    and pooled, under both rules, print the tables and write ``json_out``."""
+    from rich.console import Console
+
+    from reflectfilter.io import read_scan
+    from reflectfilter.io.outputs import write_json
+    from reflectfilter.io.sources import expand_inputs
+    from reflectfilter.profiles import load_config, profile_for_scan
+
+    labels = mapping_named(mapping)
+    frames: list[FrameEvaluation] = []
+    for path in expand_inputs(inputs):
+        scan = read_scan(path)
+        name = profile or profile_for_scan(scan)
+        cfg = load_config(config, name)
+        frames.append(evaluate_scan(scan, cfg, labels, path.name, name or cfg.sensor.name))
+    total = pooled(frames)
+    rows = target_rows(total)
+    console = Console(width=200)
+    console.print(frame_table(frames, total))
+    console.print(target_table(rows))
+    if json_out is not None:
+        doc = {
+            "mapping": mapping,
+            "frames": [f.as_dict() for f in frames],
+            "total": {rule: figs.as_dict() for rule, figs in total.items()},
+            "targets": rows,
+        }
+        write_json(json_out, doc)
