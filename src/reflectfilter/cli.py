@@ -514,6 +514,33 @@ def _parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+@app.command(
+    "node",
+    context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
+)
+def node_cmd(
+    ctx: typer.Context,
+    config: Annotated[Path | None, typer.Option("--config", help="YAML config file.")] = None,
+    profile: Annotated[str | None, typer.Option("--profile", help="Sensor profile.")] = None,
+    topic: Annotated[
+        list[str] | None, typer.Option("--topic", "-t", help="Input topic(s); default: guessed.")
+    ] = None,
+) -> None:
+    """The live pre-filter: a ROS 1 node publishing ~labelled, ~valid, ~objects, /diagnostics.
+
+    Further arguments go to ROS (`__name:=rf`, `_queue_size:=3`, `_outlier/n_inlier:=7`,
+    `/points:=/velodyne_points`); the node's private parameters override these options.
+    """
+    from reflectfilter.node.ros1 import run
+
+    run(
+        list(ctx.args),
+        config=str(config) if config is not None else None,
+        profile=profile,
+        topics=topic or (),
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, turning every known error into one line and exit code 2."""
     try:

@@ -1,0 +1,186 @@
+"""Messages of a live ROS graph ↔ scans, for any ROS client library.
+
+The decoding itself is :mod:`reflectfilter.io.ros` (the bag reader's): this module only
+turns what a client library hands over into the raw inputs those decoders read. A rospy
+``PointCloud2`` carries its point bytes as ``bytes`` and its stamp as ``secs``/``nsecs``;
+rclpy carries an ``array`` and ``sec``/``nanosec``; both become a :class:`CloudView`.
+
+>>> import numpy as np
+>>> from types import SimpleNamespace as NS
+>>> from reflectfilter.io.ros import encode_cloud
+>>> from reflectfilter.scan import ScanTuple
+>>> parts = encode_cloud(ScanTuple.from_arrays([[1.0, 2, 3]], intensity=[4], echo=[2], beam=[0]))
+>>> msg = NS(height=1, width=1, fields=parts.fields, is_bigendian=False,
+...          point_step=parts.point_step, row_step=parts.row_step, data=parts.data.tobytes(),
+...          header=NS(stamp=NS(secs=5, nsecs=7), frame_id="laser"))
+>>> scan, layout = cloud_scan(msg)
+>>> scan.xyz.tolist(), scan.echo.tolist(), layout, stamp_ns(msg.header)
+([[1.0, 2.0, 3.0]], [2], None, 5000000007)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.io.bag import POINTCLOUD2, TopicSummary
+from reflectfilter.io.ros import (
+    CloudData,
+    cloud_to_scan,
+    dual_clouds_to_scan,
+    encode_cloud,
+    object_markers,
+    valid_cloud_scan,
+)
+from reflectfilter.scan import ScanTuple
+
+__all__ = [
+    "CloudView",
+    "MarkerSpec",
+    "cloud_scan",
+    "cloud_view",
+    "dual_scan",
+    "labelled_cloud",
+    "marker_specs",
+    "msg_type_name",
+    "stamp_ns",
+    "topic_summaries",
+    "valid_cloud",
+]
+
+_NS = 1_000_000_000
+#: visualization_msgs/Marker types and actions used here.
+LINE_STRIP, TRIANGLE_LIST, ADD, DELETEALL = 4, 11, 0, 3
+
+
+def stamp_ns(header: Any) -> int:
+    """Nanoseconds of a std_msgs/Header stamp: ROS 1 (``secs``, ``nsecs``) or ROS 2
+    (``sec``, ``nanosec``)."""
+    stamp = header.stamp
+    if hasattr(stamp, "secs"):
+        return int(stamp.secs) * _NS + int(stamp.nsecs)
+    return int(stamp.sec) * _NS + int(stamp.nanosec)
+
+
+@dataclass(frozen=True, slots=True)
+class CloudView:
+    """The parts of a received PointCloud2 that :func:`reflectfilter.io.ros.cloud_arrays`
+    reads, with the point bytes as a numpy view (no copy)."""
+
+    height: int
+    width: int
+    fields: Sequence[Any]
+    is_bigendian: bool
+    point_step: int
+    row_step: int
+    data: NDArray[np.uint8]
+
+
+def cloud_view(msg: Any) -> CloudView:
+    """A PointCloud2 of any client library as a :class:`CloudView`."""
+    data = msg.data
+    if isinstance(data, np.ndarray):
+        buf = data.reshape(-1).view(np.uint8)
+    else:  # bytes (rospy), array.array or memoryview (rclpy)
+        buf = np.frombuffer(data, np.uint8)
+    return CloudView(
+        int(msg.height),
+        int(msg.width),
+        list(msg.fields),
+        bool(msg.is_bigendian),
+        int(msg.point_step),
+        int(msg.row_step),
+        buf,
+    )
+
+
+def _layout(msg: Any) -> tuple[int, int] | None:
+    return (int(msg.height), int(msg.width)) if int(msg.height) > 1 else None
+
+
+def cloud_scan(msg: Any) -> tuple[ScanTuple, tuple[int, int] | None]:
+    """The scan of one PointCloud2 holding all echoes, and its (height, width) when it is
+    organised (so the labelled cloud keeps the layout)."""
+    return cloud_to_scan(cloud_view(msg)), _layout(msg)
+
+
+def dual_scan(first: Any, second: Any) -> ScanTuple:
+    """The scan of the two organised clouds of a dual-return lidar (first, second return)."""
+    return dual_clouds_to_scan(cloud_view(first), cloud_view(second))
+
+
+def labelled_cloud(labelled: ScanTuple, layout: tuple[int, int] | None = None) -> CloudData:
+    """``~labelled``: every point with ``label`` and ``rx ry rz``, in input order."""
+    return encode_cloud(labelled, layout)
+
+
+def valid_cloud(labelled: ScanTuple) -> CloudData:
+    """``~valid``: the points a map keeps, with the input's fields."""
+    return encode_cloud(valid_cloud_scan(labelled))
+
+
+@dataclass(frozen=True, slots=True)
+class MarkerSpec:
+    """One visualization_msgs/Marker, as plain values."""
+
+    id: int
+    type: int
+    action: int
+    points: NDArray[np.float64]  # (n, 3)
+    color: tuple[float, float, float, float]
+    scale: float
+    text: str
+
+
+def marker_specs(objects_json: Mapping[str, Any]) -> list[MarkerSpec]:
+    """``~objects``: a DELETEALL (the previous scan's objects go), then per found object a
+    2 cm outline (LINE_STRIP) and a translucent fill (TRIANGLE_LIST), as the bag writer's."""
+    out = [MarkerSpec(0, 0, DELETEALL, np.zeros((0, 3)), (0.0, 0.0, 0.0, 0.0), 1.0, "")]
+    for m in object_markers(objects_json):
+        r, g, b, a = m.color
+        out.append(MarkerSpec(2 * m.id, LINE_STRIP, ADD, m.outline(), (r, g, b, a), 0.02, m.text))
+        out.append(
+            MarkerSpec(
+                2 * m.id + 1, TRIANGLE_LIST, ADD, m.triangles(), (r, g, b, 0.35 * a), 1.0, m.text
+            )
+        )
+    return out
+
+
+def msg_type_name(ros_type: str) -> str:
+    """A ROS 1 type name (``sensor_msgs/PointCloud2``) in the bag reader's spelling
+    (``sensor_msgs/msg/PointCloud2``)."""
+    pkg, _, name = ros_type.partition("/")
+    if not name or name.startswith("msg/"):
+        return ros_type
+    return f"{pkg}/msg/{name}"
+
+
+def topic_summaries(
+    published: Iterable[tuple[str, str]], samples: Mapping[str, Any]
+) -> list[TopicSummary]:
+    """The bag reader's topic summaries of a live graph, for
+    :func:`reflectfilter.io.bag.guess_source`: the master's ``(topic, type)`` list, and one
+    received message per PointCloud2 topic (its fields and size decide the guess)."""
+    out: list[TopicSummary] = []
+    for name, ros_type in sorted(published):
+        msgtype = msg_type_name(ros_type)
+        sample = samples.get(name)
+        if msgtype == POINTCLOUD2 and sample is not None:
+            out.append(
+                TopicSummary(
+                    name,
+                    msgtype,
+                    1,
+                    tuple(str(f.name) for f in sample.fields),
+                    (int(sample.height), int(sample.width)),
+                    str(sample.header.frame_id),
+                )
+            )
+        else:
+            out.append(TopicSummary(name, msgtype, 1))
+    return out

@@ -1,0 +1,76 @@
+"""A bounded queue that drops its oldest item when full, so the producer never waits.
+
+The driver's callback puts; the filter thread gets. When the filter is slower than the
+sensor the oldest waiting scan is dropped (the newest one is what the mapping wants) and the
+drop is counted. Memory is bounded by ``maxsize`` items.
+
+>>> q = DropOldestQueue[int](2)
+>>> [q.put(i) for i in range(4)]
+[None, None, 0, 1]
+>>> q.drops, q.get(timeout=0), q.get(timeout=0), q.get(timeout=0)
+(2, 2, 3, None)
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from typing import Generic, TypeVar
+
+from reflectfilter.errors import ConfigError
+
+__all__ = ["DropOldestQueue"]
+
+T = TypeVar("T")
+
+
+class DropOldestQueue(Generic[T]):
+    """Thread-safe FIFO of at most ``maxsize`` items; :meth:`put` never blocks."""
+
+    def __init__(self, maxsize: int) -> None:
+        if maxsize < 1:
+            raise ConfigError(f"queue size must be at least 1, got {maxsize}")
+        self.maxsize = maxsize
+        self._items: deque[T] = deque()
+        self._cond = threading.Condition(threading.Lock())
+        self._closed = False
+        self.puts = 0
+        self.drops = 0
+        self.gets = 0
+
+    def put(self, item: T) -> T | None:
+        """Add ``item``; returns the item dropped to make room (counted), if any."""
+        with self._cond:
+            dropped: T | None = None
+            if len(self._items) >= self.maxsize:
+                dropped = self._items.popleft()
+                self.drops += 1
+            self._items.append(item)
+            self.puts += 1
+            self._cond.notify()
+            return dropped
+
+    def get(self, timeout: float | None = None) -> T | None:
+        """The oldest item, waiting up to ``timeout`` s (None: until one comes or the queue
+        is closed); None when there is none."""
+        with self._cond:
+            if not self._items and not self._closed and (timeout is None or timeout > 0):
+                self._cond.wait_for(lambda: bool(self._items) or self._closed, timeout)
+            if not self._items:
+                return None
+            self.gets += 1
+            return self._items.popleft()
+
+    def close(self) -> None:
+        """Wake every waiting :meth:`get`; items still queued can be taken."""
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def __len__(self) -> int:
+        with self._cond:
+            return len(self._items)

@@ -1,0 +1,333 @@
+"""The ROS 1 node against a real roscore: labels, headers, config parameters, drops, memory.
+
+The node runs as its own process (``python -m reflectfilter.node.ros1``); this test process
+publishes the scans as a driver would and subscribes to the node's outputs. The labels
+expected are those of ``PreFilter(config).process`` on the scan the published bytes decode
+to, i.e. the file-based run on the same scan.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from reflectfilter.config import Config
+from reflectfilter.io.ros import KEPT_LABELS, CloudData, CloudField, encode_cloud
+from reflectfilter.node.convert import cloud_view, stamp_ns
+from reflectfilter.pipeline import PreFilter
+from reflectfilter.scan import ScanTuple
+
+TIMEOUT = 180.0  # s: a loaded 2-core machine; never a figure the test asserts
+
+
+@pytest.fixture(scope="module")
+def sim_scans() -> list[ScanTuple]:
+    """Two simulated Hokuyo scans (a mirror, glass doors) as a driver sends them: in the
+    sensor frame."""
+    from reflectfilter.sim import load_scene, simulate
+
+    return [
+        simulate(load_scene(name), seed=0).scan.in_sensor_frame()
+        for name in ("paper-mirror", "paper-glass")
+    ]
+
+
+def as_sent(scan: ScanTuple) -> ScanTuple:
+    """The scan a PointCloud2 of float32 positions and intensities carries."""
+    return ScanTuple(
+        scan.xyz.astype(np.float32).astype(np.float64),
+        scan.intensity.astype(np.float32),
+        scan.echo,
+        scan.beam,
+        dict(scan.fields),
+        scan.viewpoint,
+        dict(scan.aliases),
+    )
+
+
+def to_msg(parts: CloudData, stamp: int, frame: str) -> Any:
+    import rospy
+    from sensor_msgs.msg import PointCloud2, PointField
+    from std_msgs.msg import Header
+
+    return PointCloud2(
+        header=Header(stamp=rospy.Time(stamp // 10**9, stamp % 10**9), frame_id=frame),
+        height=parts.height,
+        width=parts.width,
+        fields=[PointField(f.name, f.offset, f.datatype, f.count) for f in parts.fields],
+        is_bigendian=False,
+        point_step=parts.point_step,
+        row_step=parts.row_step,
+        data=parts.data.tobytes(),
+        is_dense=False,
+    )
+
+
+def _header(msg: Any) -> Any:
+    # A MarkerArray has no header of its own: its markers have.
+    return msg.markers[0].header if hasattr(msg, "markers") else msg.header
+
+
+class Collector:
+    """Every message of a topic, kept; ``delay`` makes it a slow subscriber."""
+
+    def __init__(self, topic: str, msg_type: Any, delay: float = 0.0) -> None:
+        import rospy
+
+        self.items: list[Any] = []
+        self.lock = threading.Lock()
+        self.delay = delay
+        self.sub = rospy.Subscriber(topic, msg_type, self._on, queue_size=None, buff_size=1 << 26)
+
+    def _on(self, msg: Any) -> None:
+        with self.lock:
+            self.items.append(msg)
+        if self.delay:
+            time.sleep(self.delay)
+
+    def find(self, stamp: int) -> Any | None:
+        with self.lock:
+            return next((m for m in self.items if stamp_ns(_header(m)) == stamp), None)
+
+    def close(self) -> None:
+        self.sub.unregister()
+
+
+def wait_for(what: Callable[[], Any], message: str, node: Any, timeout: float = TIMEOUT) -> Any:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = what()
+        if value:
+            return value
+        if node.proc.poll() is not None:
+            pytest.fail(f"node exited ({node.proc.returncode}): {node.output()[-2000:]}")
+        time.sleep(0.05)
+    pytest.fail(f"timed out waiting for {message}; node log: {node.output()[-2000:]}")
+
+
+class Outputs:
+    """Subscribers to a node's three outputs and /diagnostics."""
+
+    def __init__(self, name: str, slow: float = 0.0) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import PointCloud2
+        from visualization_msgs.msg import MarkerArray
+
+        self.labelled = Collector(f"/{name}/labelled", PointCloud2, slow)
+        self.valid = Collector(f"/{name}/valid", PointCloud2)
+        self.objects = Collector(f"/{name}/objects", MarkerArray)
+        self.diag = Collector("/diagnostics", DiagnosticArray)
+        self.name = name
+
+    def status(self) -> dict[str, str] | None:
+        with self.diag.lock:
+            for msg in reversed(self.diag.items):
+                for st in msg.status:
+                    if st.name.startswith(f"/{self.name}:"):
+                        return {kv.key: kv.value for kv in st.values}
+        return None
+
+    def close(self) -> None:
+        for c in (self.labelled, self.valid, self.objects, self.diag):
+            c.close()
+
+
+@pytest.fixture
+def publisher() -> Iterator[Callable[[str], Any]]:
+    import rospy
+    from sensor_msgs.msg import PointCloud2
+
+    made: list[Any] = []
+
+    def make(topic: str) -> Any:
+        pub = rospy.Publisher(topic, PointCloud2, queue_size=1000)
+        made.append(pub)
+        return pub
+
+    yield make
+    for p in made:
+        p.unregister()
+
+
+def connected(pub: Any, out: Outputs) -> bool:
+    return bool(pub.get_num_connections() > 0 and out.labelled.sub.get_num_connections() > 0)
+
+
+def labels_of(msg: Any) -> np.ndarray[Any, Any]:
+    from reflectfilter.io.ros import cloud_arrays
+
+    return cloud_arrays(cloud_view(msg))["label"]
+
+
+def check_scan(
+    out: Outputs, stamp: int, frame: str, sent: ScanTuple, cfg: Config, layout: Any = None
+) -> np.ndarray[Any, Any]:
+    """The node's three messages of one scan against the library run on the same scan."""
+    from reflectfilter.io.ros import cloud_arrays
+
+    expected = PreFilter(cfg).process(sent)
+    msg = out.labelled.find(stamp)
+    cols = cloud_arrays(cloud_view(msg))
+    assert msg.header.frame_id == frame
+    np.testing.assert_array_equal(cols["label"], expected.labels)
+    np.testing.assert_array_equal(
+        np.column_stack([cols["x"], cols["y"], cols["z"]]), sent.xyz.astype(np.float32)
+    )
+    np.testing.assert_array_equal(
+        np.column_stack([cols["rx"], cols["ry"], cols["rz"]]),
+        expected.corrected.astype(np.float32),
+    )
+    if layout is not None:
+        assert (msg.height, msg.width) == layout
+    valid = out.valid.find(stamp)
+    assert valid.header.frame_id == frame
+    assert valid.width * valid.height == int(np.isin(expected.labels, KEPT_LABELS).sum())
+    markers = out.objects.find(stamp)
+    assert markers.markers[0].action == 3  # DELETEALL, then outline + fill per object
+    assert len(markers.markers) == 1 + 2 * len(expected.objects)
+    assert all(m.header.frame_id == frame for m in markers.markers)
+    return expected.labels
+
+
+def test_cloud_labels_headers_and_parameters(
+    start_node: Any, publisher: Any, sim_scans: list[ScanTuple], tmp_path: Path
+) -> None:
+    """Echo-field clouds in; labels equal the library's under the config the file and the
+    parameters make; stamps and frames carried over."""
+    cfg_file = tmp_path / "node.yaml"
+    cfg_file.write_text("objects:\n  n_object: 40\noutlier:\n  n_inlier: 10\n", encoding="utf-8")
+    # The file sets two fields; the parameter overrides one of them.
+    cfg = Config.load(cfg_file).updated(outlier={"n_inlier": 12})
+    pub = publisher("/rft1/points")
+    out = Outputs("rft1_node")
+    node = start_node(
+        "rft1_node",
+        "_topics:=/rft1/points",
+        f"_config:={cfg_file}",
+        "_outlier/n_inlier:=12",
+        "_queue_size:=10",
+    )
+    try:
+        wait_for(lambda: connected(pub, out), "the node to connect", node)
+        kinds: set[int] = set()
+        for i, scan in enumerate(sim_scans):
+            parts = encode_cloud(scan, (1, len(scan)))
+            stamp, frame = (1_700_000_000 + i) * 10**9 + 123_456_789, f"laser_{i}"
+            pub.publish(to_msg(parts, stamp, frame))
+            wait_for(
+                lambda stamp=stamp: (
+                    out.labelled.find(stamp) and out.valid.find(stamp) and out.objects.find(stamp)
+                ),
+                f"the results of scan {i}",
+                node,
+            )
+            sent = as_sent(scan)
+            kinds |= set(check_scan(out, stamp, frame, sent, cfg).tolist())
+        # The scans are not trivial: a mirror's phantoms and glass were found.
+        assert {3, 2} <= kinds
+    finally:
+        out.close()
+
+
+def test_bad_parameter_is_one_line_and_exit_2(start_node: Any) -> None:
+    node = start_node("rft_bad", "_outlier/n_inlier:=-1", "_topics:=/nothing")
+    node.proc.wait(TIMEOUT)
+    assert node.proc.returncode == 2
+    assert node.errors().strip() == (
+        "reflectfilter: error: ROS parameters: parameter 'outlier.n_inlier': "
+        "Input should be greater than or equal to 0"
+    )
+
+
+def test_guessed_echo_cloud(start_node: Any, publisher: Any, sim_scans: list[ScanTuple]) -> None:
+    """Without ~topics the node finds the echo cloud among the graph's topics, as the bag
+    reader guesses."""
+    decoy = publisher("/rft2/no_echo")  # a cloud without echo field: not the one to take
+    pub = publisher("/rft2/points")
+    out = Outputs("rft2_node")
+    scan = sim_scans[0]
+    parts = encode_cloud(scan)
+    xyz = scan.xyz[:100].astype(np.float32)
+    plain = CloudData(
+        tuple(CloudField(a, 4 * i, 7) for i, a in enumerate("xyz")),
+        12,
+        1,
+        100,
+        np.frombuffer(xyz.tobytes(), np.uint8),
+    )
+    node = start_node("rft2_node", "_wait:=60")
+    stop = threading.Event()
+
+    def drive() -> None:  # a driver publishing until the node answers
+        i = 0
+        while not stop.is_set():
+            decoy.publish(to_msg(plain, 10**9 * (i + 1), "decoy"))
+            pub.publish(to_msg(parts, 10**9 * (i + 1), "laser"))
+            i += 1
+            stop.wait(0.5)
+
+    thread = threading.Thread(target=drive, daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: out.labelled.items, "a labelled cloud", node)
+    finally:
+        stop.set()
+        thread.join()
+        out.close()
+    assert "cloud: /rft2/points" in node.output()
+    msg = out.labelled.items[0]
+    assert msg.header.frame_id == "laser"
+    np.testing.assert_array_equal(labels_of(msg), PreFilter(Config()).process(as_sent(scan)).labels)
+
+
+def test_fast_driver_slow_subscriber_drops_counted_memory_flat(
+    start_node: Any, publisher: Any, sim_scans: list[ScanTuple]
+) -> None:
+    """A driver far faster than the filter and a subscriber that sleeps: the oldest scans
+    are dropped and counted, every scan is accounted for, and memory stays flat."""
+    pub = publisher("/rft3/points")
+    out = Outputs("rft3_node", slow=0.5)
+    node = start_node(
+        "rft3_node", "_topics:=/rft3/points", "_queue_size:=1", "_diagnostics_period:=0.2"
+    )
+    parts = encode_cloud(sim_scans[0])
+    msgs = [to_msg(parts, 10**9 * (k + 1), "laser") for k in range(3)]
+    sent = 0
+    rss: list[int] = []
+    try:
+        wait_for(lambda: connected(pub, out), "the node to connect", node)
+        for _batch in range(6):
+            for k in range(30):
+                msg = msgs[k % 3]
+                pub.publish(msg)  # as fast as rospy serialises: ~100 Hz
+                sent += 1
+
+            def settled(expect: int = sent) -> bool:
+                st = out.status()
+                if st is None:
+                    return False
+                got = int(st["scans received"]) + int(st["messages lost before the node"])
+                done = (
+                    int(st["scans published"]) + int(st["scans dropped"]) + int(st["scans failed"])
+                )
+                return got == expect and done == int(st["scans received"])
+
+            wait_for(settled, f"the node to settle after {sent} scans", node)
+            rss.append(node.rss_kb())
+        st = out.status()
+        assert st is not None
+        assert int(st["scans failed"]) == 0
+        assert int(st["scans dropped"]) > 0  # the filter cannot keep up with ~100 Hz
+        assert int(st["scans published"]) > 0
+        # Memory after the 6th batch within 10 % of the most after the first three (those
+        # grow the allocator's pools and rospy's buffers to their working size); a queue
+        # that kept its 3.5 MB clouds would add ~100 MB a batch.
+        assert rss[-1] <= 1.10 * max(rss[:3]), rss
+    finally:
+        out.close()
