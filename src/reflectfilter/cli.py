@@ -525,15 +525,21 @@ def node_cmd(
     topic: Annotated[
         list[str] | None, typer.Option("--topic", "-t", help="Input topic(s); default: guessed.")
     ] = None,
+    package_path: Annotated[
+        bool, typer.Option("--package-path", help="Print the folder for ROS_PACKAGE_PATH.")
+    ] = False,
 ) -> None:
     """The live pre-filter: a ROS 1 node publishing ~labelled, ~valid, ~objects, /diagnostics.
 
     Further arguments go to ROS (`__name:=rf`, `_queue_size:=3`, `_outlier/n_inlier:=7`,
     `/points:=/velodyne_points`); the node's private parameters override these options.
     """
-    from reflectfilter.node.ros1 import run
+    from reflectfilter.node import ros1
 
-    run(
+    if package_path:
+        typer.echo(ros1.package_path())
+        return
+    ros1.run(
         list(ctx.args),
         config=str(config) if config is not None else None,
         profile=profile,

@@ -331,3 +331,88 @@ def test_fast_driver_slow_subscriber_drops_counted_memory_flat(
         assert rss[-1] <= 1.10 * max(rss[:3]), rss
     finally:
         out.close()
+
+
+# --- the 3DRef frames as a dual-return driver publishes them ----------------------------------
+
+
+def dual_clouds(scan: ScanTuple) -> tuple[ScanTuple, ScanTuple]:
+    """A 3DRef frame split as a dual-return driver publishes it: one cloud per return, point
+    ``i`` of both the same pulse (paired by ring and azimuth), NaN where a return is missing."""
+    from reflectfilter.pulses import pulse_ids
+
+    ids = pulse_ids(scan)
+    _, pulse = np.unique(ids, return_inverse=True)
+    n = int(pulse.max()) + 1
+    ring = np.zeros(n, np.uint16)
+    ring[pulse] = np.asarray(scan.fields["ring"]).astype(np.uint16)
+    out = []
+    for echo in (1, 2):
+        xyz = np.full((n, 3), np.nan)
+        inten = np.zeros(n, np.float32)
+        mine = np.flatnonzero(scan.echo == echo)
+        xyz[pulse[mine]] = scan.xyz[mine]
+        inten[pulse[mine]] = scan.intensity[mine]
+        out.append(
+            ScanTuple(
+                xyz.astype(np.float32).astype(np.float64),
+                inten,
+                np.full(n, echo, np.uint8),
+                None,
+                {"ring": ring},
+            )
+        )
+    return out[0], out[1]
+
+
+@pytest.mark.shared
+def test_dual_return_3dref_frames(start_node: Any, publisher: Any, shared_data: Path) -> None:
+    """Two organised clouds per frame (strongest, last return), paired by stamp; the labels
+    equal the library's on the scan of both returns (pulse i of each cloud is beam i)."""
+    from reflectfilter.io import read_scan
+    from reflectfilter.profiles import apply_profile
+
+    folder = shared_data / "3dref"
+    plys = sorted(folder.glob("*.ply"))
+    if not plys:
+        pytest.fail(f"{folder} holds no 3DRef frames")
+    cfg = apply_profile(Config(), "hesai-qt64")
+    first_pub, last_pub = publisher("/rft4/points_strongest"), publisher("/rft4/points_last")
+    out = Outputs("rft4_node")
+    node = start_node(
+        "rft4_node",
+        "_topics:=/rft4/points_strongest /rft4/points_last",
+        "_profile:=hesai-qt64",
+        "_queue_size:=10",
+    )
+    try:
+        wait_for(
+            lambda: connected(first_pub, out) and last_pub.get_num_connections() > 0,
+            "the node to connect",
+            node,
+        )
+        for i, ply in enumerate(plys):
+            first, last = dual_clouds(read_scan(ply))
+            n = len(first)
+            stamp = (1_689_496_219 + i) * 10**9 + 652_560_000
+            # The last return's cloud may come first: pairing is by stamp.
+            last_pub.publish(to_msg(encode_cloud(last), stamp, "hesai_lidar"))
+            first_pub.publish(to_msg(encode_cloud(first), stamp, "hesai_lidar"))
+            wait_for(
+                lambda stamp=stamp: (
+                    out.labelled.find(stamp) and out.valid.find(stamp) and out.objects.find(stamp)
+                ),
+                f"the results of frame {ply.name}",
+                node,
+            )
+            both = ScanTuple(
+                np.vstack([first.xyz, last.xyz]),
+                np.concatenate([first.intensity, last.intensity]),
+                np.repeat(np.array([1, 2], np.uint8), n),
+                np.tile(np.arange(n), 2),
+                {"ring": np.concatenate([first.fields["ring"], last.fields["ring"]])},
+            )
+            labels = check_scan(out, stamp, "hesai_lidar", both, cfg)
+            assert (labels == 2).any()  # the glass front was found
+    finally:
+        out.close()

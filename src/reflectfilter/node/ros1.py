@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from reflectfilter.errors import ConfigError, MissingExtraError, ReflectFilterError
+from reflectfilter.errors import MissingExtraError, ReflectFilterError
 from reflectfilter.io.bag import MULTIECHO, POINTCLOUD2, SourceSpec, guess_source
 from reflectfilter.io.multiecho import (
     AssembledScan,
@@ -49,7 +49,7 @@ from reflectfilter.node.params import NodeOptions, node_options
 from reflectfilter.node.worker import Filtered, FilterWorker, Pending
 from reflectfilter.scan import ScanTuple
 
-__all__ = ["ReflectFilterNode", "RosMissingError", "main", "run"]
+__all__ = ["ReflectFilterNode", "RosMissingError", "main", "package_path", "run"]
 
 _NS = 1_000_000_000
 #: The Debian packages that give a ROS 1 to this node.
@@ -73,6 +73,14 @@ class RosMissingError(MissingExtraError):
             f"{' '.join(DEBIAN_PACKAGES)}, and let the venv see /usr/lib/python3/dist-packages "
             "(README: 'Live node (ROS 1)')",
         )
+
+
+def package_path() -> str:
+    """The folder to put on ROS_PACKAGE_PATH so that roslaunch finds the node (its
+    package.xml, launch/reflectfilter.launch and scripts/reflectfilter_node)."""
+    from pathlib import Path
+
+    return str(Path(__file__).resolve().parent)
 
 
 def ros_modules() -> dict[str, ModuleType]:
@@ -204,11 +212,15 @@ class ReflectFilterNode:
                 break
             time.sleep(0.1)
         if opts.topics:
-            missing = [t for t in opts.topics if t not in names]
-            if missing:
-                raise ConfigError(
-                    f"~topics: {', '.join(missing)} not published (waited {opts.wait:g} s)"
-                )
+            # A driver started later: its topics are taken to be what the options say
+            # (MultiEchoLaserScan when a mount is set, else PointCloud2).
+            line = opts.mount is not None or opts.joint is not None
+            late = "sensor_msgs/MultiEchoLaserScan" if line else "sensor_msgs/PointCloud2"
+            published += [(t, late) for t in opts.topics if t not in names]
+            if line and opts.mount == "joint_states" and "/joint_states" not in names:
+                published.append(("/joint_states", "sensor_msgs/JointState"))
+            elif line and "/tf" not in names:
+                published.append(("/tf", "tf2_msgs/TFMessage"))
         samples: dict[str, Any] = {}
         if not opts.topics:
             cloud_type = self.ros["sensor_msgs.msg"].PointCloud2
