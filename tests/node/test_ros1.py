@@ -416,3 +416,117 @@ def test_dual_return_3dref_frames(start_node: Any, publisher: Any, shared_data: 
             assert (labels == 2).any()  # the glass front was found
     finally:
         out.close()
+
+
+# --- MultiEchoLaserScan lines of a rotating mount, with /joint_states ------------------------
+
+
+def _sweep_kit() -> Any:
+    """The synthetic turning-mount sweeps of the io tests (lines, mount angles, and the 3D
+    scan they were cut from), loaded from their file: test files cannot import a conftest."""
+    import importlib.util
+    import sys
+
+    path = Path(__file__).resolve().parents[1] / "io" / "conftest.py"
+    spec = importlib.util.spec_from_file_location("_io_sweeps", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def _ros_time(t: int) -> Any:
+    import rospy
+
+    return rospy.Time(t // 10**9, t % 10**9)
+
+
+def test_multiecho_lines_with_joint_states(start_node: Any) -> None:
+    """Lines and mount angles published live, at the mount's pace: the node assembles the
+    half turns as the bag reader does and filters them; the geometry is the sweeps' own."""
+    import io as bytes_io
+
+    import rospy
+    from sensor_msgs.msg import JointState, LaserEcho, MultiEchoLaserScan
+    from std_msgs.msg import Header
+
+    from reflectfilter.io.multiecho import JointStateMount, MultiEchoAssembler
+    from reflectfilter.io.ros import parse_multi_echo
+
+    kit = _sweep_kit()
+    sweeps = [kit.make_sweep(i) for i in range(3)]
+    lines_pub = rospy.Publisher("/rft5/scan_multi", MultiEchoLaserScan, queue_size=1000)
+    joints_pub = rospy.Publisher("/joint_states", JointState, queue_size=1000)
+    out = Outputs("rft5_node")
+    node = start_node(
+        "rft5_node", "_topics:=/rft5/scan_multi", "_mount:=joint_states", "_joint:=laser_spin"
+    )
+
+    def echoes(row: Any) -> Any:
+        return LaserEcho(echoes=row[np.isfinite(row)].astype(np.float32).tolist())
+
+    events: list[tuple[int, str, Any]] = []
+    for sw in sweeps:
+        for k in range(sw.times_ns.shape[0]):
+            t = int(sw.times_ns[k, 0])
+            msg = MultiEchoLaserScan(
+                header=Header(stamp=_ros_time(t), frame_id="laser"),
+                angle_min=float(np.deg2rad(kit.ALPHA0)),
+                angle_max=float(np.deg2rad(kit.ALPHA0 + kit.STEP_DEG * (kit.STEPS - 1))),
+                angle_increment=float(np.deg2rad(kit.STEP_DEG)),
+                time_increment=kit.TIME_INC,
+                scan_time=kit.LINE_PERIOD,
+                range_min=0.1,
+                range_max=30.0,
+                ranges=[echoes(r) for r in sw.ranges[k]],
+                intensities=[echoes(r) for r in sw.intensities[k]],
+            )
+            events.append((t, "line", msg))
+    end = max(e[0] for e in events) + 50_000_000
+    for t in range(kit.START_NS - 20_000_000, end, 10_000_000):
+        phi = kit.OMEGA * (t - kit.START_NS) / kit.NS
+        js = JointState(header=Header(stamp=_ros_time(t)), name=["laser_spin"], position=[phi])
+        events.append((t + 1, "joint", js))
+    events.sort(key=lambda e: e[0])
+    # The library run on the same messages: the bag reader's decoding and assembly.
+    assembler = MultiEchoAssembler(JointStateMount(None, "laser_spin"))
+    expected = []
+    for _, kind, msg in events:
+        if kind == "line":
+            buf = bytes_io.BytesIO()
+            msg.serialize(buf)
+            expected += assembler.add_line(parse_multi_echo(buf.getvalue(), cdr=False))
+        else:
+            assembler.mount.add(stamp_ns(msg.header), list(msg.name), msg.position)  # type: ignore[attr-defined]
+            expected += assembler.poll()
+    assert len(expected) == 2  # the third half turn ends only with the stream
+    try:
+        wait_for(
+            lambda: (
+                lines_pub.get_num_connections()
+                and joints_pub.get_num_connections()
+                and out.labelled.sub.get_num_connections()
+            ),
+            "the node to connect",
+            node,
+        )
+        t0, s0 = time.monotonic(), events[0][0]
+        for t, kind, msg in events:  # at the mount's pace: 40 lines and 100 angles a second
+            delay = (t - s0) / 1e9 - (time.monotonic() - t0)
+            if delay > 0:
+                time.sleep(delay)
+            (lines_pub if kind == "line" else joints_pub).publish(msg)
+        echoes: set[int] = set()
+        for a, sw in zip(expected, sweeps, strict=False):
+            wait_for(lambda a=a: out.labelled.find(a.end_ns), "an assembled scan", node)
+            check_scan(out, a.end_ns, a.frame_id, a.scan, Config())
+            echoes |= set(a.scan.echo.tolist())
+            want = sw.scan()
+            np.testing.assert_allclose(a.scan.xyz, want.xyz, atol=2e-5)
+            np.testing.assert_array_equal(a.scan.beam, want.beam)
+        assert echoes == {1, 2}  # the mirror's second echoes are in
+    finally:
+        out.close()
+        lines_pub.unregister()
+        joints_pub.unregister()
