@@ -103,6 +103,20 @@ def rss_kb(pid: int) -> int:
 # --- one stream ------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class Checkpoint:
+    """The figures after ``published`` clouds."""
+
+    published: int
+    received: int
+    latency_median_ms: float
+    latency_p95_ms: float
+    dropped: int
+    lost: int
+    rss_kb: int
+    filter_ms: str
+
+
 @dataclass
 class Figures:
     name: str
@@ -112,32 +126,51 @@ class Figures:
     mismatched: int = 0
     dropped: int = 0
     lost: int = 0
-    rss_kb: dict[int, int] = field(default_factory=dict)
+    checkpoints: list[Checkpoint] = field(default_factory=list)
     equal_to_ply: bool | None = None
     wall_s: float = 0.0
     filter_ms: str = "-"
+    load: tuple[float, float] = (0.0, 0.0)
+
+    def checkpoint(self, rss: int) -> Checkpoint:
+        lat = np.asarray(self.latencies_ms)
+        c = Checkpoint(
+            self.published,
+            self.received,
+            float(np.median(lat)) if lat.size else float("nan"),
+            float(np.percentile(lat, 95)) if lat.size else float("nan"),
+            self.dropped,
+            self.lost,
+            rss,
+            self.filter_ms,
+        )
+        self.checkpoints.append(c)
+        return c
 
     def row(self) -> str:
-        lat = np.asarray(self.latencies_ms)
-        med = f"{np.median(lat):.1f}" if lat.size else "-"
-        p95 = f"{np.percentile(lat, 95):.1f}" if lat.size else "-"
-        mem = ", ".join(f"{kb / 1024:.1f} MB after {n}" for n, kb in sorted(self.rss_kb.items()))
-        if len(self.rss_kb) >= 2:
-            first, last = (self.rss_kb[k] for k in (min(self.rss_kb), max(self.rss_kb)))
-            mem += f" ({100.0 * (last - first) / first:+.1f} %)"
+        lines = [f"{self.name} (load average {self.load[0]:.1f} before, {self.load[1]:.1f} after):"]
+        for c in self.checkpoints:
+            lines.append(
+                f"  after {c.published} published: {c.received} labelled received; latency per "
+                f"scan (stamp to labelled cloud) median {c.latency_median_ms:.1f} ms, 95th "
+                f"percentile {c.latency_p95_ms:.1f} ms; filter alone median {c.filter_ms} ms; "
+                f"dropped {c.dropped} by the node + {c.lost} before it; node memory "
+                f"{c.rss_kb / 1024:.1f} MB"
+            )
+        if len(self.checkpoints) >= 2:
+            a, b = self.checkpoints[0].rss_kb, self.checkpoints[-1].rss_kb
+            lines.append(
+                f"  node memory after {self.checkpoints[-1].published} vs after "
+                f"{self.checkpoints[0].published}: {100.0 * (b - a) / a:+.1f} %"
+            )
         labels = "equal" if self.mismatched == 0 and self.received else f"{self.mismatched} differ"
+        labels += f" ({self.received} clouds compared)"
         if self.equal_to_ply is not None:
-            labels += f"; PLY values: {'equal' if self.equal_to_ply else 'differ'}"
-        return (
-            f"{self.name}: {self.published} published, {self.received} labelled received in "
-            f"{self.wall_s:.0f} s\n"
-            f"  latency per scan (stamp to labelled cloud): median {med} ms, 95th percentile "
-            f"{p95} ms\n"
-            f"  filter alone (PreFilter.process in the node): median {self.filter_ms} ms\n"
-            f"  dropped: {self.dropped} by the node, {self.lost} lost before it\n"
-            f"  node memory: {mem}\n"
-            f"  labels against the file-based run: {labels}"
-        )
+            labels += (
+                f"; the library on the PLY values: {'equal' if self.equal_to_ply else 'differ'}"
+            )
+        lines.append(f"  labels against the file-based run: {labels}")
+        return "\n".join(lines)
 
 
 class Stream:
@@ -287,6 +320,7 @@ def run_stream(
         )
         stream = Stream(node_name, topic)
         stream.figures.name = name
+        load0 = os.getloadavg()[0]
         try:
             deadline = time.monotonic() + 120
             while not stream.connected():
@@ -305,17 +339,14 @@ def run_stream(
                 stream.publish(f.parts, f.data, f.name, f.labels)
                 if k + 1 in counts:
                     stream.settle(timeout=30.0)
-                    stream.figures.rss_kb[k + 1] = rss_kb(proc.pid)
-                    print(
-                        f"  {name}: {k + 1} scans, node {rss_kb(proc.pid) / 1024:.1f} MB",
-                        file=sys.stderr,
-                        flush=True,
-                    )
+                    with stream.lock:
+                        c = stream.figures.checkpoint(rss_kb(proc.pid))
+                    print(f"  {name}: {c}", file=sys.stderr, flush=True)
             stream.figures.wall_s = time.monotonic() - t0
-            stream.settle()
         finally:
             stream.close()
             _stop(proc)
+    stream.figures.load = (load0, os.getloadavg()[0])
     return stream.figures
 
 

@@ -442,31 +442,61 @@ def _ros_time(t: int) -> Any:
     return rospy.Time(t // 10**9, t % 10**9)
 
 
-def test_multiecho_lines_with_joint_states(start_node: Any) -> None:
-    """Lines and mount angles published live, at the mount's pace: the node assembles the
+def _transform(t: int, parent: str, child: str, q_wxyz: Any) -> Any:
+    from geometry_msgs.msg import Quaternion, Transform, TransformStamped, Vector3
+    from std_msgs.msg import Header
+    from tf2_msgs.msg import TFMessage
+
+    w, x, y, z = (float(v) for v in q_wxyz)
+    tr = TransformStamped(
+        header=Header(stamp=_ros_time(t), frame_id=parent),
+        child_frame_id=child,
+        transform=Transform(translation=Vector3(0, 0, 0), rotation=Quaternion(x, y, z, w)),
+    )
+    return TFMessage(transforms=[tr])
+
+
+@pytest.mark.parametrize("mount", ["joint_states", "tf"])
+def test_multiecho_lines_with_the_mount_pose(start_node: Any, mount: str) -> None:
+    """Lines and mount poses published live, at the mount's pace: the node assembles the
     half turns as the bag reader does and filters them; the geometry is the sweeps' own."""
     import io as bytes_io
 
     import rospy
     from sensor_msgs.msg import JointState, LaserEcho, MultiEchoLaserScan
     from std_msgs.msg import Header
+    from tf2_msgs.msg import TFMessage
 
-    from reflectfilter.io.multiecho import JointStateMount, MultiEchoAssembler
+    from reflectfilter.io.multiecho import JointStateMount, MultiEchoAssembler, TfMount
     from reflectfilter.io.ros import parse_multi_echo
 
     kit = _sweep_kit()
     sweeps = [kit.make_sweep(i) for i in range(3)]
-    lines_pub = rospy.Publisher("/rft5/scan_multi", MultiEchoLaserScan, queue_size=1000)
-    joints_pub = rospy.Publisher("/joint_states", JointState, queue_size=1000)
-    out = Outputs("rft5_node")
-    node = start_node(
-        "rft5_node", "_topics:=/rft5/scan_multi", "_mount:=joint_states", "_joint:=laser_spin"
-    )
+    name = f"rft5_{mount}"
+    lines_pub = rospy.Publisher(f"/{name}/scan_multi", MultiEchoLaserScan, queue_size=1000)
+    pubs: dict[str, Any] = {"line": lines_pub}
+    if mount == "joint_states":
+        pubs["pose"] = rospy.Publisher("/joint_states", JointState, queue_size=1000)
+        args = ["_mount:=joint_states", "_joint:=laser_spin"]
+        pose_source: JointStateMount | TfMount = JointStateMount(None, "laser_spin")
+    else:
+        pubs["pose"] = rospy.Publisher("/tf", TFMessage, queue_size=1000)
+        pubs["static"] = rospy.Publisher("/tf_static", TFMessage, queue_size=10, latch=True)
+        args = ["_mount:=tf"]
+        pose_source = TfMount(None)
+    out = Outputs(name)
+    node = start_node(name, f"_topics:=/{name}/scan_multi", *args)
 
     def echoes(row: Any) -> Any:
         return LaserEcho(echoes=row[np.isfinite(row)].astype(np.float32).tolist())
 
     events: list[tuple[int, str, Any]] = []
+    if mount == "tf":
+        # The laser in the spinning frame: the simulator's turntable pose (x up).
+        q0 = (0.5, -0.5, -0.5, -0.5)
+        events.append(
+            (kit.START_NS - 30_000_000, "static", _transform(kit.START_NS, "spin", "laser", q0))
+        )
     for sw in sweeps:
         for k in range(sw.times_ns.shape[0]):
             t = int(sw.times_ns[k, 0])
@@ -486,47 +516,63 @@ def test_multiecho_lines_with_joint_states(start_node: Any) -> None:
     end = max(e[0] for e in events) + 50_000_000
     for t in range(kit.START_NS - 20_000_000, end, 10_000_000):
         phi = kit.OMEGA * (t - kit.START_NS) / kit.NS
-        js = JointState(header=Header(stamp=_ros_time(t)), name=["laser_spin"], position=[phi])
-        events.append((t + 1, "joint", js))
+        if mount == "joint_states":
+            pose = JointState(
+                header=Header(stamp=_ros_time(t)), name=["laser_spin"], position=[phi]
+            )
+        else:
+            pose = _transform(t, "base_link", "spin", (np.cos(phi / 2), 0, 0, np.sin(phi / 2)))
+        events.append((t + 1, "pose", pose))  # published just after its stamp
     events.sort(key=lambda e: e[0])
     # The library run on the same messages: the bag reader's decoding and assembly.
-    assembler = MultiEchoAssembler(JointStateMount(None, "laser_spin"))
+    assembler = MultiEchoAssembler(pose_source)
     expected = []
     for _, kind, msg in events:
         if kind == "line":
             buf = bytes_io.BytesIO()
             msg.serialize(buf)
             expected += assembler.add_line(parse_multi_echo(buf.getvalue(), cdr=False))
+            continue
+        if isinstance(pose_source, JointStateMount):
+            pose_source.add(stamp_ns(msg.header), list(msg.name), msg.position)
         else:
-            assembler.mount.add(stamp_ns(msg.header), list(msg.name), msg.position)  # type: ignore[attr-defined]
-            expected += assembler.poll()
+            for tr in msg.transforms:
+                tt, q = tr.transform.translation, tr.transform.rotation
+                pose_source.add(
+                    stamp_ns(tr.header),
+                    tr.header.frame_id,
+                    tr.child_frame_id,
+                    (tt.x, tt.y, tt.z),
+                    (q.w, q.x, q.y, q.z),
+                    static=kind == "static",
+                )
+        expected += assembler.poll()
     assert len(expected) == 2  # the third half turn ends only with the stream
     try:
         wait_for(
             lambda: (
-                lines_pub.get_num_connections()
-                and joints_pub.get_num_connections()
+                all(p.get_num_connections() for p in pubs.values())
                 and out.labelled.sub.get_num_connections()
             ),
             "the node to connect",
             node,
         )
         t0, s0 = time.monotonic(), events[0][0]
-        for t, kind, msg in events:  # at the mount's pace: 40 lines and 100 angles a second
+        for t, kind, msg in events:  # at the mount's pace: 40 lines and 100 poses a second
             delay = (t - s0) / 1e9 - (time.monotonic() - t0)
             if delay > 0:
                 time.sleep(delay)
-            (lines_pub if kind == "line" else joints_pub).publish(msg)
-        echoes: set[int] = set()
+            pubs[kind].publish(msg)
+        echoes_seen: set[int] = set()
         for a, sw in zip(expected, sweeps, strict=False):
             wait_for(lambda a=a: out.labelled.find(a.end_ns), "an assembled scan", node)
             check_scan(out, a.end_ns, a.frame_id, a.scan, Config())
-            echoes |= set(a.scan.echo.tolist())
+            echoes_seen |= set(a.scan.echo.tolist())
             want = sw.scan()
             np.testing.assert_allclose(a.scan.xyz, want.xyz, atol=2e-5)
             np.testing.assert_array_equal(a.scan.beam, want.beam)
-        assert echoes == {1, 2}  # the mirror's second echoes are in
+        assert echoes_seen == {1, 2}  # the mirror's second echoes are in
     finally:
         out.close()
-        lines_pub.unregister()
-        joints_pub.unregister()
+        for p in pubs.values():
+            p.unregister()

@@ -41,7 +41,7 @@ class _NodeParams(BaseModel):
     joint: str | None = None
     fixed_frame: str | None = None
     turn_deg: float = Field(180.0, gt=0, le=3600)
-    queue_size: int = Field(2, ge=1, le=1000)
+    queue_size: int = Field(1, ge=1, le=1000)
     diagnostics_period: float = Field(1.0, gt=0)
     wait: float = Field(10.0, ge=0)
 
@@ -64,7 +64,8 @@ NODE_PARAMETERS: dict[str, str] = {
     "joint": "for MultiEchoLaserScan: the mount's joint name in /joint_states",
     "fixed_frame": "for MultiEchoLaserScan with /tf: the frame the scan is assembled in",
     "turn_deg": "for MultiEchoLaserScan: mount rotation per 3D scan (default 180)",
-    "queue_size": "scans waiting for the filter; when full the oldest is dropped (default 2)",
+    "queue_size": "scans waiting for the filter; when full the oldest is dropped (default 1: "
+    "the newest scan is filtered next, so a scan waits one filter time at most)",
     "diagnostics_period": "seconds between /diagnostics messages (default 1)",
     "wait": "seconds to wait for the input topics to appear when guessing (default 10)",
 }
@@ -78,7 +79,7 @@ class NodeOptions:
     joint: str | None = None
     fixed_frame: str | None = None
     turn_deg: float = 180.0
-    queue_size: int = 2
+    queue_size: int = 1
     diagnostics_period: float = 1.0
     wait: float = 10.0
 

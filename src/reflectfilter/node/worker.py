@@ -107,7 +107,7 @@ class FilterWorker:
         config: Config,
         publish: Callable[[Filtered], None],
         *,
-        queue_size: int = 2,
+        queue_size: int = 1,
         clock: Callable[[], int] = time.time_ns,
         on_error: Callable[[Pending, str], None] | None = None,
         window: int = 100,

@@ -7,7 +7,7 @@
   <arg name="topics" default="" doc="input topic(s); empty: guessed from the graph"/>
   <arg name="config" default="" doc="YAML config file (reflectfilter config prints one)"/>
   <arg name="profile" default="" doc="sensor profile (reflectfilter profiles)"/>
-  <arg name="queue_size" default="2" doc="scans waiting; when full the oldest is dropped"/>
+  <arg name="queue_size" default="1" doc="scans waiting; when full the oldest is dropped"/>
   <arg name="python" default="python3" doc="the Python that has reflectfilter and rospy"/>
   <node name="reflectfilter" pkg="reflectfilter" type="reflectfilter_node" output="screen"
         required="true">
