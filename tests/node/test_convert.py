@@ -233,3 +233,45 @@ def test_a_bad_file_is_named(tmp_path: Path) -> None:
     f.write_text("outlier:\n  n_inlier: -3\n")
     with pytest.raises(ConfigError, match=f"{f}: parameter 'outlier.n_inlier'"):
         node_options({"config": str(f)})
+
+
+# --- the command and the ROS package files, without ROS ---------------------------------------
+
+
+def test_node_command_without_rospy_is_one_line_naming_the_packages() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.path = [p for p in sys.path if 'dist-packages' not in p]; "
+        "from reflectfilter.cli import main; sys.exit(main(['node']))"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert run.returncode == 2
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith("reflectfilter: error: ROS 1 module 'rospy' is not importable")
+    assert "apt-get install ros-core python3-rospy" in lines[0]
+
+
+def test_package_path_holds_the_launch_file_and_its_executable(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import os
+    import xml.etree.ElementTree as ET
+
+    from reflectfilter.cli import main
+
+    assert main(["node", "--package-path"]) == 0
+    root = Path(capsys.readouterr().out.strip())
+    manifest = ET.parse(root / "package.xml").getroot()
+    assert manifest.findtext("name") == "reflectfilter"
+    launch = ET.parse(root / "launch" / "reflectfilter.launch").getroot()
+    node = launch.find("node")
+    assert node is not None and node.get("pkg") == "reflectfilter"
+    script = root / "scripts" / str(node.get("type"))
+    assert os.access(script, os.X_OK)
+    # Every parameter the launch file sets is one the node knows.
+    from reflectfilter.node.params import NODE_PARAMETERS
+
+    assert {p.get("name") for p in node.findall("param")} <= set(NODE_PARAMETERS)

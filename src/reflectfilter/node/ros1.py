@@ -25,7 +25,12 @@ from typing import Any
 
 import numpy as np
 
-from reflectfilter.errors import MissingExtraError, ReflectFilterError
+from reflectfilter.errors import (
+    ConfigError,
+    MissingExtraError,
+    ReflectFilterError,
+    ScanFormatError,
+)
 from reflectfilter.io.bag import MULTIECHO, POINTCLOUD2, SourceSpec, guess_source
 from reflectfilter.io.multiecho import (
     AssembledScan,
@@ -233,13 +238,17 @@ class ReflectFilterNode:
                     except rospy.ROSException:
                         continue
         summaries = topic_summaries(published, samples)
-        spec = guess_source(
-            summaries,
-            opts.topics,
-            joint=opts.joint,
-            fixed_frame=opts.fixed_frame,
-            prefix=ours,
-        )
+        try:
+            spec = guess_source(
+                summaries,
+                opts.topics,
+                joint=opts.joint,
+                fixed_frame=opts.fixed_frame,
+                prefix=ours,
+            )
+        except ScanFormatError as exc:  # worded for bags
+            text = str(exc).replace("the bag", "the ROS graph")
+            raise ConfigError(f"{text} (waited {opts.wait:g} s; set ~topics)") from None
         if spec.kind == "multiecho" and opts.mount is not None and opts.mount != spec.mount:
             topic = "/tf" if opts.mount == "tf" else "/joint_states"
             spec = SourceSpec(
@@ -251,7 +260,8 @@ class ReflectFilterNode:
         rospy, sensor = self.rospy, self.ros["sensor_msgs.msg"]
         spec = self.spec
         sub = rospy.Subscriber
-        # The callbacks only queue; rospy's own queue of 2 is a margin, never the bottleneck.
+        # The callbacks only queue. When rospy's receiving thread falls behind (the filter
+        # holds the interpreter) rospy drops beyond its own small queue: counted by _SeqGaps.
         big = 1 << 26
         if spec.kind == "cloud":
             topic = spec.topics[0]
