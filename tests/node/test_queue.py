@@ -133,6 +133,7 @@ def test_worker_slow_publisher_drops_oldest_and_driver_never_waits() -> None:
     assert decoded == [0, 19, 20]  # dropped scans are never decoded
     assert (st.received, st.dropped, st.published, st.errors) == (21, 18, 3, 0)
     assert st.level == 1 and "18 scans dropped" in st.message
+    assert worker.status().level == 0  # no drop since: no warning
     # Latency is the clock at publish minus the stamp.
     assert st.latency_max_ms == pytest.approx((10**12 - 0) / 1e6)
     assert published[1].labelled.fields["label"].shape == (len(scan),)
@@ -151,4 +152,5 @@ def test_worker_counts_a_bad_scan_and_goes_on() -> None:
     st = worker.status()
     assert (st.errors, st.published) == (1, 1)
     assert errors == ["garbled cloud"] and st.last_error == "garbled cloud"
+    assert st.level == 1 and st.message == "1 scans failed: garbled cloud"
     assert [p.pending.stamp_ns for p in published] == [2]

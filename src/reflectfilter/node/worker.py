@@ -66,18 +66,21 @@ class Status:
     latency_max_ms: float
     filter_median_ms: float
     last_error: str
+    new_drops: int = 0  # since the previous status
+    new_errors: int = 0
 
     @property
     def level(self) -> int:
-        """0 OK, 1 WARN (drops or errors so far), as diagnostic_msgs/DiagnosticStatus."""
-        return 1 if self.dropped or self.errors else 0
+        """0 OK, 1 WARN (drops or failures since the previous status), as
+        diagnostic_msgs/DiagnosticStatus: one early drop does not warn forever."""
+        return 1 if self.new_drops or self.new_errors else 0
 
     @property
     def message(self) -> str:
-        if self.errors:
-            return f"{self.errors} scans failed: {self.last_error}"
-        if self.dropped:
-            return f"{self.dropped} scans dropped (filter slower than the sensor)"
+        if self.new_errors:
+            return f"{self.new_errors} scans failed: {self.last_error}"
+        if self.new_drops:
+            return f"{self.new_drops} scans dropped (filter slower than the sensor)"
         return "ok"
 
     def values(self) -> list[tuple[str, str]]:
@@ -123,6 +126,7 @@ class FilterWorker:
         # (clock ns when published, latency ns, filter ns) of the recent scans
         self._done: deque[tuple[int, int, int]] = deque(maxlen=window)
         self._lock = threading.Lock()
+        self._reported = (0, 0)  # drops and errors at the previous status
         self._thread = threading.Thread(target=self._run, name="reflectfilter", daemon=True)
 
     def warm_up(self) -> None:
@@ -202,10 +206,14 @@ class FilterWorker:
             else (0.0, 0.0, 0.0)
         )
         filt = float(np.median([d[2] for d in done])) / 1e6 if done else 0.0
+        drops = self.queue.drops
+        with self._lock:
+            new_drops, new_errors = drops - self._reported[0], errors - self._reported[1]
+            self._reported = (drops, errors)
         return Status(
             self.queue.puts,
             published,
-            self.queue.drops,
+            drops,
             errors,
             len(self.queue),
             rate,
@@ -214,4 +222,6 @@ class FilterWorker:
             top,
             filt,
             last_error,
+            new_drops,
+            new_errors,
         )
