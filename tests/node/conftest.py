@@ -21,6 +21,12 @@ from typing import Any
 
 import pytest
 
+
+def pytest_configure(config: pytest.Config) -> None:
+    # rospy's own use of a deprecated threading name, once per subscription.
+    config.addinivalue_line("filterwarnings", "ignore:notifyAll:DeprecationWarning")
+
+
 ROS_MODULES = ("rospy", "sensor_msgs.msg", "visualization_msgs.msg", "diagnostic_msgs.msg")
 
 
@@ -117,15 +123,16 @@ def _stop(proc: subprocess.Popen[Any], timeout: float = 15.0) -> None:
 class NodeProcess:
     """``python -m reflectfilter.node.ros1`` with ROS arguments, as a subprocess."""
 
-    def __init__(self, master: Master, name: str, args: list[str]) -> None:
+    def __init__(self, master: Master, name: str, args: list[str], cli: bool = False) -> None:
         self.name = name
         # Not ROS_HOME itself: rospy writes its own log there under the node's name.
         folder = master.home / "captured"
         folder.mkdir(exist_ok=True)
         self.log, self.err = folder / f"{name}.out", folder / f"{name}.err"
         self._log, self._err = self.log.open("wb"), self.err.open("wb")
+        entry = ["reflectfilter.cli", "node"] if cli else ["reflectfilter.node.ros1"]
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "reflectfilter.node.ros1", f"__name:={name}", *args],
+            [sys.executable, "-m", *entry, f"__name:={name}", *args],
             env=master.env,
             stdout=self._log,
             stderr=self._err,
@@ -155,8 +162,8 @@ class NodeProcess:
 def start_node(roscore: Master) -> Iterator[Any]:
     nodes: list[NodeProcess] = []
 
-    def start(name: str, *args: str) -> NodeProcess:
-        node = NodeProcess(roscore, name, list(args))
+    def start(name: str, *args: str, cli: bool = False) -> NodeProcess:
+        node = NodeProcess(roscore, name, list(args), cli)
         nodes.append(node)
         return node
 

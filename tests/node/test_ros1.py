@@ -236,7 +236,10 @@ def test_cloud_labels_headers_and_parameters(
 
 
 def test_bad_parameter_is_one_line_and_exit_2(start_node: Any) -> None:
-    node = start_node("rft_bad", "_outlier/n_inlier:=-1", "_topics:=/nothing")
+    """Through the command line, as a user starts it: the parameter is named, exit code 2."""
+    node = start_node(
+        "rft_bad", "--profile", "hesai-qt64", "_outlier/n_inlier:=-1", "-t", "/nothing", cli=True
+    )
     node.proc.wait(TIMEOUT)
     assert node.proc.returncode == 2
     assert node.errors().strip() == (
