@@ -27,6 +27,7 @@ import numpy as np
 from reflectfilter.config import Config
 from reflectfilter.errors import ConfigError, MissingExtraError, ReflectFilterError, ScanDataError
 from reflectfilter.io.atomic import defer_sync, durable_at_end
+from reflectfilter.io.columns import DataKind
 from reflectfilter.io.formats import read_scan
 from reflectfilter.io.outputs import Target, summary_line, write_outputs
 from reflectfilter.labels import Label
@@ -71,8 +72,11 @@ class Done:
     warnings: tuple[str, ...] = ()
 
 
-def filter_one(target: Target, config: Path | None, profile: str | None) -> Done:
-    """Filter one scan file and write its outputs; the summary line the CLI prints."""
+def filter_one(
+    target: Target, config: Path | None, profile: str | None, pcd_data: DataKind = "binary"
+) -> Done:
+    """Filter one scan file and write its outputs (a PCD one as ``pcd_data``); the summary
+    line the CLI prints."""
     path, out_path, json_path = target
     scan = read_scan(path)
     prefilter = prefilter_for(config, profile or profile_for_scan(scan))
@@ -80,7 +84,7 @@ def filter_one(target: Target, config: Path | None, profile: str | None) -> Done
         result = prefilter.process(scan)
     except ScanDataError as exc:  # the pipeline's word on the scan: say which file held it
         raise ScanDataError(f"{path}: {exc}") from None
-    write_outputs(out_path, json_path, result.labelled_scan(scan), result.objects_json())
+    write_outputs(out_path, json_path, result.labelled_scan(scan), result.objects_json(), pcd_data)
     line = summary_line(path.name, len(scan), result.objects, result.timing_ms["total"])
     return Done(line, warnings=_out_of_range(path, scan, result, prefilter.config))
 
@@ -99,11 +103,13 @@ def _out_of_range(path: Path, scan: ScanTuple, result: Result, cfg: Config) -> t
     )
 
 
-def _task(target: Target, config: Path | None, profile: str | None) -> Done:
+def _task(
+    target: Target, config: Path | None, profile: str | None, pcd_data: DataKind = "binary"
+) -> Done:
     """:func:`filter_one`, its error caught: a bad scan does not stop the others, whichever
     way they run (only the message travels back, so every error survives pickling)."""
     try:
-        return filter_one(target, config, profile)
+        return filter_one(target, config, profile, pcd_data)
     except ReflectFilterError as exc:
         return Done(str(exc), failed=True)
 
@@ -147,6 +153,7 @@ def filter_scans(
     scheduler: str | None = None,
     progress: Progress | None = None,
     stop: Callable[[], bool] = lambda: False,
+    pcd_data: DataKind = "binary",
 ) -> Iterator[Done]:
     """Filter every target; yields each scan's outcome as it is done.
 
@@ -157,24 +164,25 @@ def filter_scans(
     runs one task per scan on that cluster instead: the workers read and write the paths
     themselves, so the output folder must be reachable from them. With ``progress``, a
     rich progress bar advances per finished scan. Once ``stop()`` is true no further scan
-    is started; those in progress finish, with their outputs, and are yielded.
+    is started; those in progress finish, with their outputs, and are yielded. PCD
+    outputs are written with ``pcd_data`` as their DATA kind.
     """
     if jobs < 1:
         raise ConfigError(f"--jobs: expected a number of processes >= 1, got {jobs}")
     bar = _Bar(progress, len(targets))
     if scheduler is not None:
         # Remote workers sync each output themselves: this process may not see their disks.
-        yield from _on_dask(targets, config, profile, scheduler, bar, stop)
+        yield from _on_dask(targets, config, profile, scheduler, bar, stop, pcd_data)
         return
     with durable_at_end([p for t in targets for p in t[1:] if p is not None]):
         if jobs == 1 or len(targets) <= 1:
             for target in targets:
                 if stop():
                     return
-                yield _task(target, config, profile)
+                yield _task(target, config, profile, pcd_data)
                 bar.advance()
         else:
-            yield from _on_pool(targets, config, profile, jobs, bar, stop)
+            yield from _on_pool(targets, config, profile, jobs, bar, stop, pcd_data)
 
 
 class _Bar:
@@ -194,6 +202,7 @@ def _on_pool(
     jobs: int,
     bar: _Bar,
     stop: Callable[[], bool],
+    pcd_data: DataKind,
 ) -> Iterator[Done]:
     import multiprocessing
 
@@ -210,7 +219,7 @@ def _on_pool(
                     target = next(pending, None)
                     if target is None:
                         break
-                    running.add(pool.submit(_task, target, config, profile))
+                    running.add(pool.submit(_task, target, config, profile, pcd_data))
                 if not running:
                     return
                 done, running = wait(running, return_when=FIRST_COMPLETED)
@@ -231,6 +240,7 @@ def _on_dask(
     address: str,
     bar: _Bar,
     stop: Callable[[], bool],
+    pcd_data: DataKind,
 ) -> Iterator[Done]:
     try:
         from distributed import Client, as_completed
@@ -245,7 +255,9 @@ def _on_dask(
     with client_cm as client:
         # One task per scan; the cluster's own scheduler balances them (pure=False: a
         # scan written twice is filtered twice).
-        futures = client.map(_task, list(targets), config=config, profile=profile, pure=False)
+        futures = client.map(
+            _task, list(targets), config=config, profile=profile, pcd_data=pcd_data, pure=False
+        )
         try:
             for fut in as_completed(futures):  # type: ignore[no-untyped-call]
                 if stop():

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 from reflectfilter.errors import OutputError
 from reflectfilter.io.atomic import atomic_write
+from reflectfilter.io.columns import DataKind
 from reflectfilter.io.formats import write_scan
 from reflectfilter.io.markers import object_text
 from reflectfilter.scan import ScanTuple
@@ -100,15 +101,21 @@ def write_json(path: Path, doc: dict[str, Any]) -> None:
 
 
 def write_outputs(
-    out_path: Path, json_path: Path | None, labelled: ScanTuple, doc: dict[str, Any]
+    out_path: Path,
+    json_path: Path | None,
+    labelled: ScanTuple,
+    doc: dict[str, Any],
+    pcd_data: DataKind = "binary",
 ) -> None:
-    """Write the scan and its JSON; both or neither (atomic renames)."""
+    """Write the scan and its JSON; both or neither (atomic renames). A PCD scan is written
+    with ``pcd_data`` as its DATA kind; other formats keep their default encoding."""
+    data: DataKind = pcd_data if out_path.suffix.lower() == ".pcd" else "binary"
     if json_path is None:
-        write_scan(out_path, labelled)
+        write_scan(out_path, labelled, data=data)
         return
     with atomic_write(json_path) as tmp_json:
         tmp_json.write_text(_json_text(doc), encoding="utf-8")
-        write_scan(out_path, labelled)
+        write_scan(out_path, labelled, data=data)
 
 
 def summary_line(name: str, n: int, objects: Iterable[DetectedObject], ms: float) -> str:

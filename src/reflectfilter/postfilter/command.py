@@ -15,6 +15,7 @@ import numpy as np
 
 from reflectfilter.config import Config
 from reflectfilter.errors import OutputError, ScanDataError, ScanFormatError
+from reflectfilter.io.columns import DataKind
 from reflectfilter.postfilter.history import PostFilterRun, postfilter_sequence
 from reflectfilter.postfilter.output import Phantoms, fused_map, objects_json
 from reflectfilter.postfilter.poses import PoseTable
@@ -102,8 +103,11 @@ def run_postfilter(
     map_name: str,
     echo: Callable[[str], None],
     warn: Callable[[str], None],
+    *,
+    pcd_data: DataKind = "binary",
 ) -> PostFilterRun:
-    """Pre- and post-filter ``inputs``; write the re-labelled scans, objects.json and the map."""
+    """Pre- and post-filter ``inputs``; write the re-labelled scans, objects.json and the map
+    (its PCD files with ``pcd_data`` as their DATA kind)."""
     if not inputs:
         raise ScanDataError("post-filter: no scans")
     if len(inputs) > 1 and all(s.world().viewpoint.is_identity() for s in inputs):
@@ -121,7 +125,7 @@ def run_postfilter(
     t2 = time.perf_counter()
     timing = {"prefilter": (t1 - t0) * 1e3, "postfilter": (t2 - t1) * 1e3}
     # Everything is computed before the first file is written: a bad input leaves nothing.
-    _write(inputs, run, output, phantoms, map_name, timing)
+    _write(inputs, run, output, phantoms, map_name, timing, pcd_data)
     for s, f in zip(inputs, run.scans, strict=True):
         before = int(np.count_nonzero(f.labels != f.prefilter.labels))
         echo(f"{s.name}: {len(s.scan)} points, {before} labels changed by the post-filter")
@@ -141,6 +145,7 @@ def _write(
     phantoms: Phantoms,
     map_name: str,
     timing: dict[str, float],
+    pcd_data: DataKind,
 ) -> None:
     from reflectfilter.io import atomic_write, write_scan
     from reflectfilter.io.outputs import make_folder
@@ -153,7 +158,15 @@ def _write(
         corrected = s.to_input_frame(f.corrected)
         r = Result(f.labels, corrected, [], {}, run.config)
         suffix = s.suffix if s.suffix in _WRITABLE else ".pcd"
-        write_scan(output / f"{s.name}{suffix}", r.labelled_scan(s.scan))
-    write_scan(output / map_name, fused_map(run.scans, phantoms))
+        write_scan(
+            output / f"{s.name}{suffix}", r.labelled_scan(s.scan), data=_data(suffix, pcd_data)
+        )
+    map_data = _data(Path(map_name).suffix.lower(), pcd_data)
+    write_scan(output / map_name, fused_map(run.scans, phantoms), data=map_data)
     with atomic_write(output / "objects.json") as tmp:
         tmp.write_text(json.dumps(objects_json(run, timing), indent=2), encoding="utf-8")
+
+
+def _data(suffix: str, pcd_data: DataKind) -> DataKind:
+    """The DATA kind of one output: ``pcd_data`` for PCD, the default for other formats."""
+    return pcd_data if suffix == ".pcd" else "binary"
