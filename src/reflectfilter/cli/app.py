@@ -160,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with interrupts.installed():
             # Outside standalone mode, click hands back a command's typer.Exit code as value.
-            code = app(args=argv, standalone_mode=False)
+            code = app(args=argv, prog_name="reflectfilter", standalone_mode=False)
     except ReflectFilterError as exc:
         echo_err(f"reflectfilter: error: {exc}")
         return 2
