@@ -17,9 +17,13 @@ __all__ = ["SUFFIXES", "PcdDataOption", "pcd_data_for"]
 #: The scan file suffixes, as a help text names them: ".pcd, .ply, .las, .laz".
 SUFFIXES = ", ".join(SCAN_SUFFIXES)
 
-#: ``--pcd-data``: None when not given, so that a command can tell a choice from the default.
+#: The DATA kinds of PCD v0.7.
+_KINDS: tuple[DataKind, ...] = ("ascii", "binary", "binary_compressed")
+
+#: ``--pcd-data``: None when not given, so that a command can tell a choice from the default;
+#: checked by :func:`pcd_data_for`, whose error is one line in the style of the others.
 PcdDataOption = Annotated[
-    DataKind | None,
+    str | None,
     typer.Option(
         "--pcd-data",
         metavar="ascii|binary|binary_compressed",
@@ -29,14 +33,17 @@ PcdDataOption = Annotated[
 ]
 
 
-def pcd_data_for(value: DataKind | None, outputs: Iterable[Path]) -> DataKind:
+def pcd_data_for(value: str | None, outputs: Iterable[Path]) -> DataKind:
     """The PCD DATA kind to write; a ``--pcd-data`` that no output would follow is refused
     (the user asked for something that would not happen), one that some follow is not (a
     folder of PCD and PLY scans: the PCD ones follow it)."""
     if value is None:
         return "binary"
+    kind = next((k for k in _KINDS if k == value), None)
+    if kind is None:
+        raise ConfigError(f"--pcd-data: expected ascii, binary or binary_compressed, got '{value}'")
     names = list(outputs)
     if not any(p.suffix.lower() == ".pcd" for p in names):
         shown = ", ".join(str(p) for p in names[:3]) + (", ..." if len(names) > 3 else "")
         raise ConfigError(f"--pcd-data: no output is a PCD file ({shown})")
-    return value
+    return kind
