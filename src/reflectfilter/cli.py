@@ -289,9 +289,26 @@ def eval_cmd(
         typer.Option("--profile", help="Sensor profile of real scans (default: from the layout)."),
     ] = None,
     # --- end issue 4 ---
+    # --- scene families ---
+    family: Annotated[
+        str | None,
+        typer.Option("--family", help="Evaluate drawn scenes of a family (a name or 'all')."),
+    ] = None,
+    n_scenes: Annotated[int, typer.Option("--scenes", help="With --family: scenes a family.")] = 50,
+    split: Annotated[
+        str, typer.Option("--split", help="With --family: seeds of the 'dev' or 'test' split.")
+    ] = "test",
+    # --- end scene families ---
 ) -> None:
     """Simulate scenes (or read labelled real scans), filter them, print metrics and targets."""
     from rich.console import Console
+
+    if family is not None:
+        from reflectfilter.eval.families import run_family_eval
+
+        cfg = load_config(config)
+        run_family_eval(family, n_scenes, split, cfg, json_out, Console(width=200))
+        return
 
     if scenes and _are_scan_paths(scenes):  # issue 4: labelled real data
         _eval_real([Path(s) for s in scenes], mapping, config, profile, json_out)

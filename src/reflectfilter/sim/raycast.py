@@ -17,7 +17,9 @@ Surface echo strength ``s``, relative to a white Lambertian target at normal inc
 
 Its intensity is ``energy · s · I(path)``, ``I`` the sensor's white-paper range curve at the whole
 path length. Two-way energy shares: mirror ``R²``; glass transmitted ``(1 - R_pane)²``, reflected
-``R_pane²``, ``R_pane = 2R/(1+R)`` from Fresnel (unpolarised) for both surfaces of the pane.
+``R_pane²`` (out and back both go by the pane), ``R_pane = 2R/(1+R)`` from Fresnel
+(unpolarised) for both surfaces of a clear pane, or Schlick's ``R0 + (1 − R0)(1 − cos θ)^5``
+for a pane given by its normal reflectance ``R0`` (tinted, coated).
 Refraction is left out: a parallel pane shifts a ray by millimetres, below the range noise.
 """
 
@@ -25,7 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import cast
+from typing import Protocol, cast
 
 import numba
 import numpy as np
@@ -125,21 +127,23 @@ class _MaterialTable:
     reflectance: FloatArray  # mirror
     ior: FloatArray  # glass
     lobe: FloatArray  # specular spread σ, radians
+    r0: FloatArray  # glass given by its reflectance at normal incidence (Schlick); -1: by ior
 
     @classmethod
     def of(cls, scene: Scene) -> _MaterialTable:
         rows = []
         for m in scene.materials:
             if isinstance(m, Diffuse):
-                rows.append((_DIFFUSE, m.reflectivity, m.reflectivity, 0.0, 1.0, 1.0))
+                rows.append((_DIFFUSE, m.reflectivity, m.reflectivity, 0.0, 1.0, 1.0, -1.0))
             elif isinstance(m, Mirror):
                 lobe = np.deg2rad(m.lobe_deg)
-                rows.append((_MIRROR, m.dust, m.back_reflectivity, m.reflectance, 1.0, lobe))
+                rows.append((_MIRROR, m.dust, m.back_reflectivity, m.reflectance, 1.0, lobe, -1.0))
             elif isinstance(m, Glass):
                 lobe = np.deg2rad(m.lobe_deg)
-                rows.append((_GLASS, m.dust, m.dust, 0.0, m.refractive_index, lobe))
-        a = np.array(rows, dtype=np.float64).reshape(-1, 6)
-        return cls(a[:, 0].astype(np.int8), a[:, 1], a[:, 2], a[:, 3], a[:, 4], a[:, 5])
+                r0 = -1.0 if m.reflectance is None else m.reflectance
+                rows.append((_GLASS, m.dust, m.dust, 0.0, m.refractive_index, lobe, r0))
+        a = np.array(rows, dtype=np.float64).reshape(-1, 7)
+        return cls(a[:, 0].astype(np.int8), a[:, 1], a[:, 2], a[:, 3], a[:, 4], a[:, 5], a[:, 6])
 
 
 def fresnel_pane(cos_i: FloatArray, ior: FloatArray) -> FloatArray:
@@ -152,14 +156,32 @@ def fresnel_pane(cos_i: FloatArray, ior: FloatArray) -> FloatArray:
     return 2.0 * r / (1.0 + r)
 
 
+def schlick(cos_i: FloatArray, r0: FloatArray) -> FloatArray:
+    """Reflectance at incidence ``arccos(cos_i)`` of a pane of normal reflectance ``r0``."""
+    out: FloatArray = r0 + (1.0 - r0) * (1.0 - cos_i) ** 5
+    return out
+
+
 def specular_strength(reflectance: FloatArray, theta: FloatArray, lobe: FloatArray) -> FloatArray:
     """Back-scatter of a specular lobe relative to a white Lambertian surface (module doc)."""
     return reflectance * np.exp(-0.5 * (theta / lobe) ** 2) / (8.0 * lobe**2)
 
 
+class TracingSensor(Protocol):
+    """What :func:`trace` needs of a sensor (the rotating scanner or the spinning lidar)."""
+
+    @property
+    def max_interactions(self) -> int: ...
+
+    @property
+    def min_path_energy(self) -> float: ...
+
+    def intensity_curve(self, d: FloatArray) -> FloatArray: ...
+
+
 def trace(
     scene: Scene,
-    sensor: SensorModel,
+    sensor: TracingSensor,
     origin: FloatArray,
     direction: FloatArray,
     weight: FloatArray,
@@ -203,6 +225,9 @@ def trace(
         glass = kind == _GLASS
         r_spec = np.where(mirror_front, mt.reflectance[m], 0.0)
         r_spec[glass] = fresnel_pane(cos_i[glass], mt.ior[m[glass]])
+        coated = glass & (mt.r0[m] >= 0.0)
+        if coated.any():
+            r_spec[coated] = schlick(cos_i[coated], mt.r0[m[coated]])
         rho = np.where((kind == _MIRROR) & ~mirror_front, mt.back_rho[m], mt.rho[m])
         s = rho * cos_i + specular_strength(r_spec, theta, mt.lobe[m])
 

@@ -9,7 +9,7 @@ A scene file is a mapping::
     materials:                                  # named materials, used by name below
       wall: {type: diffuse, reflectivity: 0.7}
       mirror: {type: mirror}                    # reflectance 0.9, dust 0.05, ...
-      glass: {type: glass}                      # refractive_index 1.5, ...
+      glass: {type: glass}                      # refractive_index 1.5, or reflectance: R0
     objects:
       - {type: room, min: [0, 0, 0], max: [5, 4, 2.6], material: wall,
          face_materials: {floor: ..., ceiling: ...}, omit: [x_max]}   # faces look inwards
@@ -75,10 +75,17 @@ class Mirror(_Strict):
 
 
 class Glass(_Strict):
-    """A clear pane: Fresnel reflection at both surfaces, the rest transmitted."""
+    """A pane: Fresnel reflection at both surfaces, the rest transmitted.
+
+    By default a clear pane of ``refractive_index`` (0.077 at normal incidence for 1.5). A
+    ``reflectance`` (the pane's R0 at normal incidence) makes it tinted or coated glass instead:
+    R(θ) = R0 + (1 − R0)(1 − cos θ)^5 (Schlick), for clear glass (0.04–0.08) to coated
+    (0.15–0.35); what is not reflected is transmitted.
+    """
 
     type: Literal["glass"] = "glass"
     refractive_index: float = Field(1.5, ge=1.0, le=4.0)
+    reflectance: float | None = Field(None, ge=0.0, le=1.0)
     dust: float = Field(0.0, ge=0.0, le=1.0)
     #: Chosen so that at 2 m the surface echo is reported within ≈ 3.4° of perpendicular,
     #: a spot ≈ 24 cm across, as the paper measured (24.2 × 20.9 cm) on its glass doors.
