@@ -125,7 +125,6 @@ def test_coated_pane_phantom_and_transmitted_return_of_one_pulse() -> None:
     # One pulse gives both: the strongest (transmitted) first, the phantom last and farther.
     pairs = np.intersect1d(key[ph], key[bg])
     assert pairs.size > 50
-    i_ph = ph[np.searchsorted(key[ph], pairs, sorter=np.argsort(key[ph]))]
     i_ph = ph[np.argsort(key[ph])][np.searchsorted(np.sort(key[ph]), pairs)]
     i_bg = bg[np.argsort(key[bg])][np.searchsorted(np.sort(key[bg]), pairs)]
     assert (scan.echo[i_bg] == 1).all() and (scan.echo[i_ph] == 2).all()
@@ -194,9 +193,8 @@ def test_spinning_lidar_frame_structure() -> None:
     az = scan.fields["azimuth"]
     assert scan.beam is None
     assert set(np.unique(ring).tolist()) <= set(range(64)) and len(np.unique(ring)) >= 60
-    assert np.allclose(
-        np.unique(np.round(az / 0.6)) * 0.6 % 360, np.unique(np.round(az / 0.6)) * 0.6 % 360
-    )
+    steps = az / 0.6
+    assert np.abs(steps - np.round(steps)).max() < 1e-3  # every 0.6°
     assert 25_000 < len(scan) < 50_000  # ~34k points a frame, as the QT64's
     assert set(np.unique(scan.echo).tolist()) <= {1, 2}
     key = ring * 1000 + np.round(az / 0.6).astype(np.int64)
@@ -204,7 +202,7 @@ def test_spinning_lidar_frame_structure() -> None:
     k, e = key[order], scan.echo[order]
     _, counts = np.unique(k, return_counts=True)
     assert counts.max() == 2
-    two = np.flatnonzero((k[1:] == k[:-1]))
+    two = np.flatnonzero(k[1:] == k[:-1])
     assert (e[two] == 1).all() and (e[two + 1] == 2).all()
     r = scan.ranges()[order]
     inten = scan.intensity[order]

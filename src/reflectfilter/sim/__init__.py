@@ -11,11 +11,16 @@ Typical use::
     sim.scan                                    # a ScanTuple: xyz, intensity, echo, beam, viewpoint
     sim.truth.cls                               # TruthClass per point, aligned with sim.scan
     save_truth("out/scan", sim)                 # out/scan.truth.npz + out/scan.truth.json
+
+A 64-ring spinning dual-return lidar (Hesai QT64) is :class:`SpinningLidar`
+(:func:`simulate_spinning`); scenes drawn at random from a seed are in
+:mod:`reflectfilter.sim.families`.
 """
 
 from reflectfilter.sim.raycast import simulate
 from reflectfilter.sim.scene import Scene, builtin_scenes, load_scene
 from reflectfilter.sim.sensor import SensorModel
+from reflectfilter.sim.spinning import SpinningLidar, simulate_spinning
 from reflectfilter.sim.trajectory import (  # issue 7
     Trajectory,
     builtin_trajectories,
@@ -36,6 +41,7 @@ __all__ = [
     "Scene",
     "SensorModel",
     "SimulatedScan",
+    "SpinningLidar",
     "Trajectory",
     "TrueObject",
     "TruthClass",
@@ -46,5 +52,6 @@ __all__ = [
     "load_truth",
     "save_truth",
     "simulate",
+    "simulate_spinning",
     "simulate_trajectory",
 ]
