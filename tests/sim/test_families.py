@@ -205,9 +205,7 @@ def test_spinning_lidar_frame_structure() -> None:
     two = np.flatnonzero(k[1:] == k[:-1])
     assert (e[two] == 1).all() and (e[two + 1] == 2).all()
     r = scan.ranges()[order]
-    inten = scan.intensity[order]
     assert (r[two + 1] > r[two]).all()  # the last is the farther
-    assert (inten[two] >= inten[two + 1]).all()  # the strongest is the first reported
     assert scan.intensity.max() <= 255.0
     # The dusty front returns its own echo over a wide range of incidence angles.
     on = sim.truth.cls == TruthClass.ON_GLASS
@@ -227,3 +225,37 @@ def test_rotating_scanner_scan_size_in_a_family_scene() -> None:
             assert sim.scan.beam is not None
             return
     pytest.fail("no Hokuyo scene among the first 10 seeds")
+
+
+def test_spinning_lidar_reports_the_second_strongest_when_the_last_is_strongest() -> None:
+    """A mirror at x = 2 before the sensor, a wall behind the sensor at x = -3: at oblique
+    incidence the faint dust echo of the mirror comes first, the bright phantom of the wall
+    (the strongest, and the last) second."""
+    scene = Scene.from_dict(
+        {
+            "name": "mirror",
+            "sensor": {"position": [0.0, 0.0, 0.0]},
+            "materials": {
+                "wall": {"type": "diffuse", "reflectivity": 0.8},
+                "mirror": {"type": "mirror", "dust": 0.05},
+            },
+            "objects": [
+                {"type": "rectangle", "center": [2.0, 0.0, 0.0], "size": [3.0, 3.0],
+                 "normal": [-1, 0, 0], "material": "mirror"},
+                {"type": "rectangle", "center": [-3.0, 0.0, 0.0], "size": [30.0, 30.0],
+                 "normal": [1, 0, 0], "material": "wall"},
+            ],
+        }
+    )  # fmt: skip
+    sim = simulate_spinning(scene, EXACT_LIDAR, seed=0)
+    scan, t = sim.scan, sim.truth
+    sel = _oblique(scan.xyz, scan.origin)
+    on = sel & (t.cls == TruthClass.ON_MIRROR)
+    ph = sel & (t.cls == TruthClass.PHANTOM)
+    assert on.sum() > 50 and ph.sum() > 50
+    assert (scan.echo[on] == 1).all() and (scan.echo[ph] == 2).all()
+    assert scan.intensity[on].max() < scan.intensity[ph].min()
+    # The dust echo: 400 × 0.05 cos θ, the phantom 400 × 0.9² × 0.8 cos θ (clipped at 255).
+    d = scan.xyz[on] - scan.origin
+    cos = np.abs(d[:, 0]) / np.linalg.norm(d, axis=1)
+    assert np.abs(scan.intensity[on] - 400 * 0.05 * cos).max() <= 0.5 + 1e-6

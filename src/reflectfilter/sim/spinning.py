@@ -13,9 +13,10 @@ Reported values. The intensity is a calibrated reflectivity, 0–255, independen
 ``reflectivity_scale`` times the signal, clipped. Detection, though, is on the raw amplitude,
 which falls as 1/d²: an echo is reported when ``signal / d² ≥ detect_reflectivity /
 detect_range²`` (the datasheet's "20 m at 10 %"). Returns of one pulse closer than
-``echo_separation`` merge (energies add, the stronger one's range wins); of what is left the
-sensor reports the strongest return (``echo`` 1) and the last (``echo`` 2), one point when they
-coincide.
+``echo_separation`` merge (energies add, the stronger one's range wins). Of what is left the
+sensor reports, in its "last and strongest" dual-return mode, the last return (``echo`` 2) and
+the strongest of the others (``echo`` 1: the strongest return, or the second strongest when the
+last is the strongest); a pulse with a single return gives one point (``echo`` 1).
 
 >>> lidar = SpinningLidar()
 >>> lidar.rings, lidar.azimuths, lidar.n_beams
@@ -53,8 +54,8 @@ class SpinningLidar(BaseModel):
     """Every parameter of the simulated spinning lidar; defaults are a Hesai Pandar QT64.
 
     Datasheet figures: 64 channels over 104.2°, 0.6° at 10 Hz, 0.1–60 m, 20 m at 10 %
-    reflectivity, ±3 cm, dual return (strongest and last), reflectivity 0–255. The other values
-    are assumptions, explained at each field.
+    reflectivity, ±3 cm, dual return (last and strongest), distances in 4 mm units, reflectivity
+    0–255. The other values are assumptions, explained at each field.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -68,7 +69,8 @@ class SpinningLidar(BaseModel):
     max_range: float = Field(60.0, gt=0.0)
     #: ±3 cm read as 3 σ.
     range_noise_sigma: float = Field(0.01, ge=0.0)
-    range_resolution: float = Field(0.001, gt=0.0)
+    #: The data packet's distance unit: 4 mm.
+    range_resolution: float = Field(0.004, gt=0.0)
     #: No datasheet figure: a pulse of a few ns cannot split returns closer than ~0.3 m.
     echo_separation: float = Field(0.3, gt=0.0)
 
@@ -161,7 +163,8 @@ class DualEchoes:
 
 
 def form_dual_echoes(ret: Returns, lidar: SpinningLidar, rng: np.random.Generator) -> DualEchoes:
-    """Merge, detect and perturb the returns of each pulse; keep the strongest and the last."""
+    """Merge, detect and perturb the returns of each pulse; keep the last and the strongest of
+    the others."""
     if ret.beam.size == 0:
         e, f = np.zeros(0, np.int64), np.zeros(0, np.float64)
         return DualEchoes(e, e.astype(np.uint8), f, f, f.astype(np.float32), e)
@@ -197,16 +200,21 @@ def form_dual_echoes(ret: Returns, lidar: SpinningLidar, rng: np.random.Generato
         refl[inside],
     )
     b = ret.beam[win]
-    # The strongest (by raw energy; ties: the nearer) and the last of each pulse.
+    # The last return of each pulse, and the strongest of the others (by raw energy; ties: the
+    # nearer): the sensor's "last and strongest" mode, which gives the second strongest when
+    # the last is the strongest. A pulse with one return gives one point.
     o3 = np.lexsort((measured, b))
-    start = np.ones(o3.size, bool)
-    start[1:] = b[o3][1:] != b[o3][:-1]
-    last = o3[np.append(np.flatnonzero(start)[1:] - 1, o3.size - 1)] if o3.size else o3
-    o4 = np.lexsort((measured, -total, b))
-    strongest = o4[start] if o4.size else o4  # same beams, same run starts as o3
-    two = strongest != last
-    pick = np.concatenate([strongest, last[two]])
-    echo = np.concatenate([np.ones(strongest.size, np.uint8), np.full(int(two.sum()), 2, np.uint8)])
+    run_end = np.ones(o3.size, bool)
+    run_end[:-1] = b[o3][1:] != b[o3][:-1]
+    last = o3[run_end]
+    others = o3[~run_end]
+    o4 = others[np.lexsort((measured[others], -total[others], b[others]))]
+    first = np.ones(o4.size, bool)
+    first[1:] = b[o4][1:] != b[o4][:-1]
+    strong = o4[first]
+    pick = np.concatenate([strong, last])
+    echo = np.ones(pick.size, np.uint8)
+    echo[strong.size :][np.isin(b[last], b[strong])] = 2
     o5 = np.lexsort((measured[pick], b[pick]))
     pick, echo = pick[o5], echo[o5]
     return DualEchoes(
