@@ -71,6 +71,8 @@ def test_distribution_median_bad_tail_and_worst_seed() -> None:
     assert d["p10"] == pytest.approx(0.002 + 0.7 * 0.008)
     assert (d["worst"], d["worst_seed"]) == (0.01, 7)
     doc = summary(scores)["no-reflector"]
+    by = doc["by_sensor"]["hokuyo-utm30lx-ew"]["phantom_recall"]
+    assert by["median"] == pytest.approx(0.9) and by["n"] == 3
     assert doc["metrics"]["no_object"]["share"] == pytest.approx(0.75)
     met = {t["metric"]: t["met"] for t in doc["targets"]}
     assert met == {"no_object": False, "false_alarm": False}
@@ -126,7 +128,7 @@ def test_the_printer_on_a_tiny_run(tmp_path: Path) -> None:
     run_family_eval("no-reflector", 1, "dev", Config(), out, Console(file=buf, width=200))
     text = buf.getvalue()
     assert "no-reflector" in text and "no object found" in text and ">= 99 %" in text
-    assert "worst (seed)" in text and "s a scene" in text
+    assert "worst (seed)" in text and "s a scene" in text and "By sensor" in text
     doc = json.loads(out.read_text())
     assert doc["split"] == "dev" and doc["seeds"] == [0, 0]
     fam = doc["families"]["no-reflector"]

@@ -316,10 +316,41 @@ def summary(scores: Sequence[SceneScore]) -> dict[str, Any]:
                 for name in sorted({s.sensor for s in group})
             },
             "seconds_per_scene": float(np.median([s.simulate_s + s.filter_s for s in group])),
+            "simulate_seconds": float(np.median([s.simulate_s for s in group])),
             "metrics": dists,
             "targets": targets,
+            "by_sensor": {
+                name: {
+                    m.key: distribution([s for s in group if s.sensor == name], m.key)
+                    for m in METRICS
+                }
+                for name in sorted({s.sensor for s in group})
+            },
         }
     return doc
+
+
+def sensor_table(doc: dict[str, Any]) -> Table:
+    """Per family and sensor: the median (or the share of scenes) of every metric."""
+    table = Table(title="By sensor: medians (shares of scenes)", title_justify="left")
+    table.add_column("family")
+    table.add_column("sensor")
+    table.add_column("n", justify="right")
+    for m in METRICS:
+        table.add_column(m.label, justify="right")
+    for fam, fdoc in doc.items():
+        for name, dists in fdoc["by_sensor"].items():
+            cells = []
+            for m in METRICS:
+                d = dists[m.key]
+                cells.append(
+                    fmt(
+                        d.get("share") if m.share else d["median"],
+                        4 if m.key == "false_alarm" else 3,
+                    )
+                )
+            table.add_row(fam, name, str(fdoc["sensors"][name]), *cells)
+    return table
 
 
 def family_table(doc: dict[str, Any], title: str) -> Table:
@@ -376,9 +407,13 @@ def run_family_eval(
     doc = summary(scores)
     title = f"Scene families, {split} split (seeds {seeds[0]}..{seeds[-1]}), {n_scenes} scenes each"
     console.print(family_table(doc, title))
+    console.print(sensor_table(doc))
     for fam, fdoc in doc.items():
         sensors = ", ".join(f"{k} {v}" for k, v in fdoc["sensors"].items())
-        console.print(f"{fam}: {sensors}; {fdoc['seconds_per_scene']:.2f} s a scene (median)")
+        console.print(
+            f"{fam}: {sensors}; {fdoc['seconds_per_scene']:.2f} s a scene (median; "
+            f"simulation {fdoc['simulate_seconds']:.2f} s)"
+        )
     full = {
         "split": split,
         "seeds": [seeds[0], seeds[-1]],
