@@ -68,19 +68,20 @@ class Metric:
     higher_is_better: bool
     #: A yes/no per scene: its figure is the share of scenes that say yes.
     share: bool = False
+    short: str = ""
 
 
 METRICS: tuple[Metric, ...] = (
-    Metric("phantom_recall", "phantom recall", True),
-    Metric("phantom_precision", "phantom precision", True),
-    Metric("behind_glass_kept", "behind glass kept", True),
-    Metric("surface_found", "surface found", True),
-    Metric("objects_found", "true objects found", True),
-    Metric("type_right", "type right (scenes)", True, share=True),
-    Metric("false_alarm", "real points labelled", False),
-    Metric("backprojection_m", "back-projection median m", False),
-    Metric("no_object", "no object found (scenes)", True, share=True),
-    Metric("false_objects", "false objects", False),
+    Metric("phantom_recall", "phantom recall", True, short="recall"),
+    Metric("phantom_precision", "phantom precision", True, short="precision"),
+    Metric("behind_glass_kept", "behind glass kept", True, short="kept"),
+    Metric("surface_found", "surface found", True, short="surface"),
+    Metric("objects_found", "true objects found", True, short="objects"),
+    Metric("type_right", "type right (scenes)", True, share=True, short="type"),
+    Metric("false_alarm", "real points labelled", False, short="false al."),
+    Metric("backprojection_m", "back-projection median m", False, short="back-pr. m"),
+    Metric("no_object", "no object found (scenes)", True, share=True, short="no object"),
+    Metric("false_objects", "false objects", False, short="false obj."),
 )
 _METRIC = {m.key: m for m in METRICS}
 
@@ -337,7 +338,7 @@ def sensor_table(doc: dict[str, Any]) -> Table:
     table.add_column("sensor")
     table.add_column("n", justify="right")
     for m in METRICS:
-        table.add_column(m.label, justify="right")
+        table.add_column(m.short, justify="right")
     for fam, fdoc in doc.items():
         for name, dists in fdoc["by_sensor"].items():
             cells = []
