@@ -94,14 +94,33 @@ def eval_cmd(
             help="Sensor profile of real scans (default: from the layout).",
         ),
     ] = None,
+    family: Annotated[
+        str | None,
+        typer.Option(
+            "--family", metavar="NAME", help="Evaluate drawn scenes of a family (a name or 'all')."
+        ),
+    ] = None,
+    n_scenes: Annotated[
+        int, typer.Option("--scenes", metavar="N", help="With --family: scenes a family.")
+    ] = 50,
+    split: Annotated[
+        str,
+        typer.Option("--split", metavar="SPLIT", help="With --family: the 'dev' or 'test' seeds."),
+    ] = "test",
 ) -> None:
-    """Metrics and targets of simulated scenes or labelled real scans.
+    """Metrics and targets of the filter against a known truth.
 
     Simulates the scenes (or reads the labelled scans), filters them, and prints the
     point metrics and the targets met.
     """
     from rich.console import Console
 
+    if family is not None:
+        from reflectfilter.eval.families import run_family_eval
+
+        cfg = load_config(config)
+        run_family_eval(family, n_scenes, split, cfg, json_out, Console(width=200))
+        return
     if scenes and _are_scan_paths(scenes):  # labelled real data
         from reflectfilter.eval.real import evaluate_and_print
 
