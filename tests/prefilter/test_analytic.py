@@ -1,0 +1,161 @@
+"""The pre-filter on scans whose answer is computed by geometry in the test (tests/analytic.py).
+
+No simulator and no output of the filter is the truth here: each echo's label and, for a
+phantom, the real surface it shows are known from the ray–plane construction of the scene.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reflectfilter import Config, Label, PreFilter
+from reflectfilter.labels import ObjectType
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import analytic
+
+POSES = {
+    "default": None,
+    "lower, turned": analytic.yaw_pose((0.0, -0.5, 0.6), 30.0),
+}
+#: Seen from here 7 % of the mirror image lands on the floor inside the blind cone below the
+#: sensor (more than 30° down), where the room has no point: point-to-point ICP with its
+#: 0.5 m correspondence distance is dragged 0.28 m and 4.5° off and votes glass (with 0.1 or
+#: 0.2 m it converges within 2 cm and votes mirror).
+BLIND_CONE_POSE = analytic.yaw_pose((0.8, 0.3, 1.0), -20.0)
+PAPER_RULE = Config().updated(behind={"per_point": False})
+
+
+def _recall_precision(got: np.ndarray, want: np.ndarray) -> tuple[float, float]:
+    hit = int((got & want).sum())
+    return hit / max(int(want.sum()), 1), hit / max(int(got.sum()), 1)
+
+
+def test_the_scenes_are_what_they_claim() -> None:
+    """The construction itself: phantoms mirror their real surface, pane echoes are few."""
+    m = analytic.mirror_scene()
+    ph = m.label == Label.MIRRORED
+    assert ph.sum() > 500
+    # Reflected across the mirror plane, a phantom lands on its real hit point (mm rounding).
+    back = m.rect.reflect(m.scan.xyz[ph])
+    assert np.abs(back - m.true_xyz[ph]).max() < 2e-3
+    side = (m.scan.xyz[ph] - m.rect.centre) @ m.rect.normal
+    assert (
+        np.sign(side) != np.sign((m.scan.viewpoint.translation - m.rect.centre) @ m.rect.normal)
+    ).all()
+    # The real hit points lie on the room's walls.
+    on_wall = np.isclose(m.true_xyz[ph], analytic.ROOM_LO, atol=1e-6) | np.isclose(
+        m.true_xyz[ph], analytic.ROOM_HI, atol=1e-6
+    )
+    assert on_wall.any(axis=1).all()
+    # Every phantom is the second echo of a pulse whose first is on the mirror.
+    assert (m.scan.echo[ph] == 2).all()
+    assert (m.label[np.flatnonzero(ph) - 1] == Label.MIRROR_SURFACE).all()
+    # Ranges are whole millimetres from the sensor.
+    r = m.scan.ranges()
+    assert np.abs(r * 1000 - np.round(r * 1000)).max() < 1e-6
+
+    g = analytic.pane_scene()
+    seen = (g.label == Label.GLASS_SURFACE).sum()
+    through = (g.label == Label.BEHIND_GLASS).sum()
+    assert 0.01 < seen / through < 0.05  # the pane is seen only near perpendicular incidence
+    assert (g.scan.intensity[g.label == Label.GLASS_SURFACE] < 700).all()
+
+
+@pytest.mark.parametrize("pose", POSES.values(), ids=POSES.keys())
+def test_plane_mirror_and_the_room_it_reflects(pose: object) -> None:
+    scene = analytic.mirror_scene(pose)  # type: ignore[arg-type]
+    res = PreFilter().process(scene.scan)
+    assert [o.type for o in res.objects] == [ObjectType.MIRROR]
+    want = scene.label == Label.MIRRORED
+    got = res.labels == Label.MIRRORED
+    recall, precision = _recall_precision(got, want)
+    assert recall >= 0.95 and precision >= 0.95, (recall, precision)
+    # A correctly labelled phantom is moved back onto its real surface.
+    hit = got & want
+    err = np.linalg.norm(res.corrected[hit] - scene.true_xyz[hit], axis=1)
+    assert np.median(err) < 0.03, np.median(err)
+    assert np.percentile(err, 95) < 0.06
+    # Every other point keeps its position exactly.
+    np.testing.assert_array_equal(res.corrected[~got], scene.scan.xyz[~got])
+    # The dust on the mirror is its surface; the room stays valid.
+    dust = scene.label == Label.MIRROR_SURFACE
+    assert np.mean(res.labels[dust] == Label.MIRROR_SURFACE) >= 0.95
+    room = scene.label == Label.VALID
+    assert np.mean(res.labels[room] == Label.VALID) >= 0.99
+    # The rectangle found is the mirror's (60 × 80 cm) within a beam spacing or two.
+    obj = res.objects[0]
+    assert abs(max(obj.width, obj.height) - 0.8) < 0.08
+    assert abs(min(obj.width, obj.height) - 0.6) < 0.08
+    normal = obj.rectangle.plane.normal
+    assert abs(abs(float(normal @ scene.rect.normal)) - 1.0) < 1e-3
+
+
+@pytest.mark.xfail(
+    strict=True, reason="ICP dragged by the part of the image in the sensor's blind cone"
+)
+def test_mirror_whose_image_falls_partly_where_the_sensor_never_looked() -> None:
+    scene = analytic.mirror_scene(BLIND_CONE_POSE)
+    v = scene.true_xyz[scene.label == Label.MIRRORED] - BLIND_CONE_POSE.translation
+    assert np.mean(v[:, 2] < -np.tan(np.deg2rad(30.0)) * np.hypot(v[:, 0], v[:, 1])) > 0.05
+    res = PreFilter().process(scene.scan)
+    assert [o.type for o in res.objects] == [ObjectType.MIRROR]
+
+
+def _check_pane(scene: analytic.AnalyticScan, labels: np.ndarray) -> None:
+    """What a pane with a wall behind must give, whichever rule decides behind it."""
+    on = scene.label == Label.GLASS_SURFACE
+    assert np.mean(labels[on] == Label.GLASS_SURFACE) >= 0.95
+    assert (labels == Label.GLASS_SURFACE).sum() <= on.sum() * 1.1
+    behind = scene.label == Label.BEHIND_GLASS
+    # Behind glass is real: kept (valid or behind glass), never a phantom.
+    assert np.isin(labels[behind], [Label.VALID, Label.BEHIND_GLASS]).mean() >= 0.99
+    assert np.mean(labels[behind] == Label.MIRRORED) <= 0.01
+    # The pulses that met the pane: their transmitted echo is behind the detected glass.
+    second = behind & (scene.scan.echo == 2)
+    assert second.sum() == on.sum()
+    assert np.mean(labels[second] == Label.BEHIND_GLASS) >= 0.95
+    room = scene.label == Label.VALID
+    assert np.mean(labels[room] == Label.VALID) >= 0.99
+    assert not (labels == Label.MIRRORED).any()
+
+
+def test_pane_with_a_wall_behind() -> None:
+    scene = analytic.pane_scene()
+    res = PreFilter().process(scene.scan)
+    assert res.objects and all(o.type is ObjectType.GLASS for o in res.objects)
+    _check_pane(scene, res.labels)
+    # Nothing behind glass moves.
+    np.testing.assert_array_equal(res.corrected, scene.scan.xyz)
+    # The patch seen is the perpendicular lobe: about 2 · 1.5 m · tan 4° wide, on the pane.
+    obj = res.objects[0]
+    lobe = 2 * 1.5 * np.tan(np.deg2rad(4.0))
+    assert max(obj.width, obj.height) < 2 * lobe
+    corners = obj.rectangle.corners()
+    assert np.abs((corners - scene.rect.centre) @ scene.rect.normal).max() < 0.02
+
+
+def test_paper_rule_and_per_point_rule_on_the_same_pane() -> None:
+    scene = analytic.pane_scene()
+    per_point = PreFilter().process(scene.scan)
+    paper = PreFilter(PAPER_RULE).process(scene.scan)
+    for res in (per_point, paper):
+        assert [o.type for o in res.objects] == [ObjectType.GLASS]
+        _check_pane(scene, res.labels)
+    # The paper's rule: every point behind a glass plane in its vision cone is behind glass;
+    # the per-point decision finds no phantom there either, so the two agree.
+    np.testing.assert_array_equal(per_point.labels, paper.labels)
+
+
+def test_paper_rule_on_the_mirror() -> None:
+    """Behind a pure mirror every point is a phantom: the paper's rule is right there too."""
+    scene = analytic.mirror_scene()
+    res = PreFilter(PAPER_RULE).process(scene.scan)
+    recall, precision = _recall_precision(
+        res.labels == Label.MIRRORED, scene.label == Label.MIRRORED
+    )
+    assert recall >= 0.95 and precision >= 0.95, (recall, precision)
