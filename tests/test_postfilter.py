@@ -386,7 +386,9 @@ def test_mirror_pass_fused(
     ev = score_run("mirror-pass", 0, sims, results, run)
     assert [o.type for o in run.objects] == [ObjectType.MIRROR]
     assert ev.fused.mirrored_recall >= 0.98 and ev.fused.mirrored_precision >= 0.95
-    assert ev.single.mirrored_recall < 0.9  # some scans alone miss the mirror
+    # Fusing never loses what the scans alone found, nor adds false phantoms.
+    assert ev.fused.mirrored_recall >= ev.single.mirrored_recall
+    assert ev.fused.mirrored_precision >= ev.single.mirrored_precision - 0.02
     # The scans whose pre-filter found nothing have their phantoms labelled now.
     missed = [i for i, r in enumerate(results) if not r.objects]
     assert missed and all(ev.per_scan_recall[i] > 0.9 for i in missed)

@@ -87,7 +87,9 @@ def test_pairing_strongest_and_last_returns(scans: dict[str, ScanTuple]) -> None
         assert np.unique(pulse[first]).size == int(first.sum())
         both = np.isin(pulse, ids[counts == 2])
         assert int((both & ~first).sum()) == pairs
-        assert second - pairs <= 7  # the rest of the second returns found no first return
+        # The rest of the second returns found no first return: few, counted in the data.
+        alone = np.isin(pulse, ids[counts == 1]) & ~first
+        assert int(alone.sum()) == second - pairs <= 7
         # The two returns of a pulse lie in one direction (same ring, within half a step).
         order = np.argsort(pulse[both], kind="stable")
         idx = np.flatnonzero(both)[order].reshape(-1, 2)

@@ -47,8 +47,16 @@ def test_room_with_glass_doors(sims, results) -> None:  # type: ignore[no-untype
     sim, res = sims["paper-glass"], results["paper-glass"]
     assert res.objects and all(o.type is ObjectType.GLASS for o in res.objects)
     behind = sim.truth.cls == TruthClass.BEHIND_GLASS
-    assert np.isin(res.labels[behind], [Label.VALID, Label.BEHIND_GLASS]).mean() > 0.99
-    assert (res.labels[behind] == Label.BEHIND_GLASS).sum() > 50
+    assert behind.sum() > 5000  # the doors' whole see-through area, not the glass patch
+    # Kept as real (0.996 measured, seed 1): valid or behind glass, never a phantom.
+    assert np.isin(res.labels[behind], [Label.VALID, Label.BEHIND_GLASS]).mean() >= 0.99
+    assert not np.isin(res.labels[behind], [Label.MIRRORED, Label.UNRESOLVED]).any()
+    # The pulses with an echo on the glass: their echo from behind is behind the glass found.
+    through_patch = behind & np.isin(
+        sim.scan.beam, sim.scan.beam[sim.truth.cls == TruthClass.ON_GLASS]
+    )
+    assert through_patch.sum() > 50
+    assert np.mean(res.labels[through_patch] == Label.BEHIND_GLASS) >= 0.95
     on_glass = sim.truth.cls == TruthClass.ON_GLASS
     assert np.mean(res.labels[on_glass] == Label.GLASS_SURFACE) > 0.9
     assert not (res.labels == Label.MIRRORED).any()

@@ -36,9 +36,19 @@ def test_phantom_is_the_true_hit_reflected_across_the_mirror(
         # ... while the phantom itself is far from where the light hit, behind the mirror.
         assert np.median(np.linalg.norm(p - t.true_xyz[ph], axis=1)) > 1.0
         assert (p @ n + d < 0).all()
-        # Every phantom pulse went through the mirror: the same beam has its surface echo or
-        # the phantom is its only echo, never nearer than the mirror.
-        assert (sim.scan.echo[ph] >= 1).all()
+        # Every phantom pulse went through the mirror: it lies farther along its beam than
+        # the beam's crossing of the mirror plane, and the echoes before it in its pulse lie
+        # in front of the plane or are phantoms of the same pulse.
+        o = sim.scan.viewpoint.translation
+        ray = (p - o) / np.linalg.norm(p - o, axis=1)[:, None]
+        crossing = -(o @ n + d) / (ray @ n)
+        assert (crossing > 0).all() and (np.linalg.norm(p - o, axis=1) > crossing).all()
+        idx = np.flatnonzero(ph)
+        later = idx[sim.scan.echo[idx] > 1]
+        prev = later - 1
+        assert (sim.scan.beam[prev] == sim.scan.beam[later]).all()
+        before = sim.scan.xyz[prev] @ n + d
+        assert ((before > -0.06) | (t.cls[prev] == TruthClass.PHANTOM)).all()
 
 
 def test_mirror_surface_is_seen_and_its_specular_spot_saturates(

@@ -75,7 +75,8 @@ def test_simulated_clouds_are_in_the_world_frame() -> None:
 def test_scan_seeds_differ_per_scan() -> None:
     seeds = [scan_seed(0, i) for i in range(8)] + [scan_seed(1, i) for i in range(8)]
     assert len(set(seeds)) == 16
-    assert scan_seed(5, 2) == scan_seed(5, 2)
+    # Pinned: the seeds of recorded trajectories (README figures) must not change silently.
+    assert scan_seed(5, 2) == 3226123765
 
 
 def test_trajectory_files(tmp_path: Path) -> None:
