@@ -311,7 +311,7 @@ def open3d_primitives(seed: int = 0) -> Iterator[None]:
             {
                 "reflectfilter.prefilter.outlier.count_neighbours": _count_open3d,
                 "reflectfilter.prefilter.objects.ransac_plane": _ransac_open3d,
-                "reflectfilter.prefilter.pipeline.IcpTarget": _Open3dTarget,
+                "reflectfilter.prefilter.separate.IcpTarget": _Open3dTarget,
                 "small_gicp.align": _align_open3d,
             },
         )

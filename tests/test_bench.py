@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # benchmarks/ lives in the checkout (and dash ships its own)
 
 from benchmarks.cli import parse, print_report  # noqa: E402
-from benchmarks.run import BenchScan, Options, bench_open3d, benchmark, ratios  # noqa: E402
+from benchmarks.run import BenchScan, Options, bench_open3d, benchmark  # noqa: E402
 
 from reflectfilter.cli import main  # noqa: E402
 from reflectfilter.config import Config  # noqa: E402
@@ -52,7 +52,21 @@ def test_options_and_help(capfd: pytest.CaptureFixture[str]) -> None:
     assert not {m for m in set(sys.modules) - before if m.startswith("benchmarks")}
 
 
-def test_open3d_reference_runs_the_same_stages() -> None:
+def test_open3d_path_patches_names_that_exist(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The Open3D reference swaps the pipeline's kernels by name: every name must exist
+    (a module move once left one behind, and the reference then failed on entry)."""
+    from unittest import mock
+
+    import benchmarks.reference as reference
+
+    monkeypatch.setattr(reference, "import_open3d", lambda: mock.MagicMock())
+    with reference.open3d_primitives(0):
+        pass
+
+
+def test_open3d_reference_takes_the_same_decisions() -> None:
+    """With Open3D's neighbour counts, plane RANSAC and ICP the pipeline finds the same
+    object and labels (almost) every point alike: a cross-check of our kernels."""
     pytest.importorskip("open3d", reason="Open3D is an optional extra: reflectfilter[open3d]")
     full = simulate(load_scene("paper-mirror"), seed=0).scan
     small = BenchScan("quarter", full.select(np.arange(0, len(full), 4)), Config())
@@ -61,7 +75,6 @@ def test_open3d_reference_runs_the_same_stages() -> None:
     ours_result = PreFilter(small.config).process(small.scan)
     ref = bench_open3d(small, QUICK, ours_result.labels)
     assert {"outlier", "total"} <= set(ref["stages"])
-    ours = {"stages": {k: {"median": v} for k, v in ours_result.timing_ms.items()}}
-    ours["wall_ms"] = {"median": ours_result.timing_ms["total"]}
-    r = ratios(ours, ref)
-    assert r["outlier"]["times_faster"] > 0 and "wall" in r
+    assert ref["objects"] == [o.type.value for o in ours_result.objects] == ["mirror"]
+    # RANSAC draws differ between the two, so a few boundary points may differ.
+    assert ref["n_labels_differing_from_ours"] <= 0.01 * len(small.scan)
