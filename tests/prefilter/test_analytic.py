@@ -151,6 +151,26 @@ def test_paper_rule_and_per_point_rule_on_the_same_pane() -> None:
     np.testing.assert_array_equal(per_point.labels, paper.labels)
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="beams without a pane echo put their first echo on the wall: the wall is taken "
+    "for the pane and the phantoms are reflected across it",
+)
+def test_tinted_pane_phantoms_are_told_from_the_wall_behind() -> None:
+    """A pane that reflects 20 %: behind it lie the room's phantoms and the real wall."""
+    scene = analytic.pane_scene(reflectance=0.2)
+    want = scene.label == Label.MIRRORED
+    assert want.sum() > 1000
+    res = PreFilter().process(scene.scan)
+    behind = scene.label == Label.BEHIND_GLASS
+    kept = np.isin(res.labels[behind], [Label.VALID, Label.BEHIND_GLASS]).mean()
+    recall, precision = _recall_precision(res.labels == Label.MIRRORED, want)
+    hit = (res.labels == Label.MIRRORED) & want
+    err = np.linalg.norm(res.corrected[hit] - scene.true_xyz[hit], axis=1)
+    assert kept >= 0.95 and recall >= 0.9 and precision >= 0.9, (kept, recall, precision)
+    assert np.median(err) < 0.05
+
+
 def test_paper_rule_on_the_mirror() -> None:
     """Behind a pure mirror every point is a phantom: the paper's rule is right there too."""
     scene = analytic.mirror_scene()
