@@ -6,7 +6,6 @@ import io
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,13 +67,16 @@ def test_open3d_reference_takes_the_same_decisions() -> None:
     """With Open3D's neighbour counts, plane RANSAC and ICP the pipeline finds the same
     object and labels (almost) every point alike: a cross-check of our kernels."""
     pytest.importorskip("open3d", reason="Open3D is an optional extra: reflectfilter[open3d]")
-    full = simulate(load_scene("paper-mirror"), seed=0).scan
-    small = BenchScan("quarter", full.select(np.arange(0, len(full), 4)), Config())
+    # The whole scan: a quarter of its points is too sparse for either path to find the
+    # mirror, which made an earlier form of this check compare nothing with nothing.
+    scan = BenchScan("paper-mirror", simulate(load_scene("paper-mirror"), seed=0).scan, Config())
     from reflectfilter.prefilter.pipeline import PreFilter
 
-    ours_result = PreFilter(small.config).process(small.scan)
-    ref = bench_open3d(small, QUICK, ours_result.labels)
+    ours_result = PreFilter(scan.config).process(scan.scan)
+    ref = bench_open3d(scan, QUICK, ours_result.labels)
     assert {"outlier", "total"} <= set(ref["stages"])
-    assert ref["objects"] == [o.type.value for o in ours_result.objects] == ["mirror"]
-    # RANSAC draws differ between the two, so a few boundary points may differ.
-    assert ref["n_labels_differing_from_ours"] <= 0.01 * len(small.scan)
+    assert [o.type.value for o in ours_result.objects] == ["mirror"]
+    assert ref["objects"] == ["mirror"]
+    # RANSAC draws differ between the two: a few boundary points may differ (2 of 115,602
+    # measured).
+    assert ref["n_labels_differing_from_ours"] <= 0.001 * len(scan.scan)
