@@ -43,6 +43,11 @@ class SensorProfile(_Section):
     #: Whether the intensity is a range-compensated reflectivity (Hesai), so that intensities
     #: at different ranges compare; a raw echo amplitude falls with range (Hokuyo).
     intensity_calibrated: bool = False
+    #: A raw amplitude falls with range as a / d² + b for a white diffuse target at normal
+    #: incidence (d in metres; the Hokuyo's curve in the authors' code). Unused when the
+    #: intensity is calibrated.
+    intensity_a: float = Field(5270.0, ge=0)
+    intensity_b: float = Field(2020.0, ge=0)
 
     @property
     def beam_step(self) -> float:
@@ -278,6 +283,12 @@ class BehindConfig(_Section):
     #: be brighter than it; brighter than ``brighter_factor`` × its source is evidence of a
     #: real surface.
     brighter_factor: float = Field(1.0, gt=0)
+    #: Behind glass (any sensor): a point that lands but is brighter than this times its
+    #: source, range taken out, is real. A phantom via glass returns R² of its source (it
+    #: reflects off the pane out and back); R ≤ 0.35 even for coated glass, so R² ≤ 0.12,
+    #: and the margin (× 3) covers the other incidence at which the phantom's source is
+    #: seen. What passes through glass keeps (1 − R)² ≥ 0.42 of its own brightness.
+    glass_brighter_factor: float = Field(0.35, gt=0)
     #: The growth of a pane over its phantoms is repeated until it stops (at most this often).
     grow_passes: int = Field(16, ge=1)
     #: Look for further panes on the plane of each found one (a glass front of several panes

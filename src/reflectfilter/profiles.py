@@ -74,6 +74,12 @@ PROFILES: dict[str, Profile] = {
             # 0.075 takes in 86 % of them (0.05: 76 %); the frames it adds stay valid by
             # their brightness (behind.opaque_factor).
             "clean": {"plane_distance": 0.075},
+            # Behind glass, the QT64's reflectivity of a phantom against the return matched
+            # as its source is no sharper than "not brighter": on the 3DRef front a quarter of
+            # the phantoms measure 0.7-0.9 × their matched source, which a pane with R <= 0.35
+            # cannot give (the matched return is often not the true source: strongest and
+            # last returns, a wide footprint). At 0.35, 3.5 % of those phantoms were lost.
+            "behind": {"glass_brighter_factor": 1.0},
         },
     ),
 }

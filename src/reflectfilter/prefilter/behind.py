@@ -44,6 +44,7 @@ positive sum is a phantom.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numba as nb
 import numpy as np
@@ -182,6 +183,36 @@ class BehindDecision:
         return int(self.phantom.sum())
 
 
+def range_free(intensity: NDArray[Any], ranges: FloatArray, sensor: SensorProfile) -> NDArray[Any]:
+    """Intensities with their fall with range taken out: a calibrated reflectivity as it is, a
+    raw amplitude divided by the sensor's curve a / d² + b at its range.
+
+    >>> range_free(np.array([7290.0]), np.array([1.0]), SensorProfile()).round(3).tolist()
+    [1.0]
+    """
+    if sensor.intensity_calibrated:
+        return intensity
+    d = np.maximum(ranges, 1e-3)
+    out: NDArray[Any] = intensity / (sensor.intensity_a / (d * d) + sensor.intensity_b)
+    return out
+
+
+def brighter_limit(kind: ObjectType, cfg: BehindConfig, sensor: SensorProfile) -> float | None:
+    """How much brighter than its source (range taken out) a phantom behind a plane of this
+    type can be; None where that is no evidence.
+
+    Glass reflects little, so a landing point as bright as its source is real, whatever the
+    sensor. A mirror returns its source nearly whole; then only a calibrated reflectivity
+    is sharp enough to call a brighter point real (a raw amplitude varies with the
+    incidence, which differs between the phantom's view and the direct one).
+    """
+    if kind is ObjectType.GLASS:
+        return cfg.glass_brighter_factor
+    if sensor.intensity_calibrated:
+        return cfg.brighter_factor
+    return None
+
+
 def _type_sign(kind: ObjectType) -> float:
     return {ObjectType.MIRROR: 1.0, ObjectType.GLASS: -1.0}.get(kind, 0.0)
 
@@ -255,18 +286,24 @@ def decide_behind(
     pulse_cue = pulse_evidence(pulse, geometry)
 
     intensity_cue = np.zeros(n, np.int8)
-    if sensor.intensity_calibrated:
+    limit = brighter_limit(kind, cfg, sensor)
+    if limit is not None:
         # The source: the return in the reflected point's direction nearest to it in range.
         gap = np.abs(np.nan_to_num(nbr_r, nan=np.inf) - rng[:, None])
         best = np.argmin(gap, axis=1)
         src_gap = gap[np.arange(n), best]
         src_i = nbr_i[np.arange(n), best]
         known = lands & (src_gap <= tol) & np.isfinite(src_i)
-        brighter = known & (intensity > cfg.brighter_factor * np.nan_to_num(src_i, nan=np.inf))
+        own = range_free(intensity, np.linalg.norm(xyz - origin, axis=1), sensor)
+        source = range_free(src_i, nbr_r[np.arange(n), best], sensor)
+        brighter = known & (own > limit * np.nan_to_num(source, nan=np.inf))
         intensity_cue[brighter] = REAL
 
     decided = geometry != NONE
-    share = float(np.mean(geometry[decided] == PHANTOM)) if decided.any() else 0.5
+    # The share counts a landing too bright for a reflection as real: behind glass whose
+    # walls continue through it every real point lands (they reflect onto themselves).
+    consistent = (geometry == PHANTOM) & (intensity_cue != REAL)
+    share = float(np.mean(consistent[decided])) if decided.any() else 0.5
     if decided.any():
         # Log-odds of a phantom behind this pane, from the share of its decided points
         # (kept off 0 and 1: a few points must not make it certain).
