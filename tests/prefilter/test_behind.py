@@ -154,8 +154,25 @@ def test_brighter_than_its_source_is_real_with_calibrated_intensities() -> None:
     # Geometry (+2) and intensity (-2) cancel; the prior (2 of the 3 decided points are
     # phantoms) decides: still a phantom, but only just.
     assert d.score[1] < d.score[0]
-    # Raw intensities (Hokuyo) fall with range and are not compared.
-    assert _decide(behind, intensity).intensity.tolist() == [0, 0, 0]
+    # Behind a mirror, raw amplitudes (Hokuyo) are not compared: the phantom and its source
+    # are seen at other incidences, and a mirror returns its source nearly whole.
+    assert _decide(behind, intensity, kind=ObjectType.MIRROR).intensity.tolist() == [0, 0, 0]
+
+
+def test_behind_glass_a_landing_as_bright_as_its_source_is_real() -> None:
+    """Raw amplitudes with the range taken out by the sensor's curve a / d² + b: the wall at
+    x = 2 measures 100 at 2 m, i.e. 100 / (5270 / 4 + 2020) of a white target. A phantom via
+    glass at the path length 8 m returns R² of that at most; a real wall behind the pane,
+    (1 − R)² of its own."""
+    behind = np.array([[8.0, 0.0, 0.0], [8.0, 0.3, 0.0]])
+    white_at_2 = 5270 / 4 + 2020
+    white_at_8 = 5270 / 64 + 2020
+    same = 100 / white_at_2 * white_at_8  # as bright as the source, range taken out
+    r = 0.3
+    intensity = np.array([r**2 * same, (1 - r) ** 2 * same])
+    d = _decide(behind, intensity)
+    assert d.intensity.tolist() == [0, REAL]
+    assert d.phantom.tolist() == [True, False]
 
 
 def test_landing_tolerance_grows_with_range() -> None:

@@ -107,7 +107,7 @@ def relabel(
         own = np.zeros(behind.size, np.bool_)
         if cfg.behind.per_point and obj.type is not ObjectType.UNRESOLVED:
             for d in obj.detections:
-                if d.scan == entry.index and d.object.type is not ObjectType.UNRESOLVED:
+                if d.scan == entry.index and d.object.type is obj.type:
                     own |= on_and_behind(d.rectangle, origin, xyz, behind, cfg.clean)[1]
             own &= np.isin(before[behind], (Label.MIRRORED, Label.BEHIND_GLASS))
             labels[behind[own]] = before[behind[own]]

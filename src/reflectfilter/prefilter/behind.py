@@ -16,8 +16,14 @@ Each point behind the plane is decided here on its own evidence:
   pane transmits (a mirror's two echoes behind it are both phantoms). An echo of the pane
   itself in the pulse says only that the pulse met the pane (3DRef: such points are
   phantoms as often as the others).
-- **intensity** (calibrated sensors): a phantom is its source seen via a partial reflector,
-  never brighter than the source measured directly.
+- **intensity**: a phantom is its source seen via the pane, out and back: R² of the
+  source's brightness measured directly, ranges taken out (a calibrated reflectivity as it
+  is, a raw amplitude by the sensor's curve). Behind glass (R ≤ 0.35) a landing point as
+  bright as ``glass_brighter_factor`` × its source is real; behind a mirror (R² ≈ 0.8) only
+  a calibrated one brighter than its source is. Fails where the return matched as the
+  source is not the true one (another surface in the same direction) or where the two are
+  seen at very different incidences; a dark real surface behind glass that mirrors onto a
+  bright one stays a phantom.
 - **prior**: the share of phantoms among the points behind the same plane that have
   geometric evidence (the object's type when none has): it decides the points without
   evidence and tips weak evidence, e.g. a landing behind plain glass whose walls continue
