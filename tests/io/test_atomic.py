@@ -108,14 +108,14 @@ def test_dispatch_by_suffix(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.PCD", "b.Ply"]
 
 
-def test_empty_scan_can_be_written_but_not_read(tmp_path: Path) -> None:
+def test_empty_scan_is_not_written_as_it_would_not_read_back(tmp_path: Path) -> None:
     empty = ScanTuple.from_arrays(np.zeros((0, 3)))
     for name in ("e.pcd", "e.ply"):
-        write_scan(tmp_path / name, empty)
         with pytest.raises(
-            ScanFormatError, match=rf"^{re.escape(str(tmp_path / name))}: has no points$"
+            OutputError, match=rf"^{re.escape(str(tmp_path / name))}: a scan with no points"
         ):
-            read_scan(tmp_path / name)
+            write_scan(tmp_path / name, empty)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_durable_at_end_syncs_every_output_once_when_the_block_ends(

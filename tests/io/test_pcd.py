@@ -414,10 +414,13 @@ def assert_same_scan(got: ScanTuple, want: ScanTuple) -> None:
 @given(scan=scans())
 def test_round_trip_is_lossless(tmp_path: Path, data: Any, scan: ScanTuple) -> None:
     path = tmp_path / "rt.pcd"
-    write_scan(path, scan, data=data)
-    if len(scan) == 0:
-        assert error_of(path).endswith("has no points")
+    path.unlink(missing_ok=True)
+    if len(scan) == 0:  # refused, so that every file written reads back
+        with pytest.raises(OutputError, match="a scan with no points is not written"):
+            write_scan(path, scan, data=data)
+        assert not path.exists()
         return
+    write_scan(path, scan, data=data)
     assert_same_scan(read_scan(path), scan)
 
 

@@ -330,10 +330,13 @@ def ply_scans(draw: st.DrawFn) -> ScanTuple:
 @given(scan=ply_scans())
 def test_round_trip_is_lossless(tmp_path: Path, binary: bool, scan: ScanTuple) -> None:
     path = tmp_path / "rt.ply"
-    write_ply(path, scan, binary=binary)
-    if len(scan) == 0:
-        assert error_of(path).endswith("has no points")
+    path.unlink(missing_ok=True)
+    if len(scan) == 0:  # refused, so that every file written reads back
+        with pytest.raises(OutputError, match="a scan with no points is not written"):
+            write_ply(path, scan, binary=binary)
+        assert not path.exists()
         return
+    write_ply(path, scan, binary=binary)
     got = read_ply(path)
     np.testing.assert_array_equal(got.xyz, scan.xyz)
     np.testing.assert_array_equal(got.intensity, scan.intensity)

@@ -29,13 +29,14 @@ from reflectfilter.io import (
     StrPath,
     _ascii_rows,
     _columns_for_write,
+    _diagnose_ascii,
     _parse_ascii,
-    _read_bytes,
     _require_fields,
     _scan_from_columns,
     _viewpoint,
     atomic_write,
 )
+from reflectfilter.io.guard import check_exact_size, count_text_rows, read_regular, refuse_empty
 from reflectfilter.scan import ScanTuple
 
 __all__ = ["lzf_compress", "lzf_decompress", "read_pcd", "write_pcd"]
@@ -43,6 +44,8 @@ __all__ = ["lzf_compress", "lzf_decompress", "read_pcd", "write_pcd"]
 _SIZES = {"F": (4, 8), "I": (1, 2, 4, 8), "U": (1, 2, 4, 8)}
 _KINDS = {"F": "f", "I": "i", "U": "u"}
 _DATA_KINDS = ("ascii", "binary", "binary_compressed")
+#: numpy's limit on the length of a field; PCL's widest descriptors have a few hundred.
+_MAX_COUNT = 2**31 - 1
 #: Header keywords; COLUMNS is the v0.5 name of FIELDS.
 _KEYS = frozenset(
     {
@@ -91,35 +94,60 @@ class _Header:
 
 
 def read_pcd(path: StrPath) -> ScanTuple:
-    """Read a PCD file (any DATA kind) into a scan; errors name the file."""
+    """Read a PCD file (any DATA kind) into a scan; errors name the file.
+
+    Every size the header declares is checked against the file before anything is
+    allocated from it: the data must hold exactly POINTS records (no byte short, none left
+    over), ascii exactly POINTS rows (the rows are counted as they are parsed: nothing is
+    allocated from POINTS).
+    """
     where = os.fspath(path)
-    raw = _read_bytes(path)
+    raw = read_regular(path)
     head = _parse_header(where, raw)
     pose = _viewpoint(where, head.viewpoint)
     _require_fields(where, head.names)
     if head.points == 0:
         raise ScanFormatError(f"{where}: has no points")
-    dtype = head.dtype()
     n = head.points
+    # Python integers: a COUNT of 2**31 is a large number here, not an error of numpy's.
+    itemsize = sum(s * c for s, c in zip(head.sizes, head.counts, strict=True))
     if head.data == "ascii":
+        body = raw[head.offset :]
         try:
-            text = raw[head.offset :].decode("ascii")
+            text = body.decode("ascii")
         except UnicodeDecodeError:
             raise ScanFormatError(f"{where}: ascii data holds non-text bytes") from None
+        values = sum(head.counts)
+        # A row of k values is at least k one-character values and k - 1 separators: the
+        # widest row the data could hold bounds the record numpy is asked to make.
+        if 2 * values - 1 > len(body):
+            raise ScanFormatError(
+                f"{where}: a row of {values} values needs at least {2 * values - 1} bytes, "
+                f"the data has {len(body)}"
+            )
+        dtype = _dtype(where, head)
+        if 2 * values * n - 1 > len(body):
+            # Only on this failure path: name a bad line or the row count, if either is it.
+            _diagnose_ascii(where, text, dtype, head.labels(), head.first_line, 0, None)
+            rows = count_text_rows(body)
+            if rows != n:
+                raise ScanFormatError(f"{where}: expected {n} points, found {rows} rows")
+            raise ScanFormatError(
+                f"{where}: {n} rows of {values} values need at least {2 * values * n - 1} "
+                f"bytes, the data has {len(body)}"
+            )
         records = _parse_ascii(where, text, dtype, head.labels(), head.first_line)
         if len(records) != n:
             raise ScanFormatError(f"{where}: expected {n} points, found {len(records)} rows")
         columns = [records[f"c{i}"] for i in range(len(head.names))]
     elif head.data == "binary":
-        expected, found = n * dtype.itemsize, len(raw) - head.offset
-        if found < expected:
-            raise ScanFormatError(
-                f"{where}: truncated binary data (expected {expected} bytes, found {found})"
-            )
+        found = len(raw) - head.offset
+        check_exact_size(where, "binary data", n * itemsize, found)
+        dtype = _dtype(where, head)
         records = np.frombuffer(raw, dtype, count=n, offset=head.offset)
         columns = [records[f"c{i}"] for i in range(len(head.names))]
     else:
-        columns = _read_compressed(where, raw, head, dtype)
+        columns = _read_compressed(where, raw, head, n * itemsize)
     named: dict[str, NDArray[Any]] = {}
     for name, col in zip(head.names, columns, strict=True):
         if name != "_":  # PCL's padding fields carry no data
@@ -127,23 +155,33 @@ def read_pcd(path: StrPath) -> ScanTuple:
     return _scan_from_columns(where, named, pose)
 
 
-def _read_compressed(
-    where: str, raw: bytes, head: _Header, dtype: np.dtype[Any]
-) -> list[NDArray[Any]]:
+def _dtype(where: str, head: _Header) -> np.dtype[Any]:
+    try:
+        return head.dtype()
+    except (ValueError, OverflowError):  # sizes are checked first; this is the last guard
+        raise ScanFormatError(f"{where}: fields of {head.counts} values cannot be read") from None
+
+
+#: An LZF stream decodes to at most 88 times its size: a 3-byte back reference copies at
+#: most 264 bytes, a literal run of k bytes costs k + 1.
+_LZF_MAX_RATIO = 88
+
+
+def _read_compressed(where: str, raw: bytes, head: _Header, expected: int) -> list[NDArray[Any]]:
     start = head.offset + 8
     if len(raw) < start:
         raise ScanFormatError(f"{where}: truncated binary_compressed data (no size header)")
     packed_size, size = struct.unpack_from("<II", raw, head.offset)
-    found = len(raw) - start
-    if found < packed_size:
-        raise ScanFormatError(
-            f"{where}: truncated binary_compressed data "
-            f"(expected {packed_size} bytes, found {found})"
-        )
+    check_exact_size(where, "binary_compressed data", packed_size, len(raw) - start)
     n = head.points
-    if size != n * dtype.itemsize:
+    if size != expected:
         raise ScanFormatError(
-            f"{where}: uncompressed size {size} does not match {n} points of {dtype.itemsize} bytes"
+            f"{where}: uncompressed size {size} does not match {n} points of {expected // n} bytes"
+        )
+    if size > _LZF_MAX_RATIO * packed_size:
+        raise ScanFormatError(
+            f"{where}: {packed_size} bytes of LZF data cannot decode to the {size} bytes "
+            f"the header says (at most {_LZF_MAX_RATIO} times as many)"
         )
     try:
         data = lzf_decompress(raw[start : start + packed_size], size)
@@ -228,8 +266,10 @@ def _check_header(where: str, head: _Header, seen: dict[str, list[str]]) -> None
             raise ScanFormatError(f"{where}: field '{name}' has unknown TYPE '{t}'")
         if s not in _SIZES[t]:
             raise ScanFormatError(f"{where}: field '{name}': TYPE {t} cannot have SIZE {s}")
-        if c < 1:
-            raise ScanFormatError(f"{where}: field '{name}' has COUNT {c}")
+        if not 1 <= c <= _MAX_COUNT:
+            raise ScanFormatError(
+                f"{where}: field '{name}' has COUNT {c} (expected 1 to {_MAX_COUNT})"
+            )
     (width,) = ints("WIDTH", 1)
     (height,) = ints("HEIGHT", 1) if "HEIGHT" in seen else (1,)
     head.points = ints("POINTS", 1)[0] if "POINTS" in seen else width * height
@@ -253,11 +293,12 @@ def write_pcd(path: StrPath, scan: ScanTuple, data: DataKind = "binary") -> None
     """Write a scan as PCD v0.7; ``data`` is ``ascii``, ``binary`` or ``binary_compressed``.
 
     Values come back exactly from :func:`read_pcd` (see ``_columns_for_write`` for the
-    field types). An empty scan is written with ``POINTS 0``.
+    field types). A scan with no points is refused (see :func:`refuse_empty`).
     """
     where = os.fspath(path)
     if data not in _DATA_KINDS:
         raise OutputError(f"{where}: unknown PCD DATA kind '{data}'")
+    refuse_empty(where, scan)
     cols = _columns_for_write(where, scan)
     n = len(scan)
     types, sizes, counts = [], [], []

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import contextlib
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -23,12 +25,12 @@ from reflectfilter.io import (
     _ascii_rows,
     _columns_for_write,
     _parse_ascii,
-    _read_bytes,
     _require_fields,
     _scan_from_columns,
     _viewpoint,
     atomic_write,
 )
+from reflectfilter.io.guard import check_exact_size, count_text_rows, read_regular, refuse_empty
 from reflectfilter.scan import ScanTuple
 
 __all__ = ["read_ply", "write_ply"]
@@ -84,9 +86,13 @@ class _Header:
 
 
 def read_ply(path: StrPath) -> ScanTuple:
-    """Read the vertices of a PLY file into a scan; errors name the file."""
+    """Read the vertices of a PLY file into a scan; errors name the file.
+
+    Every element the header declares must be in the body, and nothing more: binary data
+    must end exactly where the last element does, ascii data hold one line per item.
+    """
     where = os.fspath(path)
-    raw = _read_bytes(path)
+    raw = read_regular(path)
     head = _parse_header(where, raw)
     pose = _viewpoint(where, head.viewpoint)
     index = next((i for i, e in enumerate(head.elements) if e.name == "vertex"), None)
@@ -103,13 +109,15 @@ def read_ply(path: StrPath) -> ScanTuple:
         raise ScanFormatError(f"{where}: vertex property '{duplicate}' appears twice")
     _require_fields(where, names)
     endian = _FORMATS[head.format] or "<"
-    dtype = np.dtype([(f"c{i}", endian + p.code) for i, p in enumerate(vertex.properties)])
     n = vertex.count
     if head.format == "ascii":
+        body = raw[head.offset :]
         try:
-            text = raw[head.offset :].decode("ascii")
+            text = body.decode("ascii")
         except UnicodeDecodeError:
             raise ScanFormatError(f"{where}: ascii data holds non-text bytes") from None
+        _check_ascii_lines(where, head, body)
+        dtype = np.dtype([(f"c{i}", endian + p.code) for i, p in enumerate(vertex.properties)])
         # One line per item in ascii PLY, so earlier elements are skipped by line count.
         skip = sum(e.count for e in head.elements[:index])
         records = _parse_ascii(where, text, dtype, names, head.lines + 1, skip, n)
@@ -118,15 +126,10 @@ def read_ply(path: StrPath) -> ScanTuple:
                 f"{where}: truncated ascii data (expected {n} vertices, found {len(records)})"
             )
     else:
-        start = head.offset
-        for element in head.elements[:index]:
-            start = _skip_element(where, raw, start, element, endian)
-        expected, found = n * dtype.itemsize, len(raw) - start
-        if found < expected:
-            raise ScanFormatError(
-                f"{where}: truncated binary data (expected {expected} bytes, found {found})"
-            )
+        start = _vertex_offset(where, raw, head, index, endian)
+        dtype = np.dtype([(f"c{i}", endian + p.code) for i, p in enumerate(vertex.properties)])
         records = np.frombuffer(raw, dtype, count=n, offset=start)
+        _check_byte_order(where, head.format, records, names)
     columns: dict[str, NDArray[Any]] = {}
     for i, name in enumerate(names):
         col = records[f"c{i}"]
@@ -134,26 +137,153 @@ def read_ply(path: StrPath) -> ScanTuple:
     return _scan_from_columns(where, columns, pose)
 
 
+def _check_ascii_lines(where: str, head: _Header, body: bytes) -> None:
+    """One line per declared item of every element, before any of them is parsed."""
+    expected = sum(e.count for e in head.elements)
+    found = count_text_rows(body)
+    if found == expected:
+        return
+    declared = ", ".join(f"{e.count} {e.name}" for e in head.elements)
+    if found < expected:
+        raise ScanFormatError(
+            f"{where}: truncated ascii data (expected {expected} lines: {declared}; found {found})"
+        )
+    raise ScanFormatError(
+        f"{where}: {found - expected} lines of trailing data after the declared elements "
+        f"(expected {expected} lines: {declared}; found {found})"
+    )
+
+
+def _vertex_offset(where: str, raw: bytes, head: _Header, index: int, endian: str) -> int:
+    """Byte offset of the vertices, after every element of the binary body has been found
+    where the header says and the body has been checked to end with the last one."""
+    pos, start = head.offset, head.offset
+    for i, element in enumerate(head.elements):
+        if i != index:
+            pos = _skip_element(where, raw, pos, element, endian)
+            continue
+        start = pos
+        expected = element.count * sum(int(p.code[1]) for p in element.properties)
+        if expected > len(raw) - pos:
+            raise ScanFormatError(
+                f"{where}: truncated binary data (expected {expected} bytes, "
+                f"found {len(raw) - pos})"
+            )
+        pos += expected
+    check_exact_size(where, "binary data", pos - head.offset, len(raw) - head.offset)
+    return start
+
+
 def _skip_element(where: str, raw: bytes, start: int, element: _Element, endian: str) -> int:
-    """Byte offset just past a binary element that comes before the vertices."""
+    """Byte offset just past a binary element other than the vertices."""
+    left = len(raw) - start
+    scalar = sum(int(p.code[1]) for p in element.properties if not p.count_code)
     if element.is_scalar():
-        end = start + element.count * sum(int(p.code[1]) for p in element.properties)
+        end = start + element.count * scalar
     else:
-        # Items of list elements differ in length: walk them (rare; faces follow vertices).
-        end = start
-        try:
-            for _ in range(element.count):
-                for prop in element.properties:
-                    if prop.count_code:
-                        length = np.frombuffer(raw, endian + prop.count_code, 1, end)[0]
-                        end += int(prop.count_code[1]) + int(length) * int(prop.code[1])
-                    else:
-                        end += int(prop.code[1])
-        except ValueError:
-            end = len(raw) + 1
-    if end > len(raw):
-        raise ScanFormatError(f"{where}: truncated binary data in element '{element.name}'")
+        # Each item holds at least its scalars and its lists' lengths: a count that the
+        # rest of the file cannot hold is refused before the items are walked.
+        least = element.count * (scalar + sum(int(p.count_code[1]) for p in element.properties))
+        if least > left:
+            raise ScanFormatError(
+                f"{where}: truncated binary data in element '{element.name}' ({element.count} "
+                f"items need at least {least} bytes, found {left})"
+            )
+        props = element.properties
+        end = int(
+            _walk_items(
+                np.frombuffer(raw, np.uint8),
+                start,
+                element.count,
+                np.array([int(p.code[1]) for p in props], np.int64),
+                np.array([int(p.count_code[1]) if p.count_code else 0 for p in props], np.int64),
+                np.array([p.count_code.startswith("i") for p in props], np.bool_),
+                endian == ">",
+            )
+        )
+        if end == -2:
+            raise ScanFormatError(f"{where}: negative list length in element '{element.name}'")
+    if end < 0 or end > len(raw):
+        raise ScanFormatError(
+            f"{where}: truncated binary data in element '{element.name}' "
+            f"({element.count} items, {left} bytes left)"
+        )
     return end
+
+
+def _walk_items_kernel(
+    buf: NDArray[np.uint8],
+    start: int,
+    count: int,
+    sizes: NDArray[np.int64],
+    count_sizes: NDArray[np.int64],
+    signed: NDArray[np.bool_],
+    big: bool,
+) -> int:
+    """End of ``count`` items of properties ``sizes`` (a list's entry size where
+    ``count_sizes`` > 0: its length prefix), or -1 past the end, -2 a negative length."""
+    pos, n = start, buf.shape[0]
+    for _ in range(count):
+        for j in range(sizes.shape[0]):
+            cs = count_sizes[j]
+            if cs == 0:
+                pos += sizes[j]
+                continue
+            if pos + cs > n:
+                return -1
+            length = 0
+            for b in range(cs):
+                length = (length << 8) | int(buf[pos + (b if big else cs - 1 - b)])
+            if signed[j] and length >= 1 << (8 * cs - 1):
+                return -2
+            pos += cs + length * sizes[j]
+        if pos > n:
+            return -1
+    return pos
+
+
+_walk_items: Callable[..., int] = numba.njit(cache=True, nogil=True)(_walk_items_kernel)
+
+#: Byte order leaves the size alone, so it is judged from the coordinates. A coordinate is
+#: plausible when it is 0, or finite with 1e-20 <= |v| <= 1e12 (m, or any unit a scan is
+#: kept in). A float read in the wrong byte order takes its exponent from the low bits of
+#: the mantissa, which are noise in a measured value: most coordinates become implausible,
+#: while swapped back every one is plausible. A file is refused when fewer than half of its
+#: coordinates are plausible as declared and at least 99 % in the other byte order. Data
+#: that is implausible both ways (noise, NaN for missing returns) is no evidence either way,
+#: and fewer than 100 points are too few to judge.
+_PLAUSIBLE = (1e-20, 1e12)
+_JUDGED_POINTS = 100
+_SAMPLE = 4096
+
+
+def _check_byte_order(where: str, fmt: str, records: NDArray[Any], names: list[str]) -> None:
+    if len(records) < _JUDGED_POINTS:
+        return
+    step = max(1, len(records) // _SAMPLE)  # a spread sample judges as well as the whole
+    cols = [records[f"c{names.index(a)}"][::step] for a in "xyz"]
+    if any(c.dtype.kind != "f" for c in cols):
+        return  # integer coordinates are plausible in either order
+    declared = _plausible_share(cols)
+    if declared >= 0.5:
+        return
+    swapped = _plausible_share([c.view(c.dtype.newbyteorder()) for c in cols])
+    if swapped >= 0.99:
+        other = "binary_big_endian" if fmt == "binary_little_endian" else "binary_little_endian"
+        raise ScanFormatError(
+            f"{where}: the data is not {fmt}: {100 * declared:.0f} % of the coordinates are "
+            f"plausible as declared, {100 * swapped:.0f} % as {other}"
+        )
+
+
+def _plausible_share(cols: list[NDArray[Any]]) -> float:
+    lo, hi = _PLAUSIBLE
+    total = 0
+    with np.errstate(invalid="ignore", over="ignore"):
+        for c in cols:
+            a = np.abs(c.astype(np.float64))
+            total += int(np.count_nonzero((a == 0) | ((a >= lo) & (a <= hi))))
+    return total / max(1, sum(len(c) for c in cols))
 
 
 def _parse_header(where: str, raw: bytes) -> _Header:
@@ -211,6 +341,10 @@ def _header_line(where: str, head: _Header, number: int, line: str, words: list[
         if len(words) == 3 and words[1] in _TYPES:
             prop = _Property(words[2], _TYPES[words[1]])
         elif len(words) == 5 and words[1] == "list" and {words[2], words[3]} <= _TYPES.keys():
+            if _TYPES[words[2]][0] == "f":
+                raise ScanFormatError(
+                    f"{where}: header line {number}: a list length cannot be '{words[2]}'"
+                )
             prop = _Property(words[4], _TYPES[words[3]], _TYPES[words[2]])
         else:
             unknown = next((w for w in words[1:-1] if w != "list" and w not in _TYPES), None)
@@ -232,6 +366,7 @@ def write_ply(path: StrPath, scan: ScanTuple, binary: bool = True) -> None:
     an (n, k) field becomes k properties ``name_0 ... name_{k-1}``.
     """
     where = os.fspath(path)
+    refuse_empty(where, scan)
     props: list[tuple[str, NDArray[Any]]] = []
     for name, col in _columns_for_write(where, scan):
         parts = (
