@@ -24,7 +24,11 @@ from reflectfilter.errors import ConfigError
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+    # NaN passes no comparison and inf every upper bound it is not checked against: a
+    # non-finite parameter is reported as such, not as out of range (or not at all).
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, validate_default=True, allow_inf_nan=False
+    )
 
 
 class SensorProfile(_Section):
@@ -340,6 +344,11 @@ class Config(_Section):
             text = p.read_text(encoding="utf-8")
         except OSError as exc:
             raise ConfigError(f"{p}: cannot read config ({exc.strerror})") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(
+                f"{p}: config is not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset "
+                f"{exc.start})"
+            ) from None
         return cls.from_yaml_text(text, str(p))
 
     def to_yaml(self) -> str:
