@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import os
+import struct
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -12,7 +15,7 @@ import pytest
 laspy = pytest.importorskip("laspy")
 
 from reflectfilter.cli import main  # noqa: E402
-from reflectfilter.errors import MissingExtraError, ScanFormatError  # noqa: E402
+from reflectfilter.errors import MissingExtraError, OutputError, ScanFormatError  # noqa: E402
 from reflectfilter.io import read_scan, write_scan  # noqa: E402
 from reflectfilter.io.las import (  # noqa: E402
     CLASSIFICATION_CODES,
@@ -83,7 +86,11 @@ def test_pulse_rule_splits_pulses_that_share_a_time() -> None:
 
 @pytest.mark.parametrize("suffix", [".las", ".laz"])
 def test_cli_filter_las_round_trip(
-    scan: ScanTuple, tmp_path: Path, suffix: str, capsys: pytest.CaptureFixture[str]
+    scan: ScanTuple,
+    tmp_path: Path,
+    suffix: str,
+    capsys: pytest.CaptureFixture[str],
+    kit: ModuleType,
 ) -> None:
     src, dst = tmp_path / f"in{suffix}", tmp_path / f"out{suffix}"
     _survey_las(src, scan)
@@ -106,12 +113,27 @@ def test_cli_filter_las_round_trip(
     np.testing.assert_array_equal(back.intensity, original.intensity)
     assert back.beam is not None and _same_partition(back.beam, original.beam)
     np.testing.assert_array_equal(back.fields["gps_time"], original.fields["gps_time"])
-    for axis, name in enumerate(("rx", "ry", "rz")):
-        assert back.fields[name].dtype == np.float32
-        mirrored = want == Label.MIRRORED
-        same = ~mirrored
-        np.testing.assert_allclose(back.fields[name][same], original.xyz[same, axis], atol=1e-3)
-    assert (tmp_path / "o.json").is_file()
+    corrected = np.column_stack([back.fields[name] for name in ("rx", "ry", "rz")])
+    assert all(back.fields[name].dtype == np.float32 for name in ("rx", "ry", "rz"))
+    mirrored = want == Label.MIRRORED
+    assert mirrored.sum() > 100  # the phantoms behind the scene's one mirror
+    np.testing.assert_allclose(corrected[~mirrored], original.xyz[~mirrored], atol=1e-5)
+    # A phantom's corrected position is its reflection across the plane of the object it was
+    # seen through, computed here from the plane in the objects: the scene has one, the
+    # mirror at y = MIRROR_Y (whatever type the checks gave it).
+    doc = json.loads((tmp_path / "o.json").read_text())
+    planes = [np.asarray(o["plane"], np.float64) for o in doc["objects"]]
+    mirror = [
+        q for q in planes if abs(abs(q[1]) - 1) < 1e-3 and abs(abs(q[3]) - kit.MIRROR_Y) < 0.02
+    ]
+    assert len(mirror) == 1, planes
+    normal, d = mirror[0][:3], mirror[0][3]
+    p = original.xyz[mirrored]
+    reflected = p - 2 * (p @ normal + d)[:, None] * normal
+    np.testing.assert_allclose(corrected[mirrored], reflected, atol=1e-5)
+    # Behind the mirror as measured, in front of it (the sensor's side) once corrected.
+    assert (np.sign(p @ normal + d) != np.sign(d)).all()
+    assert (np.sign(corrected[mirrored] @ normal + d) == np.sign(d)).all()
 
 
 def test_write_keeps_beams_viewpoint_and_fields_of_a_non_las_scan(tmp_path: Path) -> None:
@@ -167,3 +189,99 @@ def test_missing_laspy_names_the_extra(
     assert main(["filter", str(src), "-o", str(tmp_path / "out.las")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pip install 'reflectfilter[las]'" in err[0]
+
+
+# --- lies and sizes ------------------------------------------------------------------------
+
+
+def _patched(raw: bytes, offset: int, fmt: str, value: int) -> bytes:
+    out = bytearray(raw)
+    struct.pack_into(fmt, out, offset, value)
+    return bytes(out)
+
+
+def _error_of(path: Path) -> str:
+    with pytest.raises(ScanFormatError) as info:
+        read_las(path)
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: ") and "\n" not in msg, msg
+    return msg
+
+
+@pytest.fixture(scope="module")
+def las_bytes(scan: ScanTuple, tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
+    folder = tmp_path_factory.mktemp("las")
+    out = {}
+    for suffix in (".las", ".laz"):
+        write_scan(folder / f"s{suffix}", scan)
+        out[suffix] = (folder / f"s{suffix}").read_bytes()
+    return out
+
+
+def test_header_sizes_are_checked_against_the_file(
+    las_bytes: dict[str, bytes], scan: ScanTuple, tmp_path: Path
+) -> None:
+    raw = las_bytes[".las"]
+    n = len(scan)
+    path = tmp_path / "x.las"
+    path.write_bytes(raw)
+    assert len(read_las(path)) == n
+    offset, vlrs = struct.unpack_from("<II", raw, 96)
+    record = struct.unpack_from("<H", raw, 105)[0]
+    cases = {
+        raw[:200]: "truncated LAS header (expected 227 bytes, found 200)",
+        raw[:300]: "truncated LAS header (expected 375 bytes, found 300)",
+        _patched(raw, 96, "<I", 10**9): "offset_to_point_data 1000000000 lies outside the file",
+        _patched(raw, 247, "<Q", n + 1): (
+            f"truncated point data ({n + 1} points of {record} bytes) "
+            f"(expected {(n + 1) * record} bytes, found {n * record})"
+        ),
+        _patched(raw, 247, "<Q", n - 1): f"{record} trailing bytes after the point data",
+        _patched(raw, 247, "<Q", 2**64 - 1): "truncated point data",
+        _patched(raw, 107, "<I", n + 1): f"legacy point count {n + 1} contradicts",
+        _patched(raw, 100, "<I", 10**6): "1000000 VLRs need at least 54000000 bytes",
+        _patched(raw, 100, "<I", vlrs + 1): f"VLR {vlrs + 1} of {vlrs + 1} runs into the point",
+        _patched(raw, 105, "<H", 10): "point records of 10 bytes are shorter than point format 6",
+        raw + bytes(7000): "7000 trailing bytes after the point data",
+        raw[: offset + 10]: "truncated point data",
+    }
+    for content, expected in cases.items():
+        path.write_bytes(content)
+        assert expected in _error_of(path)
+
+
+def test_laz_counts_are_checked(
+    las_bytes: dict[str, bytes], scan: ScanTuple, tmp_path: Path
+) -> None:
+    raw = las_bytes[".laz"]
+    n = len(scan)
+    path = tmp_path / "x.laz"
+    for count, expected in ((n + 1, "not a readable LAS/LAZ file"), (10**12, "LAZ chunks")):
+        path.write_bytes(_patched(raw, 247, "<Q", count))
+        assert expected in _error_of(path)
+    offset = struct.unpack_from("<I", raw, 96)[0]
+    path.write_bytes(_patched(raw, offset, "<q", 10**12))
+    assert "LAZ chunk table at 1000000000000 lies outside the file" in _error_of(path)
+    path.write_bytes(raw[: len(raw) // 2])
+    assert _error_of(path)
+
+
+def test_special_files_are_refused(tmp_path: Path) -> None:
+    fifo = tmp_path / "fifo.las"
+    os.mkfifo(fifo)
+    assert _error_of(fifo).endswith("not a regular file (a FIFO); only files are read")
+    zero = tmp_path / "zero.laz"
+    zero.symlink_to("/dev/zero")
+    assert "not a regular file (a character device)" in _error_of(zero)
+
+
+def test_an_empty_scan_is_not_written(tmp_path: Path) -> None:
+    with pytest.raises(OutputError, match="a scan with no points is not written"):
+        write_scan(tmp_path / "e.las", ScanTuple.from_arrays(np.zeros((0, 3))))
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_laz_output_is_compressed(las_bytes: dict[str, bytes]) -> None:
+    las, laz = las_bytes[".las"], las_bytes[".laz"]
+    assert las[104] == 6 and laz[104] & 0x80  # point format 6, the compressed bit on LAZ
+    assert len(laz) < len(las) / 2

@@ -474,3 +474,111 @@ def test_lzf_garbage_never_crashes(packed: bytes, size: int) -> None:
         assert str(exc).startswith("corrupted LZF data")
     else:
         assert len(out) == size
+
+
+# --- lies and sizes ------------------------------------------------------------------------
+
+
+def _binary_file(n: int, declared: int | None = None, data: str = "binary") -> bytes:
+    """A PCD of ``n`` points x = i, declaring ``declared`` (default n) in WIDTH and POINTS."""
+    rec = np.zeros(
+        n, np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("i", "<f4"), ("e", "u1")])
+    )
+    rec["x"] = np.arange(n)
+    rec["e"] = 1
+    head = header(*CORE, n if declared is None else declared, data)
+    if data == "binary":
+        return head + rec.tobytes()
+    columns = b"".join(rec[name].tobytes() for name in rec.dtype.names or ())
+    packed = lzf_compress(columns)
+    return head + struct.pack("<II", len(packed), len(columns)) + packed
+
+
+@pytest.mark.parametrize("data", ["ascii", "binary", "binary_compressed"])
+@pytest.mark.parametrize("count", [2**31, 2**32, 2**63, 2**31 - 1])
+def test_a_huge_count_is_a_clean_error(tmp_path: Path, data: str, count: int) -> None:
+    head = header(*CORE, 2, data, counts=f"1 1 1 {count} 1")  # COUNT of intensity
+    body = b"0 0 0 1 1\n0 0 0 1 1\n" if data == "ascii" else bytes(40)
+    msg = error_of(put(tmp_path, head + body))  # one line naming the file, nothing else
+    if count >= 2**31:
+        assert msg.endswith(f"field 'intensity' has COUNT {count} (expected 1 to {2**31 - 1})")
+
+
+def test_count_out_of_range(tmp_path: Path) -> None:
+    head = header(*CORE, 1, "binary", counts=f"1 1 1 1 {2**31}")
+    msg = error_of(put(tmp_path, head + bytes(17)))
+    assert msg.endswith(f"field 'echo' has COUNT {2**31} (expected 1 to {2**31 - 1})")
+
+
+@pytest.mark.parametrize("data", ["binary", "binary_compressed"])
+def test_width_and_points_100_short_of_the_data_is_refused(tmp_path: Path, data: str) -> None:
+    msg = error_of(put(tmp_path, _binary_file(500, 400, data)))
+    if data == "binary":
+        assert msg.endswith(
+            "1700 trailing bytes after the binary data (expected 6800 bytes, found 8500)"
+        )
+    else:
+        assert "uncompressed size 8500 does not match 400 points of 17 bytes" in msg
+
+
+@pytest.mark.parametrize("data", ["binary", "binary_compressed"])
+def test_trailing_garbage_is_refused(tmp_path: Path, data: str) -> None:
+    good = _binary_file(50, data=data)
+    assert read_pcd(put(tmp_path, good)).xyz[:, 0].tolist() == list(range(50))
+    msg = error_of(put(tmp_path, good + bytes(7000)))
+    assert "7000 trailing bytes after the" in msg
+
+
+def test_ascii_rows_must_match_points(tmp_path: Path) -> None:
+    head = header(*CORE, 3, "ascii")
+    rows = b"1 2 3 4 1\n" * 3
+    assert len(read_pcd(put(tmp_path, head + rows + b"\n  \n"))) == 3  # blank lines are no rows
+    assert error_of(put(tmp_path, head + rows + b"1 2 3 4 1\n")).endswith(
+        "expected 3 points, found 4 rows"
+    )
+    huge = header(*CORE, 10**12, "ascii")
+    assert error_of(put(tmp_path, huge + rows)).endswith(
+        "expected 1000000000000 points, found 3 rows"
+    )
+
+
+def test_compressed_sizes_are_checked_against_the_file(tmp_path: Path) -> None:
+    good = _binary_file(20, data="binary_compressed")
+    at = good.index(b"DATA binary_compressed\n") + len(b"DATA binary_compressed\n")
+    packed, size = struct.unpack_from("<II", good, at)
+    body = good[at + 8 :]
+
+    def with_sizes(p: int, u: int) -> bytes:
+        return good[:at] + struct.pack("<II", p, u) + body
+
+    assert f"1 trailing bytes after the binary_compressed data (expected {packed - 1}" in error_of(
+        put(tmp_path, with_sizes(packed - 1, size))
+    )
+    assert "truncated binary_compressed data" in error_of(
+        put(tmp_path, with_sizes(packed + 1, size))
+    )
+    # 20 points of 17 bytes declared by 3 bytes of LZF: more than LZF can expand to.
+    tiny = header(*CORE, 20, "binary_compressed") + struct.pack("<II", 3, 340) + b"\x02abc"[:3]
+    assert "3 bytes of LZF data cannot decode to the 340 bytes" in error_of(put(tmp_path, tiny))
+
+
+def test_special_files_are_refused_before_reading(tmp_path: Path) -> None:
+    import os
+
+    fifo = tmp_path / "fifo.pcd"
+    os.mkfifo(fifo)
+    assert error_of(fifo).endswith("not a regular file (a FIFO); only files are read")
+    zero = tmp_path / "zero.pcd"
+    zero.symlink_to("/dev/zero")
+    assert error_of(zero).endswith("not a regular file (a character device); only files are read")
+    folder = tmp_path / "folder.pcd"
+    folder.mkdir()
+    assert error_of(folder).endswith("not a regular file (a folder); only files are read")
+
+
+def test_an_empty_scan_is_not_written(tmp_path: Path) -> None:
+    empty = ScanTuple.from_arrays(np.zeros((0, 3)))
+    for data in ("ascii", "binary", "binary_compressed"):
+        with pytest.raises(OutputError, match=r"e\.pcd: a scan with no points is not written"):
+            write_pcd(tmp_path / "e.pcd", empty, data)  # type: ignore[arg-type]
+    assert list(tmp_path.iterdir()) == []

@@ -359,3 +359,131 @@ def test_reading_is_dispatched_by_suffix(tmp_path: Path) -> None:
     path = put(tmp_path, ASCII, "SCAN.PLY")
     got: Any = read_scan(path)
     assert len(got) == 3
+
+
+# --- lies and sizes ------------------------------------------------------------------------
+
+
+def _lidar_like(n: int = 500) -> ScanTuple:
+    """Points of a room a few metres across, as a scanner measures them (mm noise)."""
+    rng = np.random.default_rng(4)
+    xyz = rng.uniform(-6, 6, (n, 3)) + rng.normal(0, 0.003, (n, 3))
+    return ScanTuple.from_arrays(
+        xyz, intensity=rng.uniform(0, 4000, n), echo=np.ones(n), beam=np.arange(n)
+    )
+
+
+def _binary_ply(tmp_path: Path, scan: ScanTuple) -> tuple[bytes, bytes]:
+    path = tmp_path / "src.ply"
+    write_ply(path, scan)
+    raw = path.read_bytes()
+    end = raw.index(b"end_header\n") + len(b"end_header\n")
+    return raw[:end], raw[end:]
+
+
+def test_half_the_vertices_declared_is_refused(tmp_path: Path) -> None:
+    head, body = _binary_ply(tmp_path, _lidar_like(500))
+    lied = head.replace(b"element vertex 500", b"element vertex 250")
+    msg = error_of(put(tmp_path, lied + body))
+    assert msg.endswith(
+        f"{len(body) // 2} trailing bytes after the binary data "
+        f"(expected {len(body) // 2} bytes, found {len(body)})"
+    )
+    assert "7000 trailing bytes" in error_of(put(tmp_path, head + body + bytes(7000)))
+
+
+def test_declared_faces_must_be_there(tmp_path: Path) -> None:
+    head, body = _binary_ply(tmp_path, _lidar_like(200))
+    for count in (1, 10**12):
+        faces = f"element face {count}\nproperty list uchar int vertex_indices\nend_header\n"
+        lied = head.replace(b"end_header\n", faces.encode())
+        msg = error_of(put(tmp_path, lied + body))
+        assert "truncated binary data in element 'face'" in msg
+    # Faces that are there are walked and accounted for; one more byte is not.
+    faces = b"element face 2\nproperty list uchar int vertex_indices\nend_header\n"
+    data = struct.pack("<B3i", 3, 0, 1, 2) + struct.pack("<B4i", 4, 0, 1, 2, 3)
+    ok = head.replace(b"end_header\n", faces) + body + data
+    assert len(read_ply(put(tmp_path, ok))) == 200
+    assert "1 trailing bytes" in error_of(put(tmp_path, ok + b"\x00"))
+    negative = head.replace(b"end_header\n", faces.replace(b"uchar", b"char")) + body
+    assert "negative list length" in error_of(put(tmp_path, negative + b"\xff" + bytes(40)))
+
+
+def test_a_float_list_length_is_refused(tmp_path: Path) -> None:
+    text = ASCII.replace("property list uchar int", "property list float int")
+    assert "a list length cannot be 'float'" in error_of(put(tmp_path, text))
+
+
+def test_ascii_counts_are_checked_before_anything_is_allocated(tmp_path: Path) -> None:
+    huge = ASCII.replace("element vertex 3", "element vertex 1000000000000")
+    assert error_of(put(tmp_path, huge)).endswith(
+        "truncated ascii data (expected 1000000000002 lines: 1000000000000 vertex, 2 face; found 5)"
+    )
+    faces = ASCII.replace("element face 2", "element face 1000000000000")
+    assert "truncated ascii data" in error_of(put(tmp_path, faces))
+    more = ASCII + "3 0 1 2\n"
+    assert error_of(put(tmp_path, more)).endswith(
+        "1 lines of trailing data after the declared elements (expected 5 lines: 3 vertex, "
+        "2 face; found 6)"
+    )
+    assert len(read_ply(put(tmp_path, ASCII + "\n \n"))) == 3  # blank lines are no items
+
+
+def test_an_ascii_body_declared_binary_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "a.ply"
+    write_ply(path, _lidar_like(300), binary=False)
+    text = path.read_bytes()
+    for fmt in (b"binary_little_endian", b"binary_big_endian"):
+        msg = error_of(put(tmp_path, text.replace(b"format ascii", b"format " + fmt)))
+        assert "binary data (expected" in msg
+
+
+@pytest.mark.parametrize("width", [np.float32, np.float64])
+def test_little_endian_data_declared_big_endian_is_refused(tmp_path: Path, width: type) -> None:
+    scan = _lidar_like(300)
+    scan = ScanTuple.from_arrays(
+        scan.xyz.astype(width).astype(np.float64), intensity=scan.intensity, echo=scan.echo
+    )
+    head, body = _binary_ply(tmp_path, scan)
+    assert len(read_ply(put(tmp_path, head + body))) == 300
+    lied = head.replace(b"binary_little_endian", b"binary_big_endian")
+    msg = error_of(put(tmp_path, lied + body))
+    assert "the data is not binary_big_endian" in msg and "% as binary_little_endian" in msg
+    # The same values written big-endian, and declared so, read back.
+    big = _big_endian_copy(head, body, scan)
+    np.testing.assert_array_equal(read_ply(put(tmp_path, big)).xyz, scan.xyz)
+
+
+def _big_endian_copy(head: bytes, body: bytes, scan: ScanTuple) -> bytes:
+    fields = [line.split()[1:] for line in head.split(b"\n") if line.startswith(b"property")]
+    codes = {b"float": "f4", b"double": "f8", b"uchar": "u1", b"int": "i4"}
+    dtype = np.dtype([(name.decode(), "<" + codes[t]) for t, name in fields])
+    rec = np.frombuffer(body, dtype)
+    swapped = rec.astype(dtype.newbyteorder(">"))
+    return head.replace(b"binary_little_endian", b"binary_big_endian") + swapped.tobytes()
+
+
+def test_noise_is_not_judged_by_byte_order(tmp_path: Path) -> None:
+    """Values implausible in both byte orders (NaN clouds, random bits) are no evidence."""
+    rng = np.random.default_rng(2)
+    n = 300
+    bits = rng.integers(0, 2**32, (n, 3), dtype=np.uint64).astype(np.uint32).view(np.float32)
+    with np.errstate(invalid="ignore"):  # signalling NaNs among the bits
+        xyz = bits.astype(np.float64)
+    noise = ScanTuple.from_arrays(xyz, intensity=np.zeros(n), echo=np.ones(n))
+    head, body = _binary_ply(tmp_path, noise)
+    np.testing.assert_array_equal(read_ply(put(tmp_path, head + body)).xyz, noise.xyz)
+    nan = ScanTuple.from_arrays(np.full((n, 3), np.nan), intensity=np.zeros(n), echo=np.ones(n))
+    head, body = _binary_ply(tmp_path, nan)
+    assert len(read_ply(put(tmp_path, head + body))) == n
+
+
+def test_special_files_are_refused(tmp_path: Path) -> None:
+    import os
+
+    fifo = tmp_path / "fifo.ply"
+    os.mkfifo(fifo)
+    assert error_of(fifo).endswith("not a regular file (a FIFO); only files are read")
+    zero = tmp_path / "zero.ply"
+    zero.symlink_to("/dev/zero")
+    assert "not a regular file (a character device)" in error_of(zero)

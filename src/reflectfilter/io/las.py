@@ -451,8 +451,10 @@ def write_las(path: StrPath, scan: ScanTuple, *, compress: bool | None = None) -
             continue
         _add_extra(las, laspy, where, name, arr)
     try:
-        with atomic_write(where) as tmp:
-            las.write(str(tmp), do_compress=compress)
+        # A file object, not a name: laspy picks compression by a name's suffix, and the
+        # temporary file's is .tmp.
+        with atomic_write(where) as tmp, open(tmp, "wb") as fh:
+            las.write(fh, do_compress=compress)
     except (OutputError, MissingExtraError):
         raise
     except Exception as exc:  # laspy: no LAZ backend, or a value out of a field's range
