@@ -2,7 +2,7 @@
 
 Run ``python -m benchmarks.corrupt`` (or ``python benchmarks/corrupt.py``) from the
 repository root. A simulated scan is written as binary, ascii and binary_compressed PCD,
-binary and ascii PLY, and LAS; each is then truncated, padded with trailing bytes, given
+binary and ascii PLY, and LAS and LAZ; each is then truncated, padded with trailing bytes, given
 headers that lie about counts, sizes, types, format and byte order, flipped byte by byte,
 and put behind a FIFO or a device. Every variant is filtered by a fresh process with a
 timeout, and the table counts:
@@ -41,7 +41,7 @@ from reflectfilter.io import write_scan
 from reflectfilter.sim import load_scene, simulate
 
 _RUN = "import sys; from reflectfilter.cli import main; sys.exit(main(sys.argv[1:]))"
-_FORMATS = ("pcd-binary", "pcd-ascii", "pcd-compressed", "ply-binary", "ply-ascii", "las")
+_FORMATS = ("pcd-binary", "pcd-ascii", "pcd-compressed", "ply-binary", "ply-ascii", "las", "laz")
 
 
 @dataclass(frozen=True)
@@ -92,6 +92,7 @@ def base_files(folder: Path) -> dict[str, bytes]:
         ("ply-binary", "b.ply", "binary"),
         ("ply-ascii", "a.ply", "ascii"),
         ("las", "l.las", "binary"),
+        ("laz", "z.laz", "binary"),
     ):
         write_scan(folder / name, scan, data=data)  # type: ignore[arg-type]
         out[fmt] = (folder / name).read_bytes()
@@ -431,6 +432,20 @@ def las_variants(raw: bytes, n: int) -> Iterator[Variant]:
     )
 
 
+def laz_variants(raw: bytes, n: int) -> Iterator[Variant]:
+    f, s = "laz", ".laz"
+    offset = struct.unpack_from("<I", raw, 96)[0]
+    for label, cut in {"inside-header": 200, "header-only": offset, "half": len(raw) // 2}.items():
+        yield Variant(f, "truncated", label, s, raw[:cut])
+    yield Variant(f, "truncated", "chunk-table-cut", s, raw[:-6])
+    for label, value in {"n+1": n + 1, "n-1": n - 1, "double": 2 * n, "1e12": 10**12}.items():
+        yield Variant(f, "count", f"points={label}", s, _patch(raw, 247, "<Q", value))
+    yield Variant(f, "offset", "chunk-table-offset=1e12", s, _patch(raw, offset, "<q", 10**12))
+    yield Variant(f, "offset", "offset_to_point_data=1e9", s, _patch(raw, 96, "<I", 10**9))
+    yield Variant(f, "vlr", "vlr-count=1e6", s, _patch(raw, 100, "<I", 10**6))
+    yield Variant(f, "format", "compressed-bit-cleared", s, _patch(raw, 104, "<B", raw[104] & 0x3F))
+
+
 def flip_variants(fmt: str, suffix: str, raw: bytes, header: int, count: int) -> Iterator[Variant]:
     """Random bytes set to random values, half in the header, half in the body: a flip may
     give a valid file with other values, so these may be accepted (never crash)."""
@@ -467,10 +482,11 @@ def variants(folder: Path, flips: int) -> list[Variant]:
     for fmt in ("ply-binary", "ply-ascii"):
         out.extend(ply_variants(fmt, files[fmt], n))
     out.extend(las_variants(files["las"], n))
+    out.extend(laz_variants(files["laz"], n))
     for fmt in _FORMATS:
         raw = files[fmt]
-        if fmt == "las":
-            header, suffix = struct.unpack_from("<I", raw, 96)[0], ".las"
+        if fmt in ("las", "laz"):
+            header, suffix = struct.unpack_from("<I", raw, 96)[0], "." + fmt
         else:
             marker = b"DATA" if fmt.startswith("pcd") else b"end_header"
             header, suffix = _body_start(raw, marker), "." + fmt[:3]

@@ -114,8 +114,11 @@ def count_text_rows(body: bytes) -> int:
 
 
 def refuse_empty(where: str, scan: Sized) -> None:
-    """Writers refuse a scan with no points: every reader refuses such a file, and the
-    filter refuses such a scan, so a file that reads back is only written with points."""
+    """Writers refuse a scan with no points, so that every file written reads back.
+
+    An empty scan is an error at the filter; the readers refuse it with a line that names
+    the file (the filter's own error cannot: it gets arrays), so they keep refusing it and
+    the writers do not write what they would refuse."""
     if len(scan) == 0:
         raise OutputError(
             f"{where}: a scan with no points is not written (scans without points are "

@@ -392,7 +392,8 @@ def write_las(path: StrPath, scan: ScanTuple, *, compress: bool | None = None) -
 
     A ``label`` field (as :meth:`reflectfilter.pipeline.Result.labelled_scan` adds) goes to
     the classification field with the documented codes; ``rx ry rz`` and other fields to
-    extra bytes. Intensity is rounded to the LAS uint16 range.
+    extra bytes. Intensity is rounded to the LAS uint16 range. A scan with no points is
+    refused (:func:`reflectfilter.io.guard.refuse_empty`).
     """
     laspy = _laspy()
     where = os.fspath(path)

@@ -293,7 +293,8 @@ def write_pcd(path: StrPath, scan: ScanTuple, data: DataKind = "binary") -> None
     """Write a scan as PCD v0.7; ``data`` is ``ascii``, ``binary`` or ``binary_compressed``.
 
     Values come back exactly from :func:`read_pcd` (see ``_columns_for_write`` for the
-    field types). A scan with no points is refused (see :func:`refuse_empty`).
+    field types). A scan with no points is refused
+    (:func:`reflectfilter.io.guard.refuse_empty`).
     """
     where = os.fspath(path)
     if data not in _DATA_KINDS:

@@ -363,7 +363,8 @@ def write_ply(path: StrPath, scan: ScanTuple, binary: bool = True) -> None:
 
     Values come back exactly from :func:`read_ply`. PLY has no 64-bit integers: such a
     field is written as ``int``/``uint`` when it fits, else as ``double`` when that is exact;
-    an (n, k) field becomes k properties ``name_0 ... name_{k-1}``.
+    an (n, k) field becomes k properties ``name_0 ... name_{k-1}``. A scan with no points is
+    refused (:func:`reflectfilter.io.guard.refuse_empty`).
     """
     where = os.fspath(path)
     refuse_empty(where, scan)
