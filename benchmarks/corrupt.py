@@ -565,11 +565,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--flips", type=int, default=20, help="random flips per format")
     parser.add_argument("--timeout", type=float, default=120.0, help="seconds per variant")
     parser.add_argument("--keep", type=Path, default=None, help="keep the variants here")
+    parser.add_argument("--only", default=None, help="one format (pcd-binary, ..., las, laz)")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="corrupt-") as tmp:
         folder = args.keep or Path(tmp)
         folder.mkdir(parents=True, exist_ok=True)
-        todo = variants(folder, args.flips)
+        todo = [v for v in variants(folder, args.flips) if args.only in (None, v.fmt)]
         start = time.perf_counter()
         with ThreadPoolExecutor(max(1, args.jobs)) as pool:
             outcomes = list(

@@ -256,7 +256,11 @@ def test_laz_counts_are_checked(
     raw = las_bytes[".laz"]
     n = len(scan)
     path = tmp_path / "x.laz"
-    for count, expected in ((n + 1, "not a readable LAS/LAZ file"), (10**12, "LAZ chunks")):
+    for count, expected in (
+        (n + 1, f"the header declares {n + 1} points, the LAZ data {n}"),
+        (n - 1, f"the header declares {n - 1} points, the LAZ data {n}"),
+        (10**12, "LAZ chunks"),
+    ):
         path.write_bytes(_patched(raw, 247, "<Q", count))
         assert expected in _error_of(path)
     offset = struct.unpack_from("<I", raw, 96)[0]

@@ -219,7 +219,7 @@ def _check_layout(where: str, fh: BinaryIO) -> int:
             f"{_RECORD_SIZES[kind]}"
         )
     if point_format & 0xC0:  # LAZ: bit 7 (and 6) mark compressed records
-        _check_chunks(where, fh, size, offset, count, laszip)
+        _check_chunks(where, fh, size, offset, count, record, kind >= 6, laszip)
         return int(count)
     end = evlr_start or size
     if not offset <= end <= size:
@@ -255,10 +255,18 @@ def _check_vlrs(where: str, fh: BinaryIO, start: int, end: int, count: int) -> b
 
 
 def _check_chunks(
-    where: str, fh: BinaryIO, size: int, offset: int, count: int, laszip: bytes | None
+    where: str,
+    fh: BinaryIO,
+    size: int,
+    offset: int,
+    count: int,
+    record: int,
+    layered: bool,
+    laszip: bytes | None,
 ) -> None:
-    """A LAZ file's points come in chunks of a fixed number of points (the laszip VLR says
-    how many; the chunk table how many chunks): the count must fill the last one."""
+    """A LAZ file's points come in chunks (the laszip VLR says how many points each holds,
+    the chunk table how many chunks there are): the count must fill the last one, and be
+    the points the chunks hold where the file says (:func:`_laz_points`)."""
     if laszip is None:
         raise ScanFormatError(f"{where}: compressed point format without a laszip VLR")
     if len(laszip) < 16 or offset + 8 > size:
@@ -273,12 +281,48 @@ def _check_chunks(
         raise ScanFormatError(f"{where}: LAZ chunk table at {table} lies outside the file")
     fh.seek(table)
     _, chunks = struct.unpack("<II", fh.read(8))
-    if chunk_size == 0xFFFFFFFF:  # chunks of varying size: the decoder checks each one
-        return
-    if not (chunks - 1) * chunk_size < count <= chunks * chunk_size and (count or chunks):
+    if chunk_size != 0xFFFFFFFF and not (
+        (chunks - 1) * chunk_size < count <= chunks * chunk_size or count == chunks == 0
+    ):
         raise ScanFormatError(
             f"{where}: {count} points do not fill {chunks} LAZ chunks of {chunk_size} points"
         )
+    held = _laz_points(where, fh, offset, record, layered, laszip)
+    if held is not None and held != count:
+        raise ScanFormatError(f"{where}: the header declares {count} points, the LAZ data {held}")
+
+
+def _laz_points(
+    where: str, fh: BinaryIO, offset: int, record: int, layered: bool, laszip: bytes
+) -> int | None:
+    """Points the chunks of a LAZ file hold, when the file says (None: it does not).
+
+    The chunk table gives each chunk's bytes (and points, for chunks of varying size).
+    Chunks of a fixed size are full but the last; in the layered formats (6-10) every
+    chunk starts with its first record, uncompressed, and then its number of points.
+    """
+    try:
+        import lazrs
+    except ImportError:  # reading it will say which extra is missing
+        return None
+    fh.seek(offset)
+    try:
+        entries = [(int(p), int(b)) for p, b in lazrs.read_chunk_table(fh, lazrs.LazVlr(laszip))]
+    except Exception as exc:  # lazrs raises its own error and OSError on a broken table
+        text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ScanFormatError(f"{where}: unreadable LAZ chunk table ({text})") from None
+    if not entries:
+        return 0
+    sizes = {p for p, _ in entries[:-1]}
+    if len(sizes) > 1 or not layered:
+        return sum(p for p, _ in entries) if len(sizes) > 1 else None
+    last = offset + 8 + sum(b for _, b in entries[:-1])
+    fh.seek(last + record)
+    head = fh.read(4)
+    if len(head) < 4:
+        raise ScanFormatError(f"{where}: truncated LAZ data (the last chunk is missing)")
+    (points,) = struct.unpack("<I", head)
+    return entries[0][0] * (len(entries) - 1) + int(points)
 
 
 def _viewpoint_of(las: Any) -> Pose | None:
