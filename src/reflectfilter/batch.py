@@ -48,15 +48,15 @@ _filters: dict[tuple[str | None, str | None], PreFilter] = {}
 def prefilter_for(config: Path | None, profile: str | None) -> PreFilter:
     """The pre-filter of a YAML configuration and a sensor profile, made once per process.
 
-    Keyed by the YAML's text too, not its path alone: a file edited between two runs in one
+    Keyed by the YAML's bytes too, not its path alone: a file edited between two runs in one
     process (tests, a notebook) is read anew.
     """
     try:
-        text = None if config is None else config.read_text(encoding="utf-8")
+        content = None if config is None else config.read_bytes()
     except OSError:
         load_config(config, profile)  # raises the ConfigError that names the file
         raise
-    key = (None if config is None else f"{config}\n{text}", profile)
+    key = (None if config is None else f"{config}\n{content!r}", profile)
     if key not in _filters:
         _filters[key] = PreFilter(load_config(config, profile))
     return _filters[key]

@@ -105,10 +105,7 @@ def load_config(path: Path | None, profile: str | None = None) -> Config:
         return user
     # Only what the file sets overrides the profile: the file's values win, the profile's
     # stay where the file says nothing.
-    import yaml
-
-    data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    return cfg.updated(**data)
+    return cfg.updated(**user.model_dump(exclude_unset=True))
 
 
 def config_for(path: Path | None, profile: str | None) -> Callable[[ScanTuple], Config]:

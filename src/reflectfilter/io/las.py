@@ -52,6 +52,8 @@ from numpy.typing import NDArray
 
 from reflectfilter.errors import MissingExtraError, OutputError, ScanDataError, ScanFormatError
 from reflectfilter.io.atomic import StrPath, atomic_write
+from reflectfilter.io.guard import open_regular, refuse_empty
+from reflectfilter.io.las_layout import check_layout
 from reflectfilter.labels import Label
 from reflectfilter.scan import Pose, ScanTuple
 
@@ -182,17 +184,21 @@ def read_las(path: StrPath, viewpoint: Pose | None = None) -> ScanTuple:
     """
     laspy = _laspy()
     where = os.fspath(path)
-    try:
-        las = laspy.read(where)
-    except FileNotFoundError:
-        raise ScanFormatError(f"{where}: no such file") from None
-    except OSError as exc:
-        raise ScanFormatError(f"{where}: cannot read ({exc.strerror or exc})") from None
-    except Exception as exc:  # laspy raises LaspyException and plain errors on bad data
-        raise _open_error(where, exc) from None
-    n = int(las.header.point_count)
-    if n == 0:
-        raise ScanFormatError(f"{where}: has no points")
+    with open_regular(path) as fh:
+        n = check_layout(where, fh)
+        if n == 0:
+            raise ScanFormatError(f"{where}: has no points")
+        fh.seek(0)
+        try:
+            las = laspy.read(fh, closefd=False)
+        except OSError as exc:
+            raise ScanFormatError(f"{where}: cannot read ({exc.strerror or exc})") from None
+        except Exception as exc:  # laspy raises LaspyException and plain errors on bad data
+            raise _open_error(where, exc) from None
+    if len(las.points) != n:
+        raise ScanFormatError(
+            f"{where}: the header declares {n} points, the data holds {len(las.points)}"
+        )
     xyz = np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)]).astype(
         np.float64
     )
@@ -267,10 +273,12 @@ def write_las(path: StrPath, scan: ScanTuple, *, compress: bool | None = None) -
 
     A ``label`` field (as :meth:`reflectfilter.prefilter.pipeline.Result.labelled_scan`
     adds) goes to the classification field with the documented codes; ``rx ry rz`` and other
-    fields to extra bytes. Intensity is rounded to the LAS uint16 range.
+    fields to extra bytes. Intensity is rounded to the LAS uint16 range. A scan with no points is
+    refused (:func:`reflectfilter.io.guard.refuse_empty`).
     """
     laspy = _laspy()
     where = os.fspath(path)
+    refuse_empty(where, scan)
     if compress is None:
         compress = Path(where).suffix.lower() == ".laz"
     if not np.isfinite(scan.xyz).all():
@@ -325,8 +333,10 @@ def write_las(path: StrPath, scan: ScanTuple, *, compress: bool | None = None) -
             continue
         _add_extra(las, laspy, where, name, arr)
     try:
-        with atomic_write(where) as tmp:
-            las.write(str(tmp), do_compress=compress)
+        # A file object, not a name: laspy picks compression by a name's suffix, and the
+        # temporary file's is .tmp.
+        with atomic_write(where) as tmp, open(tmp, "wb") as fh:
+            las.write(fh, do_compress=compress)
     except (OutputError, MissingExtraError):
         raise
     except Exception as exc:  # laspy: no LAZ backend, or a value out of a field's range
