@@ -195,6 +195,65 @@ def pooled(frames: Sequence[FrameEvaluation]) -> dict[str, Figures]:
     return out
 
 
+#: Per-class IoU on the 3DRef frames of the best learned segmenter of the 3DRef benchmark
+#: (Zhao and Schwertfeger 2024, Table 5: Cylinder3D with the return number, on the Hesai
+#: QT64, trained on 3DRef itself), and our targets: at or above it.
+LEARNED_IOU = {"reflection": 0.865, "glass": 0.787, "behind glass": 0.789, "normal": 0.965}
+IOU_TARGETS = {"reflection": 0.87, "glass": 0.79, "behind glass": 0.79, "normal": 0.97}
+#: Each class: the true label, and the output labels that count as it.
+IOU_CLASSES: dict[str, tuple[Label, tuple[Label, ...]]] = {
+    "reflection": (Label.MIRRORED, (Label.MIRRORED,)),
+    "glass": (Label.GLASS_SURFACE, (Label.GLASS_SURFACE,)),
+    "behind glass": (Label.BEHIND_GLASS, (Label.BEHIND_GLASS,)),
+    "normal": (Label.VALID, (Label.VALID, Label.FILTERED)),
+}
+
+
+def class_iou(truth: NDArray[np.uint8], predicted: NDArray[np.uint8]) -> dict[str, float]:
+    """Intersection over union per class, over the points the mapping names.
+
+    >>> t = np.array([3, 3, 0, 0, 255], np.uint8); p = np.array([3, 0, 0, 3, 3], np.uint8)
+    >>> round(class_iou(t, p)["reflection"], 3), round(class_iou(t, p)["normal"], 3)
+    (0.333, 0.333)
+    """
+    known = truth != IGNORE
+    t, p = truth[known], predicted[known]
+    out: dict[str, float] = {}
+    for name, (true_label, as_labels) in IOU_CLASSES.items():
+        is_t, is_p = t == true_label, np.isin(p, as_labels)
+        union = int((is_t | is_p).sum())
+        out[name] = int((is_t & is_p).sum()) / union if union else float("nan")
+    return out
+
+
+def iou_table(iou: Mapping[str, Mapping[str, float]]) -> Table:
+    """Per class: ours under each rule, the learned model's, the target."""
+    table = Table(
+        title="IoU per class, all frames pooled, beside the learned model", title_justify="left"
+    )
+    for col in (
+        "class",
+        "per point",
+        "per object (paper)",
+        "learned (3DRef Table 5)",
+        "target",
+        "met",
+    ):
+        table.add_column(col, justify="left" if col == "class" else "right")
+    for name in IOU_CLASSES:
+        ours = iou["per_point"][name]
+        met = "yes" if np.isfinite(ours) and ours >= IOU_TARGETS[name] else "NO"
+        table.add_row(
+            name,
+            f"{ours:.3f}",
+            f"{iou['per_object'][name]:.3f}",
+            f"{LEARNED_IOU[name]:.3f}",
+            f">= {IOU_TARGETS[name]:.2f}",
+            met,
+        )
+    return table
+
+
 @dataclass(frozen=True, slots=True)
 class RealTarget:
     name: str
@@ -329,13 +388,21 @@ def evaluate_and_print(
     total = pooled(frames)
     rows = target_rows(total)
     console = Console(width=200)
+    truth = np.concatenate([f.truth for f in frames])
+    iou = {
+        rule: class_iou(truth, np.concatenate([f.predicted[rule] for f in frames]))
+        for rule in RULES
+    }
     console.print(frame_table(frames, total))
     console.print(target_table(rows))
+    console.print(iou_table(iou))
     if json_out is not None:
         doc = {
             "mapping": mapping,
             "frames": [f.as_dict() for f in frames],
             "total": {rule: figs.as_dict() for rule, figs in total.items()},
             "targets": rows,
+            "iou": iou,
+            "learned_iou": LEARNED_IOU,
         }
         write_json(json_out, doc)
