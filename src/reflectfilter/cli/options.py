@@ -12,10 +12,22 @@ from reflectfilter.errors import ConfigError
 from reflectfilter.io.columns import DataKind
 from reflectfilter.io.formats import SCAN_SUFFIXES
 
-__all__ = ["SUFFIXES", "PcdDataOption", "pcd_data_for"]
+__all__ = ["SUFFIXES", "ConfigOption", "PcdDataOption", "ProfileOption", "pcd_data_for"]
 
 #: The scan file suffixes, as a help text names them: ".pcd, .ply, .las, .laz".
 SUFFIXES = ", ".join(SCAN_SUFFIXES)
+
+#: ``--config``: the YAML configuration (``reflectfilter config`` prints the defaults).
+ConfigOption = Annotated[
+    Path | None, typer.Option("--config", metavar="YAML", help="YAML configuration.")
+]
+#: ``--profile``: a sensor profile applied under the YAML.
+ProfileOption = Annotated[
+    str | None,
+    typer.Option(
+        "--profile", metavar="NAME", help="Sensor profile (see `reflectfilter profiles`)."
+    ),
+]
 
 #: The DATA kinds of PCD v0.7.
 _KINDS: tuple[DataKind, ...] = ("ascii", "binary", "binary_compressed")

@@ -8,7 +8,13 @@ from typing import Annotated
 import typer
 
 from reflectfilter.cli.app import app, echo_err, interrupts
-from reflectfilter.cli.options import SUFFIXES, PcdDataOption, pcd_data_for
+from reflectfilter.cli.options import (
+    SUFFIXES,
+    ConfigOption,
+    PcdDataOption,
+    ProfileOption,
+    pcd_data_for,
+)
 from reflectfilter.config import Config
 from reflectfilter.errors import OutputError
 from reflectfilter.io.sources import expand_inputs
@@ -37,15 +43,8 @@ def filter_cmd(
     objects: Annotated[
         Path | None, typer.Option("--objects", metavar="JSON", help="Objects JSON (one input).")
     ] = None,
-    config: Annotated[
-        Path | None, typer.Option("--config", metavar="YAML", help="YAML configuration.")
-    ] = None,
-    profile: Annotated[
-        str | None,
-        typer.Option(
-            "--profile", metavar="NAME", help="Sensor profile (see `reflectfilter profiles`)."
-        ),
-    ] = None,
+    config: ConfigOption = None,
+    profile: ProfileOption = None,
     pcd_data: PcdDataOption = None,
     topic: Annotated[
         list[str] | None,

@@ -8,7 +8,13 @@ from typing import Annotated
 import typer
 
 from reflectfilter.cli.app import app, echo_err
-from reflectfilter.cli.options import SUFFIXES, PcdDataOption, pcd_data_for
+from reflectfilter.cli.options import (
+    SUFFIXES,
+    ConfigOption,
+    PcdDataOption,
+    ProfileOption,
+    pcd_data_for,
+)
 from reflectfilter.errors import ConfigError
 from reflectfilter.io.sources import expand_inputs
 from reflectfilter.profiles import config_for
@@ -35,15 +41,8 @@ def postfilter_cmd(
             help="Pose file 't x y z qx qy qz qw'; a scan's name is its t.",
         ),
     ] = None,
-    config: Annotated[
-        Path | None, typer.Option("--config", metavar="YAML", help="YAML configuration.")
-    ] = None,
-    profile: Annotated[
-        str | None,
-        typer.Option(
-            "--profile", metavar="NAME", help="Sensor profile (see `reflectfilter profiles`)."
-        ),
-    ] = None,
+    config: ConfigOption = None,
+    profile: ProfileOption = None,
     phantoms: Annotated[
         str,
         typer.Option(

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from reflectfilter.cli.app import app
-from reflectfilter.cli.options import SUFFIXES, PcdDataOption, pcd_data_for
+from reflectfilter.cli.options import SUFFIXES, ConfigOption, PcdDataOption, pcd_data_for
 from reflectfilter.errors import ConfigError
 from reflectfilter.io.sources import expand_inputs
 from reflectfilter.profiles import config_for, load_config
@@ -54,9 +54,7 @@ def eval_cmd(
     seeds: Annotated[
         str, typer.Option("--seeds", metavar="N,N,...", help="Comma-separated seeds.")
     ] = "0,1,2",
-    config: Annotated[
-        Path | None, typer.Option("--config", metavar="YAML", help="YAML configuration.")
-    ] = None,
+    config: ConfigOption = None,
     json_out: Annotated[
         Path | None, typer.Option("--json", metavar="JSON", help="Write the figures as JSON.")
     ] = None,

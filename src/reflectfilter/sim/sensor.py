@@ -236,30 +236,38 @@ def _pool(new: NDArray[np.bool_], signal: FloatArray) -> tuple[FloatArray, IntAr
     return total, strongest
 
 
-def form_echoes(ret: Returns, sensor: SensorModel, rng: np.random.Generator) -> Echoes:
-    """Merge, detect, perturb and count the returns of each pulse (vectorised over all returns)."""
-    if ret.beam.size == 0:
-        e, f = np.zeros(0, np.int64), np.zeros(0, np.float64)
-        return Echoes(e, e.astype(np.uint8), f, f, f.astype(np.float32), e)
-    # 1. The sub-rays of a pulse that reach one rectangle along one kind of path see a continuous
-    # surface: their light comes back as one (stretched) pulse however far apart their ranges
-    # are at grazing incidence; the footprint's few samples must not split it into echoes.
+def merge_returns(ret: Returns, separation: float) -> tuple[NDArray[np.int64], FloatArray]:
+    """The echoes the returns of each pulse form: per echo, the return that gives it its range
+    and truth (the strongest member), and the summed signal of its members.
+
+    The sub-rays of a pulse that reach one rectangle along one kind of path see a continuous
+    surface: their light comes back as one (stretched) pulse however far apart their ranges
+    are at grazing incidence; the footprint's few samples must not split it into echoes.
+    Returns of different surfaces merge when closer along the pulse than ``separation``
+    (single linkage); a gap wider than that is a new echo.
+    """
     o1 = np.lexsort((ret.path, ret.object_id, ret.kind, ret.surface, ret.beam))
     keys = np.stack([ret.beam[o1], ret.surface[o1], ret.kind[o1], ret.object_id[o1]], axis=1)
     new = np.ones(o1.size, bool)
     new[1:] = (keys[1:] != keys[:-1]).any(axis=1)
     g_signal, top = _pool(new, ret.signal[o1])
     g_src = o1[top]
-    # 2. Returns of different surfaces merge when closer along the pulse than the separation
-    # (single linkage); a gap wider than that is a new echo.
     o2 = np.lexsort((ret.path[g_src], ret.beam[g_src]))
     src, signal = g_src[o2], g_signal[o2]
     beam, path = ret.beam[src], ret.path[src]
     new = np.ones(src.size, bool)
-    new[1:] = (beam[1:] != beam[:-1]) | (np.diff(path) > sensor.echo_separation)
-    # The strongest member gives the echo its range (and its truth).
+    new[1:] = (beam[1:] != beam[:-1]) | (np.diff(path) > separation)
     total, top = _pool(new, signal)
-    winner = src[top]
+    winner: NDArray[np.int64] = src[top]
+    return winner, total
+
+
+def form_echoes(ret: Returns, sensor: SensorModel, rng: np.random.Generator) -> Echoes:
+    """Merge, detect, perturb and count the returns of each pulse (vectorised over all returns)."""
+    if ret.beam.size == 0:
+        e, f = np.zeros(0, np.int64), np.zeros(0, np.float64)
+        return Echoes(e, e.astype(np.uint8), f, f, f.astype(np.float32), e)
+    winner, total = merge_returns(ret, sensor.echo_separation)
     keep = total >= sensor.detection_threshold
     cl_beam, win, total = ret.beam[winner[keep]], winner[keep], total[keep]
     true_range: FloatArray = ret.path[win]

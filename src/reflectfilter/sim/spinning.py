@@ -34,7 +34,13 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from reflectfilter.scan import Pose, ScanTuple
 from reflectfilter.sim.raycast import trace
 from reflectfilter.sim.scene import Scene
-from reflectfilter.sim.sensor import FloatArray, IntArray, Returns, _pool, rank_within
+from reflectfilter.sim.sensor import (
+    FloatArray,
+    IntArray,
+    Returns,
+    merge_returns,
+    rank_within,
+)
 from reflectfilter.sim.truth import GroundTruth, SimulatedScan, TruthClass
 
 #: Elevations of the QT64's 64 rings (degrees, bottom to top), as its frames in the public
@@ -168,21 +174,7 @@ def form_dual_echoes(ret: Returns, lidar: SpinningLidar, rng: np.random.Generato
     if ret.beam.size == 0:
         e, f = np.zeros(0, np.int64), np.zeros(0, np.float64)
         return DualEchoes(e, e.astype(np.uint8), f, f, f.astype(np.float32), e)
-    # One surface along one kind of path is one return, however the footprint samples it.
-    o1 = np.lexsort((ret.path, ret.object_id, ret.kind, ret.surface, ret.beam))
-    keys = np.stack([ret.beam[o1], ret.surface[o1], ret.kind[o1], ret.object_id[o1]], axis=1)
-    new = np.ones(o1.size, bool)
-    new[1:] = (keys[1:] != keys[:-1]).any(axis=1)
-    g_signal, top = _pool(new, ret.signal[o1])
-    g_src = o1[top]
-    # Returns closer along the pulse than the separation merge (single linkage).
-    o2 = np.lexsort((ret.path[g_src], ret.beam[g_src]))
-    src, signal = g_src[o2], g_signal[o2]
-    beam, path = ret.beam[src], ret.path[src]
-    new = np.ones(src.size, bool)
-    new[1:] = (beam[1:] != beam[:-1]) | (np.diff(path) > lidar.echo_separation)
-    total, top = _pool(new, signal)
-    win = src[top]
+    win, total = merge_returns(ret, lidar.echo_separation)
     true_range: FloatArray = ret.path[win]
     limit = lidar.detect_reflectivity / lidar.detect_range**2
     keep = total / np.maximum(true_range, 1e-3) ** 2 >= limit
