@@ -208,3 +208,15 @@ def test_nearest_within_matches_reference_on_random_clouds(
     d_ref, i_ref = nearest_within_reference(query, ref, radius, k)
     np.testing.assert_array_equal(i, i_ref)
     np.testing.assert_allclose(d, d_ref)
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(st.integers(0, 2**31 - 1), st.floats(1.0, 200.0))
+def test_clusters_with_tolerances_far_apart_equal_the_kdtree_form(seed: int, spread: float) -> None:
+    """Tolerances spanning more than the cell reach (ranges 1 to 30 m): taken in bands."""
+    from reflectfilter.spatial.clusters import connected_within, connected_within_reference
+
+    rng = np.random.default_rng(seed)
+    pts = np.vstack([rng.normal(c, 0.3, (150, 3)) for c in rng.uniform(-3, 3, (4, 3))])
+    tol = 0.01 * np.exp(rng.uniform(0, np.log(spread), len(pts)))
+    np.testing.assert_array_equal(connected_within(pts, tol), connected_within_reference(pts, tol))

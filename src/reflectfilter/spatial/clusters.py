@@ -98,7 +98,9 @@ def connected_within(points: NDArray[np.float64], tol: NDArray[np.float64]) -> N
     ``connected_components`` numbers them. On cells of ``min(tol) / √3`` every cell is one
     cluster at once, and two neighbouring cells need one joining pair, found or ruled out,
     instead of all pairs; where the tolerances differ too much for that (more than
-    :data:`_MAX_CLUSTER_REACH` cells), :func:`connected_within_reference` answers.
+    :data:`_MAX_CLUSTER_REACH` cells), they are taken in bands of a ratio of 2 each
+    (:func:`_connected_in_bands`); a cloud wider than the cells can number (kilometres),
+    :func:`connected_within_reference` answers.
 
     >>> connected_within(np.array([[0.0, 0, 0], [5.0, 0, 0], [0.1, 0, 0]]), np.full(3, 0.2))
     array([0, 1, 0])
@@ -116,7 +118,9 @@ def connected_within(points: NDArray[np.float64], tol: NDArray[np.float64]) -> N
     reach = int(np.floor(tol_max / cell)) + 1
     lo = p.min(axis=0)
     span = np.floor((p.max(axis=0) - lo) / cell) + 2 * reach + 2
-    if reach > _MAX_CLUSTER_REACH or float(span.max()) >= MAX_CELLS_PER_AXIS:
+    if reach > _MAX_CLUSTER_REACH:
+        return _connected_in_bands(p, t)
+    if float(span.max()) >= MAX_CELLS_PER_AXIS:
         return connected_within_reference(p, t)
     c = np.floor((p - lo) / cell).astype(np.int64) + reach + 1
     keys = (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
@@ -127,6 +131,39 @@ def connected_within(points: NDArray[np.float64], tol: NDArray[np.float64]) -> N
         p, t, order.astype(np.int64), uniq, starts, cell, reach, tol_max
     )
     return labels
+
+
+def _connected_in_bands(points: NDArray[np.float64], tol: NDArray[np.float64]) -> NDArray[np.int64]:
+    """:func:`connected_within` where the tolerances differ too much for one cell size.
+
+    A pair joins when ``d <= min(tol_i, tol_j)``. Band b holds the pairs whose smaller
+    tolerance lies in [τ_b, 2 τ_b), τ_b = 2^b × the smallest: both points have a tolerance
+    of at least τ_b, and the pair is within 2 τ_b. So the points with ``tol >= τ_b``, their
+    tolerances capped at 2 τ_b, give every pair of band b and no false one, on cells sized
+    for a ratio of 2. The bands' clusters are joined at the end.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = points.shape[0]
+    t_min = float(tol.min())
+    n_bands = int(np.floor(np.log2(float(tol.max()) / t_min))) + 1
+    heads, members = [], []
+    for b in range(n_bands):
+        tau = t_min * 2.0**b
+        sel = np.flatnonzero(tol >= tau)
+        if sel.size < 2:
+            continue
+        labels = connected_within(points[sel], np.minimum(tol[sel], 2.0 * tau))
+        _, first = np.unique(labels, return_index=True)
+        heads.append(sel[first[labels]])
+        members.append(sel)
+    lo = np.concatenate(heads) if heads else np.zeros(0, np.int64)
+    hi = np.concatenate(members) if members else np.zeros(0, np.int64)
+    graph = coo_matrix((np.ones(lo.size), (lo, hi)), shape=(n, n))
+    _, out = connected_components(graph, directed=False)
+    result: NDArray[np.int64] = out.astype(np.int64)
+    return result
 
 
 def connected_within_reference(
