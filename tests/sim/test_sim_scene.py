@@ -14,9 +14,9 @@ from reflectfilter.sim import Scene, builtin_scenes, load_scene
 def test_builtin_scenes_load() -> None:
     assert builtin_scenes() == [
         "clutter",
-        "corridor-glass-doors",  # issue 7: for the trajectories of sim/trajectory.py
+        "corridor-glass-doors",  # for the trajectories of sim/trajectory.py
         "mirror-and-glass",
-        "mirror-pass",  # issue 7
+        "mirror-pass",
         "paper-glass",
         "paper-mirror",
     ]

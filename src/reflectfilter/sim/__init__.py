@@ -21,7 +21,7 @@ from reflectfilter.sim.raycast import simulate
 from reflectfilter.sim.scene import Scene, builtin_scenes, load_scene
 from reflectfilter.sim.sensor import SensorModel
 from reflectfilter.sim.spinning import SpinningLidar, simulate_spinning
-from reflectfilter.sim.trajectory import (  # issue 7
+from reflectfilter.sim.trajectory import (
     Trajectory,
     builtin_trajectories,
     load_trajectory,
