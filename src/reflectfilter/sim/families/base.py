@@ -55,6 +55,29 @@ def inward_wall(size: FloatArray, k: int) -> tuple[FloatArray, FloatArray, Float
     }[k]
 
 
+def pillars(
+    b: SceneBuilder,
+    rng: np.random.Generator,
+    n: int,
+    x: tuple[float, float],
+    y: tuple[float, float],
+    half: tuple[float, float],
+    height: float,
+) -> None:
+    """``n`` square pillars from floor to ceiling, centres drawn in ``x`` × ``y``, half
+    widths in ``half``: edges that give double echoes."""
+    for i in range(n):
+        c = np.array([rng.uniform(*x), rng.uniform(*y)])
+        h = float(rng.uniform(*half))
+        b.box(
+            (c[0] - h, c[1] - h, 0.0),
+            (c[0] + h, c[1] + h, height),
+            b.diffuse(),
+            f"pillar{i}",
+            omit=["z_min", "z_max"],
+        )
+
+
 def furnish(
     b: SceneBuilder, size: FloatArray, n: int, x_range: tuple[float, float] | None = None
 ) -> None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from reflectfilter.sim.families._build import SceneBuilder, level_pose
-from reflectfilter.sim.families.base import FamilyScene, furnish
+from reflectfilter.sim.families.base import FamilyScene, furnish, pillars
 from reflectfilter.sim.spinning import SpinningLidar
 
 
@@ -56,16 +56,9 @@ def draw(seed: int, rng: np.random.Generator) -> FamilyScene:
         (0.5 * length, depth, 0.5 * (z0 + z1)), (length, z1 - z0), (0.0, -1.0, 0.0), glass, "front"
     )
     # Inside: pillars and furniture.
-    for i in range(int(rng.integers(0, 4))):
-        c = np.array([rng.uniform(1.0, length - 1.0), rng.uniform(1.0, depth - 1.5)])
-        h = float(rng.uniform(0.2, 0.3))
-        b.box(
-            (c[0] - h, c[1] - h, 0.0),
-            (c[0] + h, c[1] + h, height),
-            b.diffuse(),
-            f"pillar{i}",
-            omit=["z_min", "z_max"],
-        )
+    pillars(
+        b, rng, int(rng.integers(0, 4)), (1.0, length - 1.0), (1.0, depth - 1.5), (0.2, 0.3), height
+    )
     furnish(b, size, int(rng.integers(3, 9)))
     # Outside: the ground at the floor's height, trees, buildings.
     ground = b.diffuse(0.1, 0.4)

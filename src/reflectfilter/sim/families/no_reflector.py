@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from reflectfilter.sim.families._build import SceneBuilder, draw_sensor, level_pose
-from reflectfilter.sim.families.base import FamilyScene, furnish
+from reflectfilter.sim.families.base import FamilyScene, furnish, pillars
 
 
 def draw(seed: int, rng: np.random.Generator) -> FamilyScene:
@@ -27,16 +27,15 @@ def draw(seed: int, rng: np.random.Generator) -> FamilyScene:
         b.box((xp - 0.06, 0.0, 0.0), (xp + 0.06, yd, height), wall, "inner-wall0")
         b.box((xp - 0.06, yd + 0.9, 0.0), (xp + 0.06, width, height), wall, "inner-wall1")
         b.box((xp - 0.06, yd, 2.05), (xp + 0.06, yd + 0.9, height), wall, "inner-lintel")
-    for i in range(int(rng.integers(0, 3))):
-        c = np.array([rng.uniform(1.0, length - 1.0), rng.uniform(1.0, width - 1.0)])
-        h = float(rng.uniform(0.15, 0.3))
-        b.box(
-            (c[0] - h, c[1] - h, 0.0),
-            (c[0] + h, c[1] + h, height),
-            b.diffuse(),
-            f"pillar{i}",
-            omit=["z_min", "z_max"],
-        )
+    pillars(
+        b,
+        rng,
+        int(rng.integers(0, 3)),
+        (1.0, length - 1.0),
+        (1.0, width - 1.0),
+        (0.15, 0.3),
+        height,
+    )
     furnish(b, size, int(rng.integers(5, 13)))
     sensor = draw_sensor(rng)
     limit = xp - 0.5 if inner else length - 0.5
