@@ -51,7 +51,7 @@ def room_target(entries: Sequence[ScanEntry], obj: FusedObject, cfg: Config) -> 
         pts = e.scan.xyz[e.result.labels == Label.VALID]
         parts.append(pts[plane.signed_distance(pts) > cfg.clean.plane_distance])
     pts = np.vstack(parts) if parts else np.zeros((0, 3))
-    return IcpTarget(pts, cfg.checks.icp_target_voxel)
+    return IcpTarget(pts, cfg.checks.icp_target_voxel, reach=cfg.checks.icp_max_correspondence)
 
 
 def relabel(
@@ -120,7 +120,11 @@ def relabel(
             room = (rooms or {}).get(obj.id)
             if room is None:
                 if own_room is None:
-                    own_room = IcpTarget(xyz[before == Label.VALID], cfg.checks.icp_target_voxel)
+                    own_room = IcpTarget(
+                        xyz[before == Label.VALID],
+                        cfg.checks.icp_target_voxel,
+                        reach=cfg.checks.icp_max_correspondence,
+                    )
                 room = own_room
             pulse = entry.pulse()
             decision = decide_behind(

@@ -91,7 +91,7 @@ def lands_on_room(
         return np.zeros(xyz.shape[0], np.bool_)
     q = plane.reflect(xyz)
     tol = landing_tolerance(np.linalg.norm(q - origin, axis=1), cfg, sensor)
-    out: NDArray[np.bool_] = target.nearest_distance(q) <= tol
+    out: NDArray[np.bool_] = target.nearest_distance(q, tol) <= tol
     return out
 
 
@@ -272,7 +272,9 @@ def decide_behind(
     q = plane.reflect(xyz)
     rng, nbr_r, nbr_i = sight.look(q, cfg.sight_spacings, cfg.sight_neighbours)
     tol = landing_tolerance(rng, cfg, sensor)
-    landing = target.nearest_distance(q) if target.n_points else np.full(n, np.inf)
+    # Only distances up to the near-miss bound are read below.
+    bound = cfg.miss_factor * tol
+    landing = target.nearest_distance(q, bound) if target.n_points else np.full(n, np.inf)
     lands = landing <= tol
     found = np.isfinite(nbr_r)
     nearest = np.where(found, nbr_r, np.inf).min(axis=1)

@@ -23,6 +23,7 @@ from reflectfilter.labels import ObjectType, Vote
 from reflectfilter.scan import ScanTuple
 from reflectfilter.spatial.cells import in_box
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.registration import ReachGrid
 from reflectfilter.spatial.voxels import voxel_centroids
 
 
@@ -167,9 +168,14 @@ class IcpTarget:
     """The valid points as an ICP target: downsampled once per scan, its k-d tree reused."""
 
     def __init__(
-        self, points: FloatArray, voxel: float, select: NDArray[np.bool_] | None = None
+        self,
+        points: FloatArray,
+        voxel: float,
+        select: NDArray[np.bool_] | None = None,
+        reach: float = 0.5,
     ) -> None:
-        """The target of ``points`` (those of the mask ``select`` only, if given)."""
+        """The target of ``points`` (those of the mask ``select`` only, if given); ``reach``:
+        the largest correspondence distance the registration will use."""
         import small_gicp
 
         self.n_points = int(points.shape[0] if select is None else np.count_nonzero(select))
@@ -178,6 +184,9 @@ class IcpTarget:
         self.cloud = small_gicp.PointCloud(self.points)
         # A k-d tree answers exact nearest neighbours however many threads built it.
         self.tree = small_gicp.KdTree(self.cloud, num_threads=_threads())
+        # Most questions asked of the room are bounded ("is a valid point this close?"):
+        # the grid answers those without the tree's long walk for points far from it.
+        self.grid = ReachGrid(self.points, reach)
 
     def register_on_surfaces(
         self, source: FloatArray, max_distance: float, iterations: int
@@ -211,8 +220,23 @@ class IcpTarget:
         )
         return np.asarray(result.T_target_source) if result.converged else None
 
-    def nearest_distance(self, points: FloatArray) -> FloatArray:
-        _, sq = self.tree.batch_nearest_neighbor_search(np.ascontiguousarray(points))
+    def nearest_distance(
+        self, points: FloatArray, upper: float | FloatArray | None = None
+    ) -> FloatArray:
+        """The distance from each point to the nearest target point. With ``upper`` (one
+        bound, or one per point) it is exact up to the bound only: beyond, it may be ``inf``."""
+        q = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        if upper is None:
+            return self._tree_distance(q)
+        d = self.grid.nearest_distance(q)
+        # The grid sees as far as its reach; a bound beyond it asks the tree.
+        far = np.isinf(d) & (np.broadcast_to(upper, d.shape) > self.grid.reach)
+        if far.any():
+            d[far] = self._tree_distance(q[far])
+        return d
+
+    def _tree_distance(self, q: FloatArray) -> FloatArray:
+        _, sq = self.tree.batch_nearest_neighbor_search(q)
         return np.sqrt(np.asarray(sq, dtype=np.float64))
 
 
@@ -240,21 +264,25 @@ def transformation_check(
         source = np.asarray(small_gicp.voxelgrid_sampling(cloud, target.voxel).points())[:, :3]
         source = np.ascontiguousarray(source[:: -(-source.shape[0] // cfg.icp_max_points)])
         cloud = small_gicp.PointCloud(source)
-    result = small_gicp.align(
-        target.cloud,
-        cloud,
-        target.tree,
-        registration_type="ICP",
-        max_correspondence_distance=cfg.icp_max_correspondence,
-        max_iterations=cfg.icp_max_iterations,
-        num_threads=1,
-    )
-    t = np.asarray(result.T_target_source)
+    reg = target.grid.register(source, cfg.icp_max_correspondence, cfg.icp_max_iterations)
+    if reg is not None:
+        t, converged = reg.transform, reg.converged
+    else:  # a correspondence distance beyond the grid's reach, or a box too wide for it
+        result = small_gicp.align(
+            target.cloud,
+            cloud,
+            target.tree,
+            registration_type="ICP",
+            max_correspondence_distance=cfg.icp_max_correspondence,
+            max_iterations=cfg.icp_max_iterations,
+            num_threads=1,
+        )
+        t, converged = np.asarray(result.T_target_source), bool(result.converged)
     angles = rotation_angles_deg(t[:3, :3])
     trans = (float(t[0, 3]), float(t[1, 3]), float(t[2, 3]))
-    converged = bool(result.converged)
     moved = source @ t[:3, :3].T + t[:3, 3]
-    fitness = float(np.mean(target.nearest_distance(moved) <= cfg.icp_inlier_distance))
+    inlier = cfg.icp_inlier_distance
+    fitness = float(np.mean(target.nearest_distance(moved, inlier) <= inlier))
     worst_t = max(abs(v) for v in trans) / cfg.icp_max_translation
     worst_r = max(abs(a) for a in angles) / cfg.icp_max_rotation_deg
     is_mirror = converged and worst_t <= 1 and worst_r <= 1 and fitness >= cfg.icp_min_fitness

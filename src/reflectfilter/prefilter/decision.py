@@ -107,8 +107,9 @@ class PaperRule:
         return kind is ObjectType.MIRROR
 
     def explained(self, plane: Plane, deep: FloatArray) -> NDArray[np.bool_]:
+        inlier = self.cfg.checks.icp_inlier_distance
         near: NDArray[np.bool_] = (
-            self.target.nearest_distance(plane.reflect(deep)) <= self.cfg.checks.icp_inlier_distance
+            self.target.nearest_distance(plane.reflect(deep), inlier) <= inlier
         )
         return near
 

@@ -50,7 +50,7 @@ def refine_on_surfaces(
     """
     c = cfg.checks
     image = plane.reflect(deep)
-    image = image[target.nearest_distance(image) <= c.icp_inlier_distance]
+    image = image[target.nearest_distance(image, c.icp_inlier_distance) <= c.icp_inlier_distance]
     if image.shape[0] < c.icp_min_points:
         return plane
     t = target.register_on_surfaces(image, 2 * c.icp_inlier_distance, c.icp_max_iterations)

@@ -44,7 +44,9 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
         # The room: what the registration and the landing tests compare phantoms with.
         room = cands.measured & ~cands.affected
         room[surface] = False
-        target = IcpTarget(xyz, cfg.checks.icp_target_voxel, room)
+        target = IcpTarget(
+            xyz, cfg.checks.icp_target_voxel, room, cfg.checks.icp_max_correspondence
+        )
         rule = behind_rule(cands, target, cfg)
         claimed = np.zeros(len(scan), np.bool_)
         affected = cands.affected.copy()

@@ -1,0 +1,75 @@
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+from reflectfilter.spatial.registration import ReachGrid
+
+
+def _corner(rng: np.random.Generator, n: int = 1500) -> np.ndarray:
+    """Samples of a floor and two walls meeting in a corner: a shape that pins all six
+    degrees of freedom (no plane alone does)."""
+    u = rng.uniform(0, 3, (n, 2))
+    floor = np.c_[u, np.zeros(n)]
+    wall_x = np.c_[np.zeros(n), u]
+    wall_y = np.c_[u[:, 0], np.zeros(n), u[:, 1]]
+    out: np.ndarray = np.vstack([floor, wall_x, wall_y])
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    reach=st.floats(0.05, 2.0),
+    spread=st.floats(0.5, 50.0),
+)
+def test_nearest_within_reach_equals_a_kd_tree(seed: int, reach: float, spread: float) -> None:
+    rng = np.random.default_rng(seed)
+    ref = rng.uniform(-spread, spread, (400, 3))
+    ref[:100, 2] = 0.0  # a plane: many points on a few cells
+    query = np.vstack([rng.uniform(-1.2 * spread, 1.2 * spread, (300, 3)), ref[:50] + 0.01])
+    got = ReachGrid(ref, reach).nearest_distance(query)
+    want, _ = cKDTree(ref).query(query, distance_upper_bound=reach)
+    assert np.array_equal(np.isinf(got), np.isinf(want))
+    finite = np.isfinite(want)
+    assert np.allclose(got[finite], want[finite], rtol=0, atol=1e-12)
+
+
+def test_far_and_non_finite_queries_find_nothing() -> None:
+    grid = ReachGrid(np.array([[0.0, 0, 0], [0.2, 0, 0]]), 0.5)
+    query = np.array([[1e9, 0, 0], [np.nan, 0, 0], [0.0, -1e12, 0], [0.3, 0, 0]])
+    assert grid.nearest_distance(query).round(6).tolist() == [np.inf, np.inf, np.inf, 0.1]
+
+
+def test_a_box_too_wide_for_the_cell_keys_is_still_answered() -> None:
+    ref = np.array([[0.0, 0, 0], [5e6, 0, 0]])
+    grid = ReachGrid(ref, 0.5)
+    assert not grid.fits
+    assert grid.nearest_distance(np.array([[5e6, 0.3, 0]])).round(6).tolist() == [0.3]
+    assert grid.register(ref, 0.5, 10) is None
+
+
+def test_icp_recovers_a_known_rigid_motion() -> None:
+    rng = np.random.default_rng(7)
+    room = _corner(rng, 8000)  # 3 cm apart: the sampling floor of point-to-point ICP
+    truth = np.eye(4)
+    truth[:3, :3] = Rotation.from_euler("xyz", [2.0, -1.5, 3.0], degrees=True).as_matrix()
+    truth[:3, 3] = [0.08, -0.05, 0.04]
+    # The source: other samples of the same room, moved by the inverse of the truth, so
+    # that registering it back must give the truth.
+    sample = _corner(np.random.default_rng(8), 400)
+    inv = np.linalg.inv(truth)
+    source = sample @ inv[:3, :3].T + inv[:3, 3]
+    r = ReachGrid(room, 0.5).register(source, 0.5, 60)
+    assert r is not None and r.converged
+    assert np.abs(r.transform[:3, 3] - truth[:3, 3]).max() < 0.01
+    angle = Rotation.from_matrix(r.transform[:3, :3] @ truth[:3, :3].T).magnitude()
+    assert np.rad2deg(angle) < 0.3
+
+
+def test_icp_without_correspondences_does_not_converge() -> None:
+    grid = ReachGrid(_corner(np.random.default_rng(1)), 0.5)
+    r = grid.register(np.full((50, 3), 20.0), 0.5, 30)
+    assert r is not None and not r.converged and r.correspondences == 0
+    assert np.array_equal(r.transform, np.eye(4))
