@@ -150,7 +150,7 @@ def _nearest_one(
     return best_j, best_d2
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, parallel=True)
 def _nearest_all(
     query: FloatArray,
     grid: tuple[
@@ -170,7 +170,7 @@ def _nearest_all(
     r2: float,
 ) -> FloatArray:
     out = np.full(query.shape[0], np.inf)
-    for i in range(query.shape[0]):
+    for i in nb.prange(query.shape[0]):
         _, d2 = _nearest_one(
             query[i, 0],
             query[i, 1],
@@ -188,7 +188,7 @@ def _nearest_all(
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, parallel=True)
 def _icp(
     source: FloatArray,
     grid: tuple[
@@ -222,20 +222,40 @@ def _icp(
     converged = False
     done = 0
     m = 0
+    match = np.empty(n, np.int64)
+    moved = np.empty((n, 3))
     for _ in range(iterations):
         done += 1
+        # Correspondences in parallel; gathered below in the sources' order, so the sums
+        # (and the result) do not depend on the thread count.
+        for i in nb.prange(n):
+            for a in range(3):
+                moved[i, a] = (
+                    rot[a, 0] * source[i, 0]
+                    + rot[a, 1] * source[i, 1]
+                    + rot[a, 2] * source[i, 2]
+                    + trans[a]
+                )
+            j, _ = _nearest_one(
+                moved[i, 0],
+                moved[i, 1],
+                moved[i, 2],
+                grid,
+                inv,
+                cell,
+                coarse_inv,
+                base,
+                offsets,
+                bounds,
+                r2,
+            )
+            match[i] = j
         m = 0
         for i in range(n):
-            x = rot[0, 0] * source[i, 0] + rot[0, 1] * source[i, 1] + rot[0, 2] * source[i, 2]
-            y = rot[1, 0] * source[i, 0] + rot[1, 1] * source[i, 1] + rot[1, 2] * source[i, 2]
-            z = rot[2, 0] * source[i, 0] + rot[2, 1] * source[i, 1] + rot[2, 2] * source[i, 2]
-            x += trans[0]
-            y += trans[1]
-            z += trans[2]
-            j, _ = _nearest_one(x, y, z, grid, inv, cell, coarse_inv, base, offsets, bounds, r2)
+            j = match[i]
             if j < 0:
                 continue
-            src[m, 0], src[m, 1], src[m, 2] = x, y, z
+            src[m, 0], src[m, 1], src[m, 2] = moved[i, 0], moved[i, 1], moved[i, 2]
             dst[m, 0], dst[m, 1], dst[m, 2] = ref[0, j], ref[1, j], ref[2, j]
             m += 1
         if m < 3:
