@@ -91,7 +91,11 @@ def grow_extent(
     on_seeds = plane.project(seeds)
     both = np.vstack([on_seeds, near])
     wide = cfg.model_copy(update={"cluster_spacings": cfg.grow_spacings})
-    labels = cluster(both, np.linalg.norm(both - origin, axis=1), wide, sensor)
+    # Clustered in the plane's own coordinates (distances are the same): the points are
+    # flat there, and the cluster search spans a square of cells instead of a cube.
+    flat = np.zeros_like(both)
+    flat[:, :2] = (both - rect.centre) @ rect.axes.T
+    labels = cluster(flat, np.linalg.norm(both - origin, axis=1), wide, sensor)
     connected = np.isin(labels, np.unique(labels[: on_seeds.shape[0]]))
     return Rectangle.from_points(plane, both[connected], sampled=True)
 

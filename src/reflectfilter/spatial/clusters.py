@@ -28,10 +28,12 @@ def _components(
     keys: NDArray[np.int64],
     starts: NDArray[np.int64],
     cell: float,
-    reach: int,
+    reach: NDArray[np.int64],
     tol_max: float,
+    cell_tol: NDArray[np.float64],
 ) -> NDArray[np.int64]:
-    """Component labels, numbered by each component's smallest point index."""
+    """Component labels, numbered by each component's smallest point index; ``reach``:
+    the cells searched per axis and side; ``cell_tol``: the largest tolerance in each cell."""
     n = points.shape[0]
     parent = np.arange(n)
     n_cells = keys.shape[0]
@@ -43,20 +45,25 @@ def _components(
     for a in range(n_cells):
         ka = keys[a]
         ax, ay, az = ka >> 42, (ka >> 21) & field, ka & field
-        for dx in range(-reach, reach + 1):
-            for dy in range(-reach, reach + 1):
-                for dz in range(-reach, reach + 1):
+        for dx in range(-reach[0], reach[0] + 1):
+            for dy in range(-reach[1], reach[1] + 1):
+                for dz in range(-reach[2], reach[2] + 1):
                     # Closest possible distance between the two cells, in cells.
                     gx = max(abs(dx) - 1, 0)
                     gy = max(abs(dy) - 1, 0)
                     gz = max(abs(dz) - 1, 0)
-                    if cell * np.sqrt(gx * gx + gy * gy + gz * gz) > tol_max:
+                    gap = cell * np.sqrt(gx * gx + gy * gy + gz * gz)
+                    if gap > tol_max or gap > cell_tol[a]:
                         continue
                     kb = ((ax + dx) << 42) | ((ay + dy) << 21) | (az + dz)
                     if kb <= ka:
                         continue  # each pair of cells once (and not a cell with itself)
                     b = np.searchsorted(keys, kb)
                     if b >= n_cells or keys[b] != kb:
+                        continue
+                    # A pair joins within the smaller of its two tolerances: cells too far
+                    # apart for either cell's largest are never joined by any pair.
+                    if gap > cell_tol[b]:
                         continue
                     ra = _find(parent, order[starts[a]])
                     rb = _find(parent, order[starts[b]])
@@ -127,8 +134,12 @@ def connected_within(points: NDArray[np.float64], tol: NDArray[np.float64]) -> N
     order = np.argsort(keys, kind="stable")
     uniq, first = np.unique(keys[order], return_index=True)
     starts = np.append(first, n).astype(np.int64)
+    # No cell lies further apart along an axis than the cloud spans: a flat cloud in its
+    # own plane's coordinates (a pane's hits) searches a square of cells, not a cube.
+    per_axis = np.minimum(reach, c.max(axis=0) - c.min(axis=0)).astype(np.int64)
+    cell_tol = np.maximum.reduceat(t[order], first).astype(np.float64)
     labels: NDArray[np.int64] = _components(
-        p, t, order.astype(np.int64), uniq, starts, cell, reach, tol_max
+        p, t, order.astype(np.int64), uniq, starts, cell, per_axis, tol_max, cell_tol
     )
     return labels
 
