@@ -49,7 +49,7 @@ def test_azimuth_step() -> None:
 
 
 def test_pairing_follows_a_firing_phase_that_drifts_along_the_ring() -> None:
-    # Issue 4: a channel's azimuths drift against any fixed grid of bins (3DRef QT64: over
+    # A channel's azimuths drift against any fixed grid of bins (3DRef QT64: over
     # 0.6 of a step within one ring) while consecutive firings stay one step apart. Here the
     # phase drifts by 0.9 step over the turn; each second return lies within 0.2 step of its
     # first return.

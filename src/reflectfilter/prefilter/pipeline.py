@@ -10,11 +10,14 @@
 
 from __future__ import annotations
 
+import functools
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from threadpoolctl import ThreadpoolController
 
 from reflectfilter.config import Config
 from reflectfilter.errors import ScanDataError
@@ -84,6 +87,16 @@ class Result:
         }
 
 
+@functools.cache
+def _blas_controller() -> ThreadpoolController:
+    return ThreadpoolController()  # inspecting the loaded libraries costs ms: once
+
+
+def _one_blas_thread() -> AbstractContextManager[object]:
+    limit: AbstractContextManager[object] = _blas_controller().limit(limits=1, user_api="blas")
+    return limit
+
+
 class PreFilter:
     """The pre-filter; one instance can process many scans with the same configuration."""
 
@@ -99,6 +112,13 @@ class PreFilter:
         """
         if len(scan) == 0:
             raise ScanDataError("scan has no points")
+        # Every product here is of n × 3 points with 3 × k: BLAS threads gain nothing on
+        # them and, beside numba's threads (or a second worker), spin for the cores; on a
+        # loaded machine a (n × 3) @ (3 × 3) then took 10-50 ms instead of 0.5.
+        with _one_blas_thread():
+            return self._process_in_frame(scan)
+
+    def _process_in_frame(self, scan: ScanTuple) -> Result:
         if scan.viewpoint.is_identity():
             return self._process(scan)
         # Corrected points start as the input's own; only the moved ones come back.
