@@ -151,6 +151,20 @@ def _nearest_one(
 
 
 @nb.njit(cache=True, parallel=True)
+def _near_any(
+    query: FloatArray,
+    table: NDArray[np.int64],
+    ids: NDArray[np.int64],
+    coarse_inv: float,
+    base: NDArray[np.int64],
+) -> NDArray[np.bool_]:
+    out = np.zeros(query.shape[0], np.bool_)
+    for i in nb.prange(query.shape[0]):
+        out[i] = _occupied_near(query[i, 0], query[i, 1], query[i, 2], table, ids, coarse_inv, base)
+    return out
+
+
+@nb.njit(cache=True, parallel=True)
 def _nearest_all(
     query: FloatArray,
     grid: tuple[
@@ -346,6 +360,20 @@ class ReachGrid:
 
         d, _ = cKDTree(self.points).query(query, distance_upper_bound=self.reach)
         return np.asarray(d, dtype=np.float64)
+
+    def maybe_within(self, query: FloatArray) -> NDArray[np.bool_]:
+        """Whether a point may lie within the reach of each query: False means none does
+        (a point of the 27 cells one reach wide around the query; they reach 2-4 reaches).
+
+        >>> ReachGrid(np.zeros((1, 3)), 0.5).maybe_within(np.array([[0.4, 0, 0], [3, 0, 0]]))
+        array([ True, False])
+        """
+        q = np.ascontiguousarray(query, dtype=np.float64).reshape(-1, 3)
+        if self.n_points == 0 or not self.fits:
+            return np.full(q.shape[0], self.n_points > 0)
+        _, _, _, _, c_table, c_ids = self._grid
+        out: NDArray[np.bool_] = _near_any(q, c_table, c_ids, self.coarse_inv, self.base[3:])
+        return out
 
     def nearest_distance(self, query: FloatArray) -> FloatArray:
         """The distance from each query to the nearest point, ``inf`` beyond the reach."""
