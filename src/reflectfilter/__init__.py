@@ -7,7 +7,15 @@
 
 from __future__ import annotations
 
+import os
 from typing import TYPE_CHECKING, Any
+
+# numba's parallel kernels run on OpenMP threads, which by default spin after each parallel
+# region. Beside another busy process (SLAM, a second worker, the sensor driver) a spinning
+# thread holds a core the other thread of the next region waits for: a 3DRef frame then took
+# 0.6-1.0 s instead of 0.14. Sleeping threads cost a wake-up per region instead. Read once,
+# when the first parallel kernel starts OpenMP; a value the user set is kept.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from reflectfilter.config import Config
 from reflectfilter.errors import ReflectFilterError

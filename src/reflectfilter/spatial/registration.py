@@ -202,7 +202,7 @@ def _nearest_all(
     return out
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True)
 def _icp(
     source: FloatArray,
     grid: tuple[
@@ -240,9 +240,9 @@ def _icp(
     moved = np.empty((n, 3))
     for _ in range(iterations):
         done += 1
-        # Correspondences in parallel; gathered below in the sources' order, so the sums
-        # (and the result) do not depend on the thread count.
-        for i in nb.prange(n):
+        # Serial: a parallel region per iteration waits, on a loaded machine, for a thread
+        # to get a core each time; one registration is a few milliseconds.
+        for i in range(n):
             for a in range(3):
                 moved[i, a] = (
                     rot[a, 0] * source[i, 0]
