@@ -12,6 +12,7 @@ out.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -176,17 +177,26 @@ class IcpTarget:
     ) -> None:
         """The target of ``points`` (those of the mask ``select`` only, if given); ``reach``:
         the largest correspondence distance the registration will use."""
-        import small_gicp
-
         self.n_points = int(points.shape[0] if select is None else np.count_nonzero(select))
         self.voxel = voxel
         self.points: FloatArray = voxel_centroids(points, voxel, select)
-        self.cloud = small_gicp.PointCloud(self.points)
-        # A k-d tree answers exact nearest neighbours however many threads built it.
-        self.tree = small_gicp.KdTree(self.cloud, num_threads=_threads())
-        # Most questions asked of the room are bounded ("is a valid point this close?"):
-        # the grid answers those without the tree's long walk for points far from it.
+        # The questions asked of the room are bounded ("is a valid point this close?"): the
+        # grid answers them without a k-d tree's long walk for points far from the room.
         self.grid = ReachGrid(self.points, reach)
+
+    @functools.cached_property
+    def cloud(self) -> Any:
+        import small_gicp
+
+        return small_gicp.PointCloud(self.points)
+
+    @functools.cached_property
+    def tree(self) -> Any:
+        """A k-d tree, built only when a question reaches beyond the grid. It answers exact
+        nearest neighbours however many threads built it."""
+        import small_gicp
+
+        return small_gicp.KdTree(self.cloud, num_threads=_threads())
 
     def register_on_surfaces(
         self, source: FloatArray, max_distance: float, iterations: int
