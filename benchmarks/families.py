@@ -5,7 +5,9 @@ simulated (not timed). Each scan is filtered once untimed, so that numba's compi
 and small_gicp are loaded, then ``--repeat`` times; its time is the median of those calls
 of ``PreFilter.process``, in-process. Printed per family: the median, the 95th percentile
 and the worst scan with its seed, its size, and the stage that dominates it. The 3DRef
-frames (``--shared-data``) are timed the same way.
+frames (``--shared-data``) are timed the same way. With ``--batch N``, the command line as
+a user runs it: ``reflectfilter filter`` on one scan (wall, the JIT cache warm) and on a
+folder of N of the scans, taken across the families, with ``--jobs`` (2).
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -28,6 +31,8 @@ from reflectfilter.sim.families import draw
 
 #: The issue's targets for 130k-point scans and 3DRef frames, warm, in-process.
 TARGET_P95_MS, TARGET_WORST_MS, TARGET_3DREF_MS = 50.0, 100.0, 40.0
+#: ... and for the command line: one scan, wall; a folder of the families with --jobs 2.
+TARGET_ONE_SCAN_S, TARGET_BATCH_PER_S = 1.5, 20.0
 
 
 def time_scan(scan: ScanTuple, cfg: Config, repeat: int) -> tuple[float, dict[str, float]]:
@@ -68,13 +73,22 @@ def _row(name: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def run(families: list[str], seeds: list[int], repeat: int, shared: Path | None) -> dict[str, Any]:
+def run(
+    families: list[str],
+    seeds: list[int],
+    repeat: int,
+    shared: Path | None,
+    keep: list[tuple[str, ScanTuple]] | None = None,
+) -> dict[str, Any]:
+    """Per family the warm times; ``keep``, if given, receives (sensor, scan) of every scan."""
     out: dict[str, Any] = {"families": [], "scans": []}
     for fam in families:
         rows = []
         for seed in seeds:
             fs = draw(fam, seed)
             scan = fs.simulate().scan
+            if keep is not None:
+                keep.append((fs.sensor_name, scan))
             cfg = Config()
             if fs.sensor_name != "hokuyo-utm30lx-ew":
                 cfg = apply_profile(cfg, fs.sensor_name)
@@ -144,6 +158,45 @@ def table(doc: dict[str, Any]) -> Table:
     return t
 
 
+def mixed_folder(root: Path, scans: list[tuple[str, ScanTuple]], n: int) -> Path:
+    """``n`` of the scans as binary PCD, taken in turn across the families (each family's
+    scans are consecutive in ``scans``, so a stride walks across them)."""
+    from reflectfilter.io import write_scan
+
+    folder = root / "mix"
+    folder.mkdir(parents=True, exist_ok=True)
+    stride = max(1, len(scans) // n)
+    picked = [scans[(i * stride) % len(scans)][1] for i in range(n)]
+    for i, scan in enumerate(picked):
+        write_scan(folder / f"scan{i:03d}.pcd", scan)
+    return folder
+
+
+def cli_figures(scans: list[tuple[str, ScanTuple]], n: int, jobs: int) -> dict[str, Any]:
+    """``reflectfilter filter`` as a user runs it: on one scan (wall, with the JIT cache
+    warm), and over a folder of ``n`` scans of all families with ``--jobs``."""
+    from benchmarks.run import run_cli
+
+    root = Path(tempfile.mkdtemp(prefix="rf-families-"))
+    hokuyo = [s for name, s in scans if name == "hokuyo-utm30lx-ew"] or [scans[0][1]]
+    folder = mixed_folder(root, scans, n)
+    one = root / "one.pcd"
+    from reflectfilter.io import write_scan
+
+    write_scan(one, hokuyo[0])
+    run_cli(["filter", str(one), "-o", str(root / "warm.pcd")])  # fills the JIT cache
+    walls = [run_cli(["filter", str(one), "-o", str(root / f"one{i}.pcd")])[0] for i in range(3)]
+    wall, mb = run_cli(["filter", str(folder), "-o", str(root / "out"), "--jobs", str(jobs)])
+    return {
+        "one_scan_wall_s": statistics.median(walls),
+        "batch_scans": n,
+        "batch_jobs": jobs,
+        "batch_wall_s": wall,
+        "batch_scans_per_s": n / wall,
+        "batch_peak_rss_mb": mb,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.families", description=__doc__)
     p.add_argument("--family", default="all", help="a family's name or 'all'")
@@ -152,9 +205,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeat", type=int, default=3, help="timed calls per scan")
     p.add_argument("--shared-data", type=Path, default=None, help="the shared data folder")
     p.add_argument("--json", type=Path, default=None, help="write every figure as JSON")
+    p.add_argument(
+        "--batch", type=int, default=0, help="also run the CLI on one scan and on N of the scans"
+    )
+    p.add_argument("--jobs", type=int, default=2, help="--jobs of that batch")
     a = p.parse_args(argv)
-    doc = run(family_list(a.family), split_seeds(a.split, a.scenes), a.repeat, a.shared_data)
-    Console(width=160).print(table(doc))
+    keep: list[tuple[str, ScanTuple]] | None = [] if a.batch else None
+    seeds = split_seeds(a.split, a.scenes)
+    doc = run(family_list(a.family), seeds, a.repeat, a.shared_data, keep)
+    console = Console(width=160)
+    console.print(table(doc))
+    if keep:
+        cli = cli_figures(keep, a.batch, a.jobs)
+        doc["cli"] = cli
+        console.print(
+            f"reflectfilter filter on one scan: {cli['one_scan_wall_s']:.2f} s wall "
+            f"(target <= {TARGET_ONE_SCAN_S} s); a folder of {cli['batch_scans']} scans of "
+            f"all families, --jobs {cli['batch_jobs']}: {cli['batch_scans_per_s']:.1f} scans/s "
+            f"(target >= {TARGET_BATCH_PER_S:.0f}), peak {cli['batch_peak_rss_mb']:.0f} MB"
+        )
     if a.json is not None:
         a.json.write_text(json.dumps(doc, indent=2), encoding="utf-8")
     return 0
