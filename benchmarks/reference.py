@@ -38,6 +38,7 @@ from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.nearest import nearest_within_reference
 from reflectfilter.spatial.outline import nearest_along_reference
 from reflectfilter.spatial.radius import count_neighbours_reference
+from reflectfilter.spatial.registration import ReachGridReference
 
 
 def _distance_threshold(ranges: NDArray[np.float64], cfg: RangeFilterConfig) -> NDArray[np.bool_]:
@@ -147,6 +148,7 @@ def unoptimised() -> Iterator[None]:
                 "reflectfilter.prefilter.behind.nearest_within": nearest_within_reference,
                 "reflectfilter.prefilter.pulses.nearest_within": nearest_within_reference,
                 "reflectfilter.prefilter.checks.voxel_centroids": _voxel_centroids_small_gicp,
+                "reflectfilter.prefilter.checks.ReachGrid": ReachGridReference,
                 "reflectfilter.spatial.outline._nearest_along": nearest_along_reference,
                 "reflectfilter.spatial.outline.convex_hull_2d": _convex_hull_qhull,
             },

@@ -4,7 +4,7 @@ from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from reflectfilter.spatial.registration import ReachGrid
+from reflectfilter.spatial.registration import ReachGrid, ReachGridReference
 
 
 def _corner(rng: np.random.Generator, n: int = 1500) -> np.ndarray:
@@ -73,3 +73,20 @@ def test_icp_without_correspondences_does_not_converge() -> None:
     r = grid.register(np.full((50, 3), 20.0), 0.5, 30)
     assert r is not None and not r.converged and r.correspondences == 0
     assert np.array_equal(r.transform, np.eye(4))
+
+
+def test_icp_on_the_grid_equals_its_k_d_tree_form() -> None:
+    rng = np.random.default_rng(3)
+    room = _corner(rng, 3000)
+    truth = Rotation.from_euler("xyz", [1.0, 2.0, -4.0], degrees=True).as_matrix()
+    source = _corner(np.random.default_rng(4), 300) @ truth.T + [0.1, 0.05, -0.08]
+    source = np.vstack([source, rng.uniform(10, 20, (50, 3))])  # far: no correspondence
+    fast = ReachGrid(room, 0.5).register(source, 0.5, 40)
+    plain = ReachGridReference(room, 0.5).register(source, 0.5, 40)
+    assert fast is not None and plain is not None
+    assert (fast.iterations, fast.converged, fast.correspondences) == (
+        plain.iterations,
+        plain.converged,
+        plain.correspondences,
+    )
+    assert np.allclose(fast.transform, plain.transform, rtol=0, atol=1e-9)

@@ -151,20 +151,6 @@ def _nearest_one(
 
 
 @nb.njit(cache=True, parallel=True)
-def _near_any(
-    query: FloatArray,
-    table: NDArray[np.int64],
-    ids: NDArray[np.int64],
-    coarse_inv: float,
-    base: NDArray[np.int64],
-) -> NDArray[np.bool_]:
-    out = np.zeros(query.shape[0], np.bool_)
-    for i in nb.prange(query.shape[0]):
-        out[i] = _occupied_near(query[i, 0], query[i, 1], query[i, 2], table, ids, coarse_inv, base)
-    return out
-
-
-@nb.njit(cache=True, parallel=True)
 def _nearest_all(
     query: FloatArray,
     grid: tuple[
@@ -361,20 +347,6 @@ class ReachGrid:
         d, _ = cKDTree(self.points).query(query, distance_upper_bound=self.reach)
         return np.asarray(d, dtype=np.float64)
 
-    def maybe_within(self, query: FloatArray) -> NDArray[np.bool_]:
-        """Whether a point may lie within the reach of each query: False means none does
-        (a point of the 27 cells one reach wide around the query; they reach 2-4 reaches).
-
-        >>> ReachGrid(np.zeros((1, 3)), 0.5).maybe_within(np.array([[0.4, 0, 0], [3, 0, 0]]))
-        array([ True, False])
-        """
-        q = np.ascontiguousarray(query, dtype=np.float64).reshape(-1, 3)
-        if self.n_points == 0 or not self.fits:
-            return np.full(q.shape[0], self.n_points > 0)
-        _, _, _, _, c_table, c_ids = self._grid
-        out: NDArray[np.bool_] = _near_any(q, c_table, c_ids, self.coarse_inv, self.base[3:])
-        return out
-
     def nearest_distance(self, query: FloatArray) -> FloatArray:
         """The distance from each query to the nearest point, ``inf`` beyond the reach."""
         q = np.ascontiguousarray(query, dtype=np.float64).reshape(-1, 3)
@@ -433,3 +405,72 @@ class ReachGrid:
             float(translation_eps),
         )
         return Registration(t, bool(converged), int(done), int(m))
+
+
+class ReachGridReference:
+    """:class:`ReachGrid`'s answers by scipy's k-d tree and numpy: the plain form, for the
+    tests and the benchmark's check of the labels: the same nearest points (but for exact
+    ties, which each breaks its own way) and the same closed-form ICP step."""
+
+    def __init__(self, points: FloatArray, reach: float) -> None:
+        from scipy.spatial import cKDTree
+
+        self.points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        self.reach = float(reach)
+        self.n_points = int(self.points.shape[0])
+        self._tree = cKDTree(self.points) if self.n_points else None
+
+    def _nearest(self, query: FloatArray, radius: float) -> tuple[FloatArray, NDArray[np.intp]]:
+        if self._tree is None:
+            return np.full(query.shape[0], np.inf), np.full(query.shape[0], -1)
+        finite = np.isfinite(query).all(axis=1)
+        d = np.full(query.shape[0], np.inf)
+        i = np.full(query.shape[0], -1)
+        if finite.any():
+            df, jf = self._tree.query(query[finite], distance_upper_bound=radius)
+            ok = df < radius
+            d[np.flatnonzero(finite)[ok]] = df[ok]
+            i[np.flatnonzero(finite)[ok]] = jf[ok]
+        return d, i
+
+    def nearest_distance(self, query: FloatArray) -> FloatArray:
+        q = np.ascontiguousarray(query, dtype=np.float64).reshape(-1, 3)
+        return self._nearest(q, self.reach)[0]
+
+    def register(
+        self,
+        source: FloatArray,
+        max_distance: float,
+        iterations: int,
+        rotation_eps: float = np.deg2rad(0.1),
+        translation_eps: float = 1e-3,
+    ) -> Registration | None:
+        if max_distance > self.reach or self.n_points == 0:
+            return None
+        s = np.ascontiguousarray(source, dtype=np.float64).reshape(-1, 3)
+        rot, trans = np.eye(3), np.zeros(3)
+        converged, done, m = False, 0, 0
+        for _ in range(iterations):
+            done += 1
+            moved = s @ rot.T + trans
+            _, j = self._nearest(moved, max_distance)
+            keep = j >= 0
+            m = int(keep.sum())
+            if m < 3:
+                break
+            src, dst = moved[keep], self.points[j[keep]]
+            cs, cd = src.mean(axis=0), dst.mean(axis=0)
+            u, _, vt = np.linalg.svd((src - cs).T @ (dst - cd))
+            d = np.eye(3)
+            if np.linalg.det(vt.T @ u.T) < 0:
+                d[2, 2] = -1.0
+            d_rot = vt.T @ d @ u.T
+            d_trans = cd - d_rot @ cs
+            rot, trans = d_rot @ rot, d_rot @ trans + d_trans
+            cos = np.clip((np.trace(d_rot) - 1.0) / 2.0, -1.0, 1.0)
+            if np.arccos(cos) < rotation_eps and np.linalg.norm(d_trans) < translation_eps:
+                converged = True
+                break
+        t = np.eye(4)
+        t[:3, :3], t[:3, 3] = rot, trans
+        return Registration(t, converged, done, m)
