@@ -214,11 +214,6 @@ class IcpTarget:
         points = self.points
         reach = 2 * max_distance
         near = in_box(points, source.min(axis=0) - reach, source.max(axis=0) + reach)
-        # Of those, the points within 1.5 reaches of a source point: a correspondence, and
-        # the 10 neighbours its normal comes from, lie within the correspondence distance, a
-        # registration's move and a few voxels of a source point.
-        wide = 1.5 * reach
-        near = near[ReachGrid(source, wide).nearest_distance(points[near]) <= wide]
         if near.size < 10:
             return None
         local = small_gicp.PointCloud(np.ascontiguousarray(points[near]))
