@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import Config
 from reflectfilter.io.ros import CloudData, cloud_arrays, encode_cloud
 from reflectfilter.node.convert import cloud_view, stamp_ns
+from reflectfilter.node.worker import STAGES
 from reflectfilter.prefilter.pipeline import PreFilter
 from reflectfilter.scan import ScanTuple
 
@@ -115,6 +116,7 @@ class Checkpoint:
     lost: int
     rss_kb: int
     filter_ms: str
+    stages: tuple[tuple[str, str, str], ...] = ()  # (stage, median ms, p95 ms), the node's
 
 
 @dataclass
@@ -130,6 +132,7 @@ class Figures:
     equal_to_ply: bool | None = None
     wall_s: float = 0.0
     filter_ms: str = "-"
+    stages: tuple[tuple[str, str, str], ...] = ()
     load: tuple[float, float] = (0.0, 0.0)
 
     def checkpoint(self, rss: int) -> Checkpoint:
@@ -143,6 +146,7 @@ class Figures:
             self.lost,
             rss,
             self.filter_ms,
+            self.stages,
         )
         self.checkpoints.append(c)
         return c
@@ -154,9 +158,15 @@ class Figures:
                 f"  after {c.published} published: {c.received} labelled received; latency per "
                 f"scan (stamp to labelled cloud) median {c.latency_median_ms:.1f} ms, 95th "
                 f"percentile {c.latency_p95_ms:.1f} ms; filter alone median {c.filter_ms} ms; "
-                f"dropped {c.dropped} by the node + {c.lost} before it; node memory "
-                f"{c.rss_kb / 1024:.1f} MB"
+                f"dropped {c.dropped} by the node + {c.lost} before it, "
+                f"{c.published - c.received} labelled clouds never received here; node "
+                f"memory {c.rss_kb / 1024:.1f} MB"
             )
+            if c.stages:
+                lines.append(
+                    "    per scan in the node, median / 95th percentile ms: "
+                    + ", ".join(f"{n} {m} / {p}" for n, m, p in c.stages)
+                )
         if len(self.checkpoints) >= 2:
             a, b = self.checkpoints[0].rss_kb, self.checkpoints[-1].rss_kb
             lines.append(
@@ -194,6 +204,7 @@ class Stream:
             self._on_labelled,
             queue_size=None,
             buff_size=1 << 26,
+            tcp_nodelay=True,
         )
         self.diag = rospy.Subscriber("/diagnostics", DiagnosticArray, self._on_diag)
 
@@ -260,6 +271,11 @@ class Stream:
             self.figures.dropped = int(self.status.get("scans dropped", 0))
             self.figures.lost = int(self.status.get("messages lost before the node", 0))
             self.figures.filter_ms = self.status.get("filter median ms", "-")
+            self.figures.stages = tuple(
+                (n, self.status[f"{n} median ms"], self.status[f"{n} p95 ms"])
+                for n in STAGES
+                if f"{n} median ms" in self.status
+            )
 
     def close(self) -> None:
         self.pub.unregister()
@@ -311,6 +327,7 @@ def run_stream(
                 f"__name:={node_name}",
                 f"_topics:={topic}",
                 "_diagnostics_period:=0.5",
+                f"_diagnostics_window:={min(counts)}",
                 *node_args,
             ],
             env=env,

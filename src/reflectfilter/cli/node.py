@@ -26,6 +26,12 @@ def node_cmd(
         list[str] | None,
         typer.Option("--topic", "-t", metavar="TOPIC", help="Input topic(s); default: guessed."),
     ] = None,
+    postfilter: Annotated[
+        bool,
+        typer.Option(
+            "--postfilter", help="Also fuse the scans: ~final (re-labelled) and ~map (latched)."
+        ),
+    ] = False,
     package_path: Annotated[
         bool, typer.Option("--package-path", help="Print the folder for ROS_PACKAGE_PATH.")
     ] = False,
@@ -34,7 +40,8 @@ def node_cmd(
 
     Further arguments go to ROS (`__name:=rf`, `_queue_size:=3`, `_outlier/n_inlier:=7`,
     `/points:=/velodyne_points`); the node's private parameters override these options.
-    It publishes ~labelled, ~valid, ~objects and /diagnostics (scans/s, latency, drops).
+    It publishes ~labelled, ~valid, ~objects and /diagnostics (scans/s, latency, drops);
+    with --postfilter also ~final and ~map (`_fixed_frame:=map` fuses at the /tf poses).
     """
     from reflectfilter.node import ros1
 
@@ -46,4 +53,5 @@ def node_cmd(
         config=str(config) if config is not None else None,
         profile=profile,
         topics=topic or (),
+        postfilter=postfilter,
     )

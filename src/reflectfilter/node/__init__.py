@@ -7,7 +7,9 @@ a ROS 2 node later) is a thin layer over them:
   :mod:`reflectfilter.io.ros`), labelled scans → PointCloud2 parts, objects → markers;
 - :mod:`reflectfilter.node.params`: the configuration from a YAML file and ROS parameters;
 - :mod:`reflectfilter.node.queue`: the drop-oldest queue between the driver's callbacks and
-  the filter;
+  the filter, the pairing of two returns' clouds;
 - :mod:`reflectfilter.node.worker`: the filter thread and its diagnostics figures;
-- :mod:`reflectfilter.node.ros1`: the rospy node (needs Debian's ROS 1 packages).
+- :mod:`reflectfilter.node.postfilter`: the post-filter thread and the fused map;
+- :mod:`reflectfilter.node.messages` and :mod:`reflectfilter.node.ros1`: the rospy node
+  (needs Debian's ROS 1 packages).
 """

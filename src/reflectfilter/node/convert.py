@@ -30,13 +30,17 @@ from numpy.typing import NDArray
 from reflectfilter.io.bag.info import POINTCLOUD2, TopicSummary
 from reflectfilter.io.markers import object_markers
 from reflectfilter.io.ros import (
+    KEPT_LABELS,
+    POINT_FIELD_DTYPES,
     CloudData,
+    CloudField,
     cloud_to_scan,
     dual_clouds_to_scan,
     encode_cloud,
     valid_cloud_scan,
 )
 from reflectfilter.prefilter.objects import DetectedObject
+from reflectfilter.prefilter.pipeline import OUTPUT_FIELDS
 from reflectfilter.scan import ScanTuple
 
 __all__ = [
@@ -54,6 +58,7 @@ __all__ = [
 ]
 
 _NS = 1_000_000_000
+_DATATYPE = {np.dtype(v).str[1:]: k for k, v in POINT_FIELD_DTYPES.items()}
 #: visualization_msgs/Marker types and actions used here.
 LINE_STRIP, TRIANGLE_LIST, ADD, DELETEALL = 4, 11, 0, 3
 
@@ -104,9 +109,10 @@ def _layout(msg: Any) -> tuple[int, int] | None:
 
 
 def cloud_scan(msg: Any) -> tuple[ScanTuple, tuple[int, int] | None]:
-    """The scan of one PointCloud2 holding all echoes, and its (height, width) when it is
-    organised (so the labelled cloud keeps the layout)."""
-    return cloud_to_scan(cloud_view(msg)), _layout(msg)
+    """The scan of one PointCloud2 holding all echoes (a message or its :class:`CloudView`),
+    and its (height, width) when it is organised (so the labelled cloud keeps the layout)."""
+    view = msg if isinstance(msg, CloudView) else cloud_view(msg)
+    return cloud_to_scan(view), _layout(view)
 
 
 def dual_scan(first: Any, second: Any) -> ScanTuple:
@@ -114,14 +120,82 @@ def dual_scan(first: Any, second: Any) -> ScanTuple:
     return dual_clouds_to_scan(cloud_view(first), cloud_view(second))
 
 
-def labelled_cloud(labelled: ScanTuple, layout: tuple[int, int] | None = None) -> CloudData:
-    """``~labelled``: every point with ``label`` and ``rx ry rz``, in input order."""
-    return encode_cloud(labelled, layout)
+def _rows(source: CloudView | None, n: int) -> NDArray[np.uint8] | None:
+    """The input's points as an (n, point_step) byte view, when its rows are not padded and
+    its byte order is the machine's (else the cloud is encoded from the scan)."""
+    if (
+        source is None
+        or source.is_bigendian
+        or source.height * source.width != n
+        or source.row_step != source.width * source.point_step
+        or source.data.size < n * source.point_step
+    ):
+        return None
+    return source.data[: n * source.point_step].reshape(n, source.point_step)
 
 
-def valid_cloud(labelled: ScanTuple) -> CloudData:
-    """``~valid``: the points a map keeps, with the input's fields."""
-    return encode_cloud(valid_cloud_scan(labelled))
+def labelled_cloud(
+    labelled: ScanTuple, layout: tuple[int, int] | None = None, source: CloudView | None = None
+) -> CloudData:
+    """``~labelled``: every point with ``label`` and ``rx ry rz``, in input order.
+
+    With the received cloud as ``source``, its point bytes are copied as they are and the
+    four columns appended behind them (an input field of one of those names is renamed
+    ``<name>_input``, as in a labelled file); otherwise the scan is encoded field by field.
+    """
+    rows = _rows(source, len(labelled))
+    names = {str(f.name) for f in source.fields} if source is not None else set()
+    if rows is None or source is None or any(f"{k}_input" in names for k in OUTPUT_FIELDS):
+        return encode_cloud(labelled, layout)
+    extra = [(k, np.asarray(labelled.fields[k])) for k in OUTPUT_FIELDS]
+    offsets, at = [], source.point_step
+    for _, v in extra:
+        size = v.dtype.itemsize
+        at = -(-at // size) * size  # aligned to its size, as encode_cloud's fields
+        offsets.append(at)
+        at += size
+    step = -(-at // 4) * 4
+    dtype = np.dtype(
+        {
+            "names": ["input", *(k for k, _ in extra)],
+            "formats": [(np.uint8, (source.point_step,)), *(v.dtype for _, v in extra)],
+            "offsets": [0, *offsets],
+            "itemsize": step,
+        }
+    )
+    records = np.zeros(len(labelled), dtype)
+    records["input"] = rows
+    for k, v in extra:
+        records[k] = v
+    fields = [
+        CloudField(
+            f"{f.name}_input" if f.name in OUTPUT_FIELDS else str(f.name),
+            int(f.offset),
+            int(f.datatype),
+            int(f.count),
+        )
+        for f in source.fields
+    ]
+    fields += [
+        CloudField(k, off, _DATATYPE[v.dtype.str[1:]])
+        for (k, v), off in zip(extra, offsets, strict=True)
+    ]
+    height, width = (source.height, source.width)
+    return CloudData(tuple(fields), step, height, width, records.view(np.uint8).reshape(-1))
+
+
+def valid_cloud(labelled: ScanTuple, source: CloudView | None = None) -> CloudData:
+    """``~valid``: the points a map keeps, with the input's fields (with ``source``, the
+    received cloud's own point bytes of those points, in one row)."""
+    rows = _rows(source, len(labelled))
+    if rows is None or source is None:
+        return encode_cloud(valid_cloud_scan(labelled))
+    kept = np.isin(np.asarray(labelled.fields["label"]), np.asarray(KEPT_LABELS, np.uint8))
+    data = rows[kept].reshape(-1)
+    fields = tuple(
+        CloudField(str(f.name), int(f.offset), int(f.datatype), int(f.count)) for f in source.fields
+    )
+    return CloudData(fields, source.point_step, 1, int(kept.sum()), data)
 
 
 @dataclass(frozen=True, slots=True)

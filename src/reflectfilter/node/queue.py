@@ -1,4 +1,5 @@
-"""A bounded queue that drops its oldest item when full, so the producer never waits.
+"""A bounded queue that drops its oldest item when full, so the producer never waits; the
+pairing of a dual-return lidar's two clouds; the count of messages lost before the node.
 
 The driver's callback puts; the filter thread gets. When the filter is slower than the
 sensor the oldest waiting scan is dropped (the newest one is what the mapping wants) and the
@@ -15,11 +16,11 @@ from __future__ import annotations
 
 import threading
 from collections import deque
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 from reflectfilter.errors import ConfigError
 
-__all__ = ["DropOldestQueue"]
+__all__ = ["DropOldestQueue", "Pairer", "SeqGaps"]
 
 T = TypeVar("T")
 
@@ -74,3 +75,48 @@ class DropOldestQueue(Generic[T]):
     def __len__(self) -> int:
         with self._cond:
             return len(self._items)
+
+
+class Pairer:
+    """The two returns' clouds of one scan, matched by header stamp (within 1 ms)."""
+
+    def __init__(self, first: str, second: str, keep: int = 8, tolerance_ns: int = 1_000_000):
+        self.first, self.second = first, second
+        self.waiting: dict[str, deque[tuple[int, Any]]] = {first: deque(), second: deque()}
+        self.keep, self.tolerance_ns = keep, tolerance_ns
+        self.unpaired = 0
+        self._lock = threading.Lock()
+
+    def add(self, topic: str, stamp: int, msg: Any) -> tuple[Any, Any] | None:
+        with self._lock:
+            other = self.waiting[self.second if topic == self.first else self.first]
+            while other and other[0][0] < stamp - self.tolerance_ns:
+                other.popleft()
+                self.unpaired += 1
+            if other and abs(other[0][0] - stamp) <= self.tolerance_ns:
+                _, partner = other.popleft()
+                return (msg, partner) if topic == self.first else (partner, msg)
+            mine = self.waiting[topic]
+            mine.append((stamp, msg))
+            if len(mine) > self.keep:
+                mine.popleft()
+                self.unpaired += 1
+            return None
+
+
+class SeqGaps:
+    """Messages lost before the node's callback (transport, rospy's own queue), from the gaps
+    in the header ``seq`` that ROS 1 publishers number their messages with."""
+
+    def __init__(self) -> None:
+        self.last: dict[str, int] = {}
+        self.lost = 0
+        self._lock = threading.Lock()
+
+    def see(self, topic: str, header: Any) -> None:
+        seq = int(getattr(header, "seq", 0))
+        with self._lock:
+            last = self.last.get(topic)
+            if last is not None and seq > last + 1:
+                self.lost += seq - last - 1
+            self.last[topic] = seq

@@ -6,7 +6,9 @@ the input's stamp and frame: ``~labelled`` (every point with ``label`` and ``rx 
 ``~valid`` (what a map keeps) and ``~objects`` (MarkerArray); ``/diagnostics`` carries
 scans/s, latency per scan and drops. Inputs, as the bag reader's, guessed from the graph
 when ``~topics`` is not set: a PointCloud2 with an echo field, two organised PointCloud2
-(one per return), or MultiEchoLaserScan lines with ``/tf`` or ``/joint_states``.
+(one per return), or MultiEchoLaserScan lines with ``/tf`` or ``/joint_states``. With
+``~postfilter`` the scans are also fused: ``~final`` carries each scan the post-filter made
+final (re-labelled) and ``~map`` the fused map (latched, at ``~map_rate``).
 
 Needs rospy and the message packages (Debian: ``ros-core python3-rospy python3-sensor-msgs
 python3-visualization-msgs python3-tf2-ros python3-diagnostic-msgs``) importable beside the
@@ -18,7 +20,6 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from collections import deque
 from collections.abc import Callable, Sequence
 from types import ModuleType
 from typing import Any
@@ -27,7 +28,6 @@ import numpy as np
 
 from reflectfilter.errors import (
     ConfigError,
-    MissingExtraError,
     ReflectFilterError,
     ScanFormatError,
 )
@@ -39,10 +39,10 @@ from reflectfilter.io.multiecho import (
     MultiEchoAssembler,
     TfMount,
 )
-from reflectfilter.io.ros import CloudData
+from reflectfilter.io.ros import encode_cloud
 from reflectfilter.node.convert import (
-    MarkerSpec,
     cloud_scan,
+    cloud_view,
     dual_scan,
     labelled_cloud,
     marker_specs,
@@ -51,34 +51,32 @@ from reflectfilter.node.convert import (
     topic_summaries,
     valid_cloud,
 )
+from reflectfilter.node.messages import (
+    DEBIAN_PACKAGES,
+    RosMissingError,
+    cloud_msg,
+    header_msg,
+    markers_msg,
+    ros_modules,
+)
 from reflectfilter.node.params import NodeOptions, node_options
+from reflectfilter.node.postfilter import FinalOut, LivePostFilter, TfPoses
+from reflectfilter.node.queue import Pairer, SeqGaps
 from reflectfilter.node.worker import Filtered, FilterWorker, Pending
-from reflectfilter.scan import ScanTuple
+from reflectfilter.postfilter.output import Phantoms
+from reflectfilter.scan import Pose, ScanTuple
 
-__all__ = ["ReflectFilterNode", "RosMissingError", "main", "package_path", "run"]
+__all__ = [
+    "DEBIAN_PACKAGES",
+    "ReflectFilterNode",
+    "RosMissingError",
+    "main",
+    "package_path",
+    "ros_modules",
+    "run",
+]
 
 _NS = 1_000_000_000
-#: The Debian packages that give a ROS 1 to this node.
-DEBIAN_PACKAGES = (
-    "ros-core",
-    "python3-rospy",
-    "python3-sensor-msgs",
-    "python3-visualization-msgs",
-    "python3-tf2-ros",
-    "python3-diagnostic-msgs",
-)
-
-
-class RosMissingError(MissingExtraError):
-    """rospy or a message package cannot be imported (no pip package gives ROS 1)."""
-
-    def __init__(self, module: str) -> None:
-        ReflectFilterError.__init__(
-            self,
-            f"ROS 1 module '{module}' is not importable: apt-get install "
-            f"{' '.join(DEBIAN_PACKAGES)}, and let the venv see /usr/lib/python3/dist-packages "
-            "(README: 'Live node (ROS 1)')",
-        )
 
 
 def package_path() -> str:
@@ -89,75 +87,9 @@ def package_path() -> str:
     return str(Path(__file__).resolve().parent)
 
 
-def ros_modules() -> dict[str, ModuleType]:
-    """rospy and the message modules, or the error that says how to get them."""
-    import importlib
-
-    out: dict[str, ModuleType] = {}
-    for name in (
-        "rospy",
-        "sensor_msgs.msg",
-        "std_msgs.msg",
-        "geometry_msgs.msg",
-        "visualization_msgs.msg",
-        "diagnostic_msgs.msg",
-        "tf2_msgs.msg",
-    ):
-        try:
-            out[name] = importlib.import_module(name)
-        except ImportError:
-            raise RosMissingError(name) from None
-    return out
-
-
-class _Pairer:
-    """The two returns' clouds of one scan, matched by header stamp (within 1 ms)."""
-
-    def __init__(self, first: str, second: str, keep: int = 8, tolerance_ns: int = 1_000_000):
-        self.first, self.second = first, second
-        self.waiting: dict[str, deque[tuple[int, Any]]] = {first: deque(), second: deque()}
-        self.keep, self.tolerance_ns = keep, tolerance_ns
-        self.unpaired = 0
-        self._lock = threading.Lock()
-
-    def add(self, topic: str, stamp: int, msg: Any) -> tuple[Any, Any] | None:
-        with self._lock:
-            other = self.waiting[self.second if topic == self.first else self.first]
-            while other and other[0][0] < stamp - self.tolerance_ns:
-                other.popleft()
-                self.unpaired += 1
-            if other and abs(other[0][0] - stamp) <= self.tolerance_ns:
-                _, partner = other.popleft()
-                return (msg, partner) if topic == self.first else (partner, msg)
-            mine = self.waiting[topic]
-            mine.append((stamp, msg))
-            if len(mine) > self.keep:
-                mine.popleft()
-                self.unpaired += 1
-            return None
-
-
 def _ready(assembled: AssembledScan) -> Callable[[], tuple[ScanTuple, None]]:
     """An assembled scan needs no more decoding."""
     return lambda: (assembled.scan, None)
-
-
-class _SeqGaps:
-    """Messages lost before the node's callback (transport, rospy's own queue), from the gaps
-    in the header ``seq`` that ROS 1 publishers number their messages with."""
-
-    def __init__(self) -> None:
-        self.last: dict[str, int] = {}
-        self.lost = 0
-        self._lock = threading.Lock()
-
-    def see(self, topic: str, header: Any) -> None:
-        seq = int(getattr(header, "seq", 0))
-        with self._lock:
-            last = self.last.get(topic)
-            if last is not None and seq > last + 1:
-                self.lost += seq - last - 1
-            self.last[topic] = seq
 
 
 class ReflectFilterNode:
@@ -178,20 +110,46 @@ class ReflectFilterNode:
             queue_size=options.queue_size,
             clock=lambda: int(rospy.get_rostime().to_nsec()),
             on_error=self._on_error,
+            window=options.diagnostics_window,
+            place=self._place if options.postfilter else None,
         )
-        self.pub_labelled = rospy.Publisher("~labelled", sensor.PointCloud2, queue_size=2)
-        self.pub_valid = rospy.Publisher("~valid", sensor.PointCloud2, queue_size=2)
-        self.pub_objects = rospy.Publisher("~objects", vis.MarkerArray, queue_size=2)
-        self.pub_diag = rospy.Publisher("/diagnostics", diag.DiagnosticArray, queue_size=2)
+        # rospy serialises in publish() and writes from a thread per subscriber (queue_size
+        # set), so the filter thread never waits for a slow subscriber's socket.
+        pub = rospy.Publisher
+        cloud = sensor.PointCloud2
+        self.pub_labelled = pub("~labelled", cloud, queue_size=2, tcp_nodelay=True)
+        self.pub_valid = pub("~valid", cloud, queue_size=2, tcp_nodelay=True)
+        self.pub_objects = pub("~objects", vis.MarkerArray, queue_size=2, tcp_nodelay=True)
+        self.pub_diag = pub("/diagnostics", diag.DiagnosticArray, queue_size=2)
+        self.post: LivePostFilter | None = None
+        self.poses: TfPoses | None = None
+        self.fixed, self.map_frame, self._map_version = options.fixed_frame or "", "", 0
+        if options.postfilter:
+            self.pub_final = pub("~final", cloud, queue_size=10, tcp_nodelay=True)
+            self.pub_map = pub("~map", cloud, queue_size=1, latch=True)
+            self.post = LivePostFilter(
+                options.config,
+                self._publish_final,
+                phantoms=Phantoms(options.phantoms),
+                voxel=options.map_voxel,
+                end_after=options.end_after,
+                on_error=lambda m: rospy.logwarn_throttle(5.0, f"reflectfilter: post-filter: {m}"),
+            )
         self.worker.warm_up()
         self.spec = self._source()
-        self.gaps = _SeqGaps()
+        self.gaps = SeqGaps()
         self.subscribers: list[Any] = []
         self._subscribe()
+        self.timers = [
+            rospy.Timer(rospy.Duration.from_sec(options.diagnostics_period), self._diagnostics)
+        ]
+        if self.post is not None:
+            self._post_poses()
+            self.post.start()
+            self.timers.append(
+                rospy.Timer(rospy.Duration.from_sec(1.0 / options.map_rate), self._publish_map)
+            )
         self.worker.start()
-        self.timer = rospy.Timer(
-            rospy.Duration.from_sec(options.diagnostics_period), self._diagnostics
-        )
         rospy.loginfo("reflectfilter: input %s", self.spec.describe())
 
     # --- input ---------------------------------------------------------------------------
@@ -270,7 +228,7 @@ class ReflectFilterNode:
                 sub(topic, sensor.PointCloud2, self._on_cloud, topic, queue_size=2, buff_size=big)
             )
         elif spec.kind == "dual":
-            self.pairer = _Pairer(spec.topics[0], spec.topics[1])
+            self.pairer = Pairer(spec.topics[0], spec.topics[1])
             for topic in spec.topics:
                 self.subscribers.append(
                     sub(
@@ -299,8 +257,15 @@ class ReflectFilterNode:
 
     def _on_cloud(self, msg: Any, topic: str) -> None:
         self.gaps.see(topic, msg.header)
+        view = cloud_view(msg)  # no copy of the points
         self.worker.submit(
-            Pending(topic, stamp_ns(msg.header), str(msg.header.frame_id), lambda: cloud_scan(msg))
+            Pending(
+                topic,
+                stamp_ns(msg.header),
+                str(msg.header.frame_id),
+                lambda: cloud_scan(view),
+                source=view,
+            )
         )
 
     def _on_dual(self, msg: Any, topic: str) -> None:
@@ -361,56 +326,49 @@ class ReflectFilterNode:
     # --- output --------------------------------------------------------------------------
 
     def _header(self, stamp: int, frame_id: str) -> Any:
-        std = self.ros["std_msgs.msg"]
-        return std.Header(stamp=self.rospy.Time(stamp // _NS, stamp % _NS), frame_id=frame_id)
-
-    def _cloud(self, header: Any, cloud: CloudData) -> Any:
-        sensor = self.ros["sensor_msgs.msg"]
-        return sensor.PointCloud2(
-            header=header,
-            height=cloud.height,
-            width=cloud.width,
-            fields=[
-                sensor.PointField(name=f.name, offset=f.offset, datatype=f.datatype, count=f.count)
-                for f in cloud.fields
-            ],
-            is_bigendian=False,
-            point_step=cloud.point_step,
-            row_step=cloud.row_step,
-            data=cloud.data.tobytes(),
-            is_dense=cloud.is_dense,
-        )
-
-    def _markers(self, header: Any, specs: Sequence[MarkerSpec]) -> Any:
-        vis, geo, std = (
-            self.ros["visualization_msgs.msg"],
-            self.ros["geometry_msgs.msg"],
-            self.ros["std_msgs.msg"],
-        )
-        items = []
-        for m in specs:
-            r, g, b, a = m.color
-            items.append(
-                vis.Marker(
-                    header=header,
-                    ns="reflectfilter",
-                    id=m.id,
-                    type=m.type,
-                    action=m.action,
-                    pose=geo.Pose(orientation=geo.Quaternion(w=1.0)),
-                    scale=geo.Vector3(m.scale, m.scale, m.scale),
-                    color=std.ColorRGBA(r, g, b, a),
-                    points=[geo.Point(*map(float, p)) for p in m.points],  # 5 or 6 corners
-                    text=m.text,
-                )
-            )
-        return vis.MarkerArray(markers=items)
+        return header_msg(self.ros, stamp, frame_id)
 
     def _publish(self, done: Filtered) -> None:
+        tick = time.perf_counter_ns
+        t0 = tick()
         header = self._header(done.pending.stamp_ns, done.pending.frame_id)
-        self.pub_labelled.publish(self._cloud(header, labelled_cloud(done.labelled, done.layout)))
-        self.pub_valid.publish(self._cloud(header, valid_cloud(done.labelled)))
-        self.pub_objects.publish(self._markers(header, marker_specs(done.result.objects)))
+        source = done.pending.source
+        labelled = cloud_msg(self.ros, header, labelled_cloud(done.labelled, done.layout, source))
+        valid = cloud_msg(self.ros, header, valid_cloud(done.labelled, source))
+        # Objects found in the fixed frame (with the post-filter's poses) are shown there.
+        where = header if done.pose is None else self._header(done.pending.stamp_ns, self.fixed)
+        markers = markers_msg(self.ros, where, marker_specs(done.result.objects))
+        t1 = tick()
+        # The labelled cloud first: it is what the mapping waits for.
+        self.pub_labelled.publish(labelled)
+        self.pub_valid.publish(valid)
+        self.pub_objects.publish(markers)
+        done.times["encode"], done.times["send"] = t1 - t0, tick() - t1
+        if self.post is not None:
+            self.post.submit(done)
+
+    def _publish_final(self, out: FinalOut) -> None:
+        header = self._header(out.pending.stamp_ns, out.pending.frame_id)
+        self.pub_final.publish(
+            cloud_msg(self.ros, header, labelled_cloud(out.labelled, out.layout))
+        )
+        if not self.map_frame:
+            self.map_frame = self.fixed or out.pending.frame_id
+
+    def _publish_map(self, _event: Any = None) -> None:
+        post = self.post
+        if post is None or post.map.version == self._map_version:
+            return
+        self._map_version = post.map.version
+        header = self._header(post.last_stamp_ns, self.map_frame)
+        self.pub_map.publish(cloud_msg(self.ros, header, encode_cloud(post.map.scan())))
+
+    def _place(self, item: Pending) -> Pose | None:
+        """The scan's pose in the fixed frame (None without one)."""
+        if self.poses is None:
+            return None
+        wait = self.options.tf_wait
+        return self.poses.pose(item.frame_id, item.stamp_ns, wait, self.rospy.is_shutdown)
 
     def _on_error(self, item: Pending, message: str) -> None:
         self.rospy.logwarn_throttle(
@@ -424,6 +382,17 @@ class ReflectFilterNode:
         values.append(diag.KeyValue("messages lost before the node", str(self.gaps.lost)))
         if self.spec.kind == "dual":
             values.append(diag.KeyValue("clouds unpaired", str(self.pairer.unpaired)))
+        if self.post is not None:
+            post = self.post
+            for key, value in (
+                ("post-filter scans held", post.held),
+                ("post-filter scans final", post.final),
+                ("post-filter scans dropped", post.queue.drops),
+                ("post-filter failures", post.errors),
+                ("post-filter sequences ended", post.sequences),
+                ("map points", post.map.points),
+            ):
+                values.append(diag.KeyValue(key, str(value)))
         msg = diag.DiagnosticArray(
             header=self._header(int(self.rospy.get_rostime().to_nsec()), ""),
             status=[
@@ -438,11 +407,39 @@ class ReflectFilterNode:
         )
         self.pub_diag.publish(msg)
 
+    def _post_poses(self) -> None:
+        """With a fixed frame, clouds are fused at their /tf poses; MultiEchoLaserScan scans
+        are assembled in their fixed frame already."""
+        rospy = self.rospy
+        if self.spec.kind == "multiecho":
+            return
+        if not self.fixed:
+            rospy.logwarn(
+                "reflectfilter: post-filter without ~fixed_frame: the scans are fused as if "
+                "all were taken from one place"
+            )
+            return
+        self.poses = poses = TfPoses(self.fixed)
+        tf = self.ros["tf2_msgs.msg"].TFMessage
+        for topic in ("/tf", "/tf_static"):
+            self.subscribers.append(
+                rospy.Subscriber(
+                    topic,
+                    tf,
+                    lambda msg, static: poses.add(msg.transforms, static),
+                    topic.endswith("static"),
+                    queue_size=100,
+                )
+            )
+
     def shutdown(self) -> None:
-        self.timer.shutdown()
+        for t in self.timers:
+            t.shutdown()
         for s in self.subscribers:
             s.unregister()
         self.worker.stop()
+        if self.post is not None:
+            self.post.stop()
 
 
 def run(
@@ -452,13 +449,17 @@ def run(
     profile: str | None = None,
     topics: Sequence[str] = (),
     name: str = "reflectfilter",
+    postfilter: bool = False,
     on_ready: Callable[[ReflectFilterNode], None] | None = None,
 ) -> None:
     """Start the node and spin until ROS shuts it down. ``argv`` are ROS arguments
-    (``__name:=``, ``_param:=value``, ``topic:=remap``); ``config``, ``profile`` and ``topics``
-    are defaults that the node's private parameters override."""
+    (``__name:=``, ``_param:=value``, ``topic:=remap``); ``config``, ``profile``, ``topics``
+    and ``postfilter`` are defaults that the node's private parameters override."""
     ros = ros_modules()
     rospy = ros["rospy"]
+    # rospy's receiving threads take the interpreter back from the filter thread at every
+    # switch interval: at the default 5 ms a cloud read in many chunks waited tens of ms.
+    sys.setswitchinterval(0.0005)
     rospy.init_node(name, argv=[sys.argv[0] if sys.argv else "reflectfilter", *argv])
     params = dict(rospy.get_param("~", {}) or {})
     for key, value in (("config", config), ("profile", profile)):
@@ -466,6 +467,8 @@ def run(
             params.setdefault(key, value)
     if topics:
         params.setdefault("topics", list(topics))
+    if postfilter:
+        params.setdefault("postfilter", True)
     node = ReflectFilterNode(node_options(params), ros)
     if on_ready is not None:
         on_ready(node)

@@ -4,7 +4,12 @@ The driver's callbacks only :meth:`FilterWorker.submit` a :class:`Pending` scan 
 frame and a function that decodes it): they never wait for the filter. One thread takes
 the oldest waiting scan, decodes it, runs the pre-filter and hands the labelled scan to the
 node's ``publish``. What the thread saw is summed up in :meth:`FilterWorker.status` for
-``/diagnostics``: scans per second, latency per scan (stamp to published) and drops.
+``/diagnostics``: scans per second, latency per scan (stamp to published), drops, and where
+a scan's time went (:data:`STAGES`).
+
+With ``place`` (the post-filter needs every scan in one fixed frame), the scan is moved to
+the pose ``place`` gives before it is filtered, as ``reflectfilter postfilter`` does with
+a pose file; the labelled scan is given back in the input frame.
 """
 
 from __future__ import annotations
@@ -13,22 +18,29 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from reflectfilter.node.queue import DropOldestQueue
-from reflectfilter.scan import ScanTuple
+from reflectfilter.scan import Pose, ScanTuple
+from reflectfilter.spatial.geometry import FloatArray
 from reflectfilter.stream import StreamFilter
 
 if TYPE_CHECKING:
     from reflectfilter.config import Config
     from reflectfilter.prefilter.pipeline import Result
 
-__all__ = ["FilterWorker", "Filtered", "Pending", "Status"]
+__all__ = ["STAGES", "FilterWorker", "Filtered", "Pending", "Status", "to_input_frame"]
 
 Layout = tuple[int, int] | None
+
+#: Where a scan's latency goes, in order: ``receive`` (stamp to the node's callback: the
+#: driver's serialisation, transport, rospy's decoding), ``wait`` (in the queue), ``decode``
+#: (message → scan), ``pose`` (its tf pose, post-filter only), ``filter`` (the pre-filter),
+#: ``encode`` (labelled and valid clouds, markers), ``send`` (the publishers' calls).
+STAGES = ("receive", "wait", "decode", "pose", "filter", "encode", "send")
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,16 +51,29 @@ class Pending:
     stamp_ns: int
     frame_id: str
     decode: Callable[[], tuple[ScanTuple, Layout]]
+    received_ns: int = 0  #: the clock when it was queued (set by :meth:`FilterWorker.submit`)
+    #: the received cloud (:class:`~reflectfilter.node.convert.CloudView`) whose point bytes
+    #: the outputs copy, when the scan is one cloud
+    source: Any = None
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Filtered:
-    """A filtered scan, ready to publish with the input's stamp and frame."""
+    """A filtered scan, ready to publish with the input's stamp and frame.
+
+    ``labelled`` is in the input frame. With a pose, ``world`` is the scan in the fixed
+    frame that was filtered, and ``result`` (labels, corrected positions, objects) is in
+    that frame too. ``times`` holds the ns spent per stage; ``publish`` may add its own.
+    """
 
     pending: Pending
     labelled: ScanTuple
     result: Result
     layout: Layout
+    scan: ScanTuple | None = None  #: the scan as decoded (input frame)
+    world: ScanTuple | None = None
+    pose: Pose | None = None
+    times: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,6 +93,8 @@ class Status:
     last_error: str
     new_drops: int = 0  # since the previous status
     new_errors: int = 0
+    #: per stage of :data:`STAGES` seen: (median, 95th percentile) ms
+    stages: tuple[tuple[str, float, float], ...] = ()
 
     @property
     def level(self) -> int:
@@ -84,7 +111,7 @@ class Status:
         return "ok"
 
     def values(self) -> list[tuple[str, str]]:
-        return [
+        out = [
             ("scans received", str(self.received)),
             ("scans published", str(self.published)),
             ("scans dropped", str(self.dropped)),
@@ -96,6 +123,16 @@ class Status:
             ("latency max ms", f"{self.latency_max_ms:.1f}"),
             ("filter median ms", f"{self.filter_median_ms:.1f}"),
         ]
+        for name, med, p95 in self.stages:
+            out.append((f"{name} median ms", f"{med:.1f}"))
+            out.append((f"{name} p95 ms", f"{p95:.1f}"))
+        return out
+
+
+def to_input_frame(points: FloatArray, pose: Pose) -> FloatArray:
+    """Points of the fixed frame back in the frame of a scan taken at ``pose``."""
+    out: FloatArray = (points - pose.translation) @ pose.rotation_matrix()
+    return out
 
 
 class FilterWorker:
@@ -103,6 +140,8 @@ class FilterWorker:
 
     ``clock`` gives the time the stamps are in (ns; the node's ROS clock). ``on_error`` is
     told about a scan that could not be decoded or filtered (the node logs it and goes on).
+    ``place`` gives a scan's pose in the fixed frame, or None to filter it where it is (see
+    the module doc).
     """
 
     def __init__(
@@ -114,17 +153,19 @@ class FilterWorker:
         clock: Callable[[], int] = time.time_ns,
         on_error: Callable[[Pending, str], None] | None = None,
         window: int = 100,
+        place: Callable[[Pending], Pose | None] | None = None,
     ) -> None:
         self.stream = StreamFilter(config)
         self.publish = publish
         self.queue: DropOldestQueue[Pending] = DropOldestQueue(queue_size)
         self.clock = clock
         self.on_error = on_error
+        self.place = place
         self.published = 0
         self.errors = 0
         self.last_error = ""
-        # (clock ns when published, latency ns, filter ns) of the recent scans
-        self._done: deque[tuple[int, int, int]] = deque(maxlen=window)
+        # (clock ns when published, latency ns, ns per stage) of the recent scans
+        self._done: deque[tuple[int, int, dict[str, int]]] = deque(maxlen=window)
         self._lock = threading.Lock()
         self._reported = (0, 0)  # drops and errors at the previous status
         self._thread = threading.Thread(target=self._run, name="reflectfilter", daemon=True)
@@ -153,6 +194,8 @@ class FilterWorker:
 
     def submit(self, item: Pending) -> None:
         """Queue a scan; never blocks (the oldest waiting scan is dropped when full)."""
+        if not item.received_ns:
+            item = replace(item, received_ns=self.clock())
         self.queue.put(item)
 
     def start(self) -> None:
@@ -172,12 +215,31 @@ class FilterWorker:
 
     def handle(self, item: Pending) -> Filtered | None:
         """Decode, filter and publish one scan (the thread's loop body)."""
+        times: dict[str, int] = {}
+        clock, tick = self.clock, time.perf_counter_ns
+        start = clock()
+        if item.received_ns:
+            times["receive"] = item.received_ns - item.stamp_ns
+            times["wait"] = start - item.received_ns
         try:
+            t0 = tick()
             scan, layout = item.decode()
-            t0 = time.perf_counter_ns()
-            labelled, result = self.stream.push(scan)
-            filter_ns = time.perf_counter_ns() - t0
-            done = Filtered(item, labelled, result, layout)
+            t1 = tick()
+            times["decode"] = t1 - t0
+            pose = self.place(item) if self.place is not None else None
+            world = scan.transformed(pose) if pose is not None else None
+            if self.place is not None:
+                t0, t1 = t1, tick()
+                times["pose"] = t1 - t0
+            result = self.stream.process(world if world is not None else scan)
+            t2 = tick()
+            times["filter"] = t2 - t1
+            if pose is None:
+                labelled = result.labelled_scan(scan)
+            else:
+                back = replace(result, corrected=to_input_frame(result.corrected, pose))
+                labelled = back.labelled_scan(scan)
+            done = Filtered(item, labelled, result, layout, scan, world, pose, times)
             self.publish(done)
         except Exception as exc:  # one bad scan must not end a live node
             with self._lock:
@@ -186,10 +248,10 @@ class FilterWorker:
             if self.on_error is not None:
                 self.on_error(item, self.last_error)
             return None
-        now = self.clock()
+        now = clock()
         with self._lock:
             self.published += 1
-            self._done.append((now, now - item.stamp_ns, filter_ns))
+            self._done.append((now, now - item.stamp_ns, times))
         return done
 
     def status(self) -> Status:
@@ -205,7 +267,12 @@ class FilterWorker:
             if lat.size
             else (0.0, 0.0, 0.0)
         )
-        filt = float(np.median([d[2] for d in done])) / 1e6 if done else 0.0
+        stages = []
+        for name in STAGES:
+            ms = np.asarray([d[2][name] for d in done if name in d[2]], np.float64) / 1e6
+            if ms.size:
+                stages.append((name, float(np.median(ms)), float(np.percentile(ms, 95))))
+        filt = next((m for n, m, _ in stages if n == "filter"), 0.0)
         drops = self.queue.drops
         with self._lock:
             new_drops, new_errors = drops - self._reported[0], errors - self._reported[1]
@@ -224,4 +291,5 @@ class FilterWorker:
             last_error,
             new_drops,
             new_errors,
+            tuple(stages),
         )
