@@ -45,7 +45,7 @@ class _NodeParams(BaseModel):
     diagnostics_period: float = Field(1.0, gt=0)
     wait: float = Field(10.0, ge=0)
     diagnostics_window: int = Field(100, ge=1, le=100_000)
-    postfilter: bool = False
+    fuse: bool = False
     map_rate: float = Field(0.5, gt=0, le=100)
     map_voxel: float = Field(0.05, ge=0)
     phantoms: Literal["restore", "remove"] = "restore"
@@ -70,15 +70,15 @@ NODE_PARAMETERS: dict[str, str] = {
     "mount": "for MultiEchoLaserScan: `tf` or `joint_states` (default: guessed)",
     "joint": "for MultiEchoLaserScan: the mount's joint name in /joint_states",
     "fixed_frame": "for MultiEchoLaserScan with /tf: the frame the scan is assembled in; "
-    "with ~postfilter: the frame the scans are fused in (their poses from /tf)",
+    "with ~fuse: the frame the scans are fused in (their poses from /tf)",
     "turn_deg": "for MultiEchoLaserScan: mount rotation per 3D scan (default 180)",
     "queue_size": "scans waiting for the filter; when full the oldest is dropped (default 1: "
     "the newest scan is filtered next, so a scan waits one filter time at most)",
     "diagnostics_period": "seconds between /diagnostics messages (default 1)",
     "wait": "seconds to wait for the input topics to appear when guessing (default 10)",
     "diagnostics_window": "recent scans the /diagnostics figures are taken over (default 100)",
-    "postfilter": "also fuse the scans (the post-filter) and publish ~final and ~map "
-    "(default false; `reflectfilter node --postfilter`)",
+    "fuse": "also run the post-filter (the scans fused) and publish ~final and ~map "
+    "(default false; `reflectfilter node --postfilter`; `~postfilter/...` are its config)",
     "map_rate": "post-filter: ~map (latched) is published at most this often, Hz (default 0.5)",
     "map_voxel": "post-filter: ~map keeps one point per cube of this size, m; 0 keeps every "
     "point as `reflectfilter postfilter`'s map.pcd (default 0.05)",
@@ -101,7 +101,7 @@ class NodeOptions:
     diagnostics_period: float = 1.0
     wait: float = 10.0
     diagnostics_window: int = 100
-    postfilter: bool = False
+    fuse: bool = False
     map_rate: float = 0.5
     map_voxel: float = 0.05
     phantoms: Literal["restore", "remove"] = "restore"
@@ -164,7 +164,7 @@ def node_options(params: Mapping[str, Any], source: str = "ROS parameters") -> N
         node.diagnostics_period,
         node.wait,
         node.diagnostics_window,
-        node.postfilter,
+        node.fuse,
         node.map_rate,
         node.map_voxel,
         node.phantoms,

@@ -7,8 +7,8 @@ the input's stamp and frame: ``~labelled`` (every point with ``label`` and ``rx 
 scans/s, latency per scan and drops. Inputs, as the bag reader's, guessed from the graph
 when ``~topics`` is not set: a PointCloud2 with an echo field, two organised PointCloud2
 (one per return), or MultiEchoLaserScan lines with ``/tf`` or ``/joint_states``. With
-``~postfilter`` the scans are also fused: ``~final`` carries each scan the post-filter made
-final (re-labelled) and ``~map`` the fused map (latched, at ``~map_rate``).
+``~fuse`` (``--postfilter``) the scans are also fused: ``~final`` carries each scan the
+post-filter made final (re-labelled) and ``~map`` the fused map (latched, at ``~map_rate``).
 
 Needs rospy and the message packages (Debian: ``ros-core python3-rospy python3-sensor-msgs
 python3-visualization-msgs python3-tf2-ros python3-diagnostic-msgs``) importable beside the
@@ -111,7 +111,7 @@ class ReflectFilterNode:
             clock=lambda: int(rospy.get_rostime().to_nsec()),
             on_error=self._on_error,
             window=options.diagnostics_window,
-            place=self._place if options.postfilter else None,
+            place=self._place if options.fuse else None,
         )
         # rospy serialises in publish() and writes from a thread per subscriber (queue_size
         # set), so the filter thread never waits for a slow subscriber's socket.
@@ -124,7 +124,7 @@ class ReflectFilterNode:
         self.post: LivePostFilter | None = None
         self.poses: TfPoses | None = None
         self.fixed, self.map_frame, self._map_version = options.fixed_frame or "", "", 0
-        if options.postfilter:
+        if options.fuse:
             self.pub_final = pub("~final", cloud, queue_size=10, tcp_nodelay=True)
             self.pub_map = pub("~map", cloud, queue_size=1, latch=True)
             self.post = LivePostFilter(
@@ -468,7 +468,7 @@ def run(
     if topics:
         params.setdefault("topics", list(topics))
     if postfilter:
-        params.setdefault("postfilter", True)
+        params.setdefault("fuse", True)
     node = ReflectFilterNode(node_options(params), ros)
     if on_ready is not None:
         on_ready(node)
