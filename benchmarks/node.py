@@ -117,6 +117,7 @@ class Checkpoint:
     rss_kb: int
     filter_ms: str
     stages: tuple[tuple[str, str, str], ...] = ()  # (stage, median ms, p95 ms), the node's
+    node_latency: str = "-"  # its own stamp-to-published median / p95
 
 
 @dataclass
@@ -133,6 +134,7 @@ class Figures:
     wall_s: float = 0.0
     filter_ms: str = "-"
     stages: tuple[tuple[str, str, str], ...] = ()
+    node_latency: str = "-"
     load: tuple[float, float] = (0.0, 0.0)
 
     def checkpoint(self, rss: int) -> Checkpoint:
@@ -147,6 +149,7 @@ class Figures:
             rss,
             self.filter_ms,
             self.stages,
+            self.node_latency,
         )
         self.checkpoints.append(c)
         return c
@@ -166,6 +169,7 @@ class Figures:
                 lines.append(
                     "    per scan in the node, median / 95th percentile ms: "
                     + ", ".join(f"{n} {m} / {p}" for n, m, p in c.stages)
+                    + f"; stamp to published in the node {c.node_latency} ms"
                 )
         if len(self.checkpoints) >= 2:
             a, b = self.checkpoints[0].rss_kb, self.checkpoints[-1].rss_kb
@@ -271,6 +275,10 @@ class Stream:
             self.figures.dropped = int(self.status.get("scans dropped", 0))
             self.figures.lost = int(self.status.get("messages lost before the node", 0))
             self.figures.filter_ms = self.status.get("filter median ms", "-")
+            st = self.status
+            self.figures.node_latency = (
+                f"{st.get('latency median ms', '-')} / {st.get('latency p95 ms', '-')}"
+            )
             self.figures.stages = tuple(
                 (n, self.status[f"{n} median ms"], self.status[f"{n} p95 ms"])
                 for n in STAGES

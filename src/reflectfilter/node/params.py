@@ -52,6 +52,12 @@ class _NodeParams(BaseModel):
     end_after: float = Field(2.0, gt=0)
     tf_wait: float = Field(0.5, ge=0)
 
+    @field_validator("fixed_frame", "joint", mode="before")
+    @classmethod
+    def _unset(cls, value: Any) -> Any:
+        # A launch file's empty argument means "not set".
+        return None if value == "" else value
+
     @field_validator("topics", mode="before")
     @classmethod
     def _split(cls, value: Any) -> Any:

@@ -225,14 +225,28 @@ class ReflectFilterNode:
         if spec.kind == "cloud":
             topic = spec.topics[0]
             self.subscribers.append(
-                sub(topic, sensor.PointCloud2, self._on_cloud, topic, queue_size=2, buff_size=big)
+                sub(
+                    topic,
+                    sensor.PointCloud2,
+                    self._on_cloud,
+                    topic,
+                    queue_size=2,
+                    buff_size=big,
+                    tcp_nodelay=True,
+                )
             )
         elif spec.kind == "dual":
             self.pairer = Pairer(spec.topics[0], spec.topics[1])
             for topic in spec.topics:
                 self.subscribers.append(
                     sub(
-                        topic, sensor.PointCloud2, self._on_dual, topic, queue_size=4, buff_size=big
+                        topic,
+                        sensor.PointCloud2,
+                        self._on_dual,
+                        topic,
+                        queue_size=4,
+                        buff_size=big,
+                        tcp_nodelay=True,
                     )
                 )
         else:
