@@ -335,7 +335,7 @@ def run_stream(
                 f"__name:={node_name}",
                 f"_topics:={topic}",
                 "_diagnostics_period:=0.5",
-                f"_diagnostics_window:={min(counts)}",
+                f"_diagnostics_window:={max(counts)}",
                 *node_args,
             ],
             env=env,
