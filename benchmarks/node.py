@@ -281,7 +281,7 @@ class Stream:
             )
             self.figures.stages = tuple(
                 (n, self.status[f"{n} median ms"], self.status[f"{n} p95 ms"])
-                for n in STAGES
+                for n in (*STAGES, "overhead")
                 if f"{n} median ms" in self.status
             )
 
@@ -407,6 +407,7 @@ def main(argv: list[str] | None = None) -> int:
                 np.array_equal(PreFilter(cfg).process(s).labels, f.labels)
                 for s, f in zip(scans, frames, strict=True)
             )
+            conversion = conversion_row(frames, cfg)
             counts = sorted({a.frames, max(a.frames, a.memory_scans)})
             fig = run_stream(
                 env,
@@ -443,7 +444,65 @@ def main(argv: list[str] | None = None) -> int:
         rospy.signal_shutdown("done")
     for fig in results:
         print(fig.row())
+    if plys:
+        print(conversion)
     return 0
+
+
+def conversion_row(frames: Sequence[Frame], cfg: Config, repeat: int = 10) -> str:
+    """The node's conversions of a 3DRef frame timed here, in one thread and without
+    transport: what they cost when nothing else wants the CPU."""
+    from sensor_msgs.msg import PointCloud2, PointField
+    from std_msgs.msg import Header
+
+    from reflectfilter.node.convert import cloud_scan, labelled_cloud, marker_specs, valid_cloud
+
+    def msg_of(parts: CloudData, data: bytes) -> Any:
+        return PointCloud2(
+            header=Header(frame_id="hesai"),
+            height=parts.height,
+            width=parts.width,
+            fields=[PointField(f.name, f.offset, f.datatype, f.count) for f in parts.fields],
+            is_bigendian=False,
+            point_step=parts.point_step,
+            row_step=parts.row_step,
+            data=data,
+            is_dense=False,
+        )
+
+    times: dict[str, list[float]] = {}
+
+    def timed(name: str, fn: Any) -> Any:
+        t0 = time.perf_counter()
+        out = fn()
+        times.setdefault(name, []).append((time.perf_counter() - t0) * 1e3)
+        return out
+
+    import io
+
+    for f in frames:
+        raw = io.BytesIO()
+        msg_of(f.parts, f.data).serialize(raw)
+        scan0, _ = cloud_scan(cloud_view(msg_of(f.parts, f.data)))
+        result = PreFilter(cfg).process(scan0)
+        labelled0 = result.labelled_scan(scan0)
+        for _ in range(repeat):
+            msg = timed("rospy decode", lambda raw=raw: PointCloud2().deserialize(raw.getvalue()))
+            view = cloud_view(msg)
+            timed("decode", lambda view=view: cloud_scan(view))
+            lab = timed(
+                "encode",
+                lambda view=view, lab0=labelled0, res=result: (
+                    labelled_cloud(lab0, None, view),
+                    valid_cloud(lab0, view),
+                    marker_specs(res.objects),
+                )[0],
+            )
+            out = msg_of(lab, lab.data.tobytes())
+            timed("rospy encode", lambda out=out: out.serialize(io.BytesIO()))
+    return "3DRef frame conversions in one thread, no transport, median ms: " + ", ".join(
+        f"{k} {np.median(v):.2f}" for k, v in times.items()
+    )
 
 
 def _importable(name: str) -> bool:

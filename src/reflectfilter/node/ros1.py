@@ -344,20 +344,23 @@ class ReflectFilterNode:
 
     def _publish(self, done: Filtered) -> None:
         tick = time.perf_counter_ns
-        t0 = tick()
         header = self._header(done.pending.stamp_ns, done.pending.frame_id)
         source = done.pending.source
-        labelled = cloud_msg(self.ros, header, labelled_cloud(done.labelled, done.layout, source))
-        valid = cloud_msg(self.ros, header, valid_cloud(done.labelled, source))
         # Objects found in the fixed frame (with the post-filter's poses) are shown there.
         where = header if done.pose is None else self._header(done.pending.stamp_ns, self.fixed)
-        markers = markers_msg(self.ros, where, marker_specs(done.result.objects))
+        # The labelled cloud is built and sent first: it is what the mapping waits for.
+        t0 = tick()
+        labelled = cloud_msg(self.ros, header, labelled_cloud(done.labelled, done.layout, source))
         t1 = tick()
-        # The labelled cloud first: it is what the mapping waits for.
         self.pub_labelled.publish(labelled)
+        t2 = tick()
+        valid = cloud_msg(self.ros, header, valid_cloud(done.labelled, source))
+        markers = markers_msg(self.ros, where, marker_specs(done.result.objects))
+        t3 = tick()
         self.pub_valid.publish(valid)
         self.pub_objects.publish(markers)
-        done.times["encode"], done.times["send"] = t1 - t0, tick() - t1
+        encode, send = t1 - t0 + t3 - t2, t2 - t1 + tick() - t3
+        done.times["encode"], done.times["send"] = encode, send
         if self.post is not None:
             self.post.submit(done)
 

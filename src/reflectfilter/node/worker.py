@@ -93,7 +93,8 @@ class Status:
     last_error: str
     new_drops: int = 0  # since the previous status
     new_errors: int = 0
-    #: per stage of :data:`STAGES` seen: (median, 95th percentile) ms
+    #: per stage of :data:`STAGES` seen, then ``overhead`` (latency minus filter, per scan):
+    #: (median, 95th percentile) ms
     stages: tuple[tuple[str, float, float], ...] = ()
 
     @property
@@ -272,6 +273,10 @@ class FilterWorker:
             ms = np.asarray([d[2][name] for d in done if name in d[2]], np.float64) / 1e6
             if ms.size:
                 stages.append((name, float(np.median(ms)), float(np.percentile(ms, 95))))
+        # Per scan, everything but the filter: what the node itself adds to the latency.
+        over = np.asarray([d[1] - d[2].get("filter", 0) for d in done], np.float64) / 1e6
+        if over.size:
+            stages.append(("overhead", float(np.median(over)), float(np.percentile(over, 95))))
         filt = next((m for n, m, _ in stages if n == "filter"), 0.0)
         drops = self.queue.drops
         with self._lock:
