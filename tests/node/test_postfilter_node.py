@@ -143,7 +143,7 @@ def test_final_scans_equal_the_file_based_postfilter_and_the_map_is_latched(
         f"_config:={cfg_file}",
         "_map_voxel:=0",
         "_map_rate:=5",
-        "_end_after:=3",
+        "_end_after:=10",  # far above a scan's filter time: the sequence ends once, at the end
         "_queue_size:=20",
         cli=True,
     )
