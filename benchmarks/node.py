@@ -6,8 +6,11 @@ and prints per stream: latency per scan (header stamp to the labelled cloud rece
 median and 95th percentile, scans dropped (the node's count and messages lost before it),
 node memory (VmRSS) after the first and after the last scan, and whether every labelled
 cloud received equals ``PreFilter(config).process`` of its scan as published (float32
-positions; the 3DRef frames also against their PLY values). Needs ROS 1 (README: "Live
-node (ROS 1)").
+positions; the 3DRef frames also against their PLY values). A drop is a published cloud
+whose labelled cloud never arrived here. Per stream it also prints where a scan's time went
+in the node (its ``/diagnostics`` over every scan: reception, queue wait, decoding, filter,
+encoding, publishing, and all but the filter), and the conversions of a 3DRef frame timed
+alone in this process. Needs ROS 1 (README: "Live node (ROS 1)").
 """
 
 from __future__ import annotations

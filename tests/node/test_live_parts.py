@@ -177,3 +177,39 @@ def test_tf_poses_chain_the_transforms_at_the_stamp_and_name_what_is_missing() -
     np.testing.assert_allclose(p.rotation_matrix() @ [1, 0, 0], [0, 1, 0], atol=1e-12)
     with pytest.raises(ScanDataError, match=r"no tf from 'map' to 'laser' at 9\.000"):
         poses.pose("laser", 9 * 10**9, wait=0.05)
+
+
+def test_live_postfilter_gives_out_every_scan_when_the_input_ends_and_numbers_the_map() -> None:
+    from reflectfilter.node.postfilter import LivePostFilter
+    from reflectfilter.node.worker import Filtered
+
+    pose = Pose(np.array([2.0, 3.0, 0.0]), np.array([np.cos(0.3), 0, 0, np.sin(0.3)]))
+    worker = FilterWorker(Config(), lambda done: None, place=lambda item: pose)
+    given: list[Any] = []
+    post = LivePostFilter(Config(), given.append, end_after=60.0)
+    scan = _wall()
+
+    def feed(stamp: int) -> Filtered:
+        done = worker.handle(Pending("/points", stamp, "laser", lambda: (scan, None)))
+        assert done is not None
+        return done
+
+    for k in range(3):  # the sensor stands still: nothing is final before the input ends
+        assert post.push(feed(k + 1)) == []
+    assert post.held == 3 and given == []
+    out = post.end_sequence()
+    assert [o.pending.stamp_ns for o in out] == [1, 2, 3] and given == out
+    for o in out:
+        # A plain wall: every point valid, rx ry rz its own position in the input frame.
+        assert (o.labelled.fields["label"] == 0).all()
+        back = np.column_stack([o.labelled.fields[k] for k in ("rx", "ry", "rz")])
+        np.testing.assert_allclose(back, scan.xyz, atol=1e-5)
+    for k in range(2):  # a new sequence; the map numbers its scans on
+        post.push(feed(10 + k))
+    post.end_sequence()
+    m = post.map.scan()
+    n = len(scan)
+    np.testing.assert_array_equal(m.fields["scan"], np.repeat(np.arange(5), n))
+    # The map is in the fixed frame: the wall 4 m ahead of the pose.
+    np.testing.assert_allclose(m.xyz[:n], scan.transformed(pose).xyz, atol=1e-12)
+    assert post.sequences == 2 and post.final == 5 and post.last_stamp_ns == 11

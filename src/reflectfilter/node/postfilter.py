@@ -172,7 +172,10 @@ class FinalOut:
 
 @dataclass(frozen=True, slots=True)
 class _Held:
-    done: Filtered
+    """What a held scan needs to be given out (not its labelled scan: that goes now)."""
+
+    pending: Pending
+    layout: Layout
     scan: ScanTuple  # input frame
     pose: Pose | None
 
@@ -190,7 +193,7 @@ class LivePostFilter:
         phantoms: Phantoms = Phantoms.RESTORE,
         voxel: float = 0.0,
         end_after: float = 2.0,
-        queue_size: int = 50,
+        queue_size: int = 10,
         on_error: Callable[[str], None] | None = None,
     ) -> None:
         if end_after <= 0:
@@ -241,7 +244,7 @@ class LivePostFilter:
         world = done.world if done.world is not None else scan
         index = self._pushed
         self._pushed += 1
-        self._held[index] = _Held(done, scan, done.pose)
+        self._held[index] = _Held(done.pending, done.layout, scan, done.pose)
         try:
             final = self._pf.push(world, done.result, str(done.pending.stamp_ns))
         except Exception as exc:  # one bad scan must not end a live node
@@ -278,9 +281,9 @@ class LivePostFilter:
                 continue
             corrected = f.corrected if held.pose is None else to_input_frame(f.corrected, held.pose)
             labelled = Result(f.labels, corrected, [], {}, self.config).labelled_scan(held.scan)
-            item = FinalOut(held.done.pending, labelled, held.done.layout)
+            item = FinalOut(held.pending, labelled, held.layout)
             self.map.add(fused_map([replace(f, index=self._offset + f.index)], self.phantoms))
-            self.last_stamp_ns = max(self.last_stamp_ns, held.done.pending.stamp_ns)
+            self.last_stamp_ns = max(self.last_stamp_ns, held.pending.stamp_ns)
             self.final += 1
             try:
                 self.publish(item)

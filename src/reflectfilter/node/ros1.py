@@ -125,7 +125,9 @@ class ReflectFilterNode:
         self.poses: TfPoses | None = None
         self.fixed, self.map_frame, self._map_version = options.fixed_frame or "", "", 0
         if options.fuse:
-            self.pub_final = pub("~final", cloud, queue_size=10, tcp_nodelay=True)
+            # A sequence's end gives out up to max_history scans at once: none is to be lost.
+            burst = options.config.postfilter.max_history + 1
+            self.pub_final = pub("~final", cloud, queue_size=burst, tcp_nodelay=True)
             self.pub_map = pub("~map", cloud, queue_size=1, latch=True)
             self.post = LivePostFilter(
                 options.config,
