@@ -17,12 +17,17 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from reflectfilter.cli import main
-from reflectfilter.errors import ScanFormatError
-from reflectfilter.io import write_scan
-from reflectfilter.labels import Label
-from reflectfilter.scan import Pose, ScanTuple
-from reflectfilter.view.model import (
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # benchmarks/ lives in the checkout: its headless page
+
+from benchmarks.view import HeadlessPage, greys, reds, scene_part  # noqa: E402
+
+from reflectfilter.cli import main  # noqa: E402
+from reflectfilter.errors import ScanFormatError  # noqa: E402
+from reflectfilter.io import write_scan  # noqa: E402
+from reflectfilter.labels import Label  # noqa: E402
+from reflectfilter.scan import Pose, ScanTuple  # noqa: E402
+from reflectfilter.view.model import (  # noqa: E402
     MAX_DISPLAY_POINTS,
     cloud_view,
     label_colours,
@@ -373,135 +378,16 @@ def _chromium() -> str:
     return found
 
 
-WINDOW = (1000, 700)
-
-
-class HeadlessPage:
-    """One page of headless Chromium (software WebGL), driven over the DevTools protocol: the
-    test polls screenshots until the scene shows what it waits for, instead of guessing a
-    fixed delay."""
-
-    def __init__(self, browser: str, profile: Path) -> None:
-        self.proc = subprocess.Popen(
-            [
-                browser,
-                "--headless",
-                "--no-sandbox",
-                "--disable-gpu",
-                "--disable-quic",
-                "--no-first-run",
-                "--disable-background-networking",
-                "--disable-component-update",
-                "--disable-sync",
-                "--hide-scrollbars",
-                "--use-gl=swiftshader",
-                "--enable-unsafe-swiftshader",
-                "--remote-debugging-port=0",
-                f"--user-data-dir={profile}",
-                f"--window-size={WINDOW[0]},{WINDOW[1]}",
-                "about:blank",
-            ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        try:
-            self._connect(profile)
-        except BaseException:
-            self.close()
-            raise
-
-    def _connect(self, profile: Path) -> None:
-        port_file = profile / "DevToolsActivePort"
-        deadline = time.monotonic() + 60
-        while not (port_file.is_file() and port_file.read_text().count("\n") >= 1):
-            if time.monotonic() > deadline or self.proc.poll() is not None:
-                raise AssertionError("chromium did not open its DevTools port")
-            time.sleep(0.1)
-        port = int(port_file.read_text().split()[0])
-        import urllib.request
-
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=30) as r:
-            targets = json.loads(r.read())
-        page = next(t for t in targets if t["type"] == "page")
-        from websockets.sync.client import connect
-
-        self.ws = connect(page["webSocketDebuggerUrl"], max_size=None)
-        self.next_id = 0
-
-    def call(self, method: str, **params: Any) -> dict[str, Any]:
-        self.next_id += 1
-        self.ws.send(json.dumps({"id": self.next_id, "method": method, "params": params}))
-        while True:  # events come in between; skip them
-            msg = json.loads(self.ws.recv(timeout=60))
-            if msg.get("id") == self.next_id:
-                if "error" in msg:
-                    raise AssertionError(f"{method}: {msg['error']}")
-                result: dict[str, Any] = msg["result"]
-                return result
-
-    def screenshot(self) -> NDArray[np.uint8]:
-        import base64
-        import io
-
-        from PIL import Image
-
-        data = base64.b64decode(self.call("Page.captureScreenshot", format="png")["data"])
-        return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
-
-    def wait_for(self, ok: Any, timeout: float = 90.0) -> NDArray[np.uint8]:
-        """Screenshots until ``ok(picture)``; the last one when time runs out."""
-        deadline = time.monotonic() + timeout
-        while True:
-            try:
-                img = self.screenshot()
-            except AssertionError:  # the page is still being swapped in by the navigation
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.3)
-                continue
-            if ok(img) or time.monotonic() > deadline:
-                return img
-            time.sleep(0.3)
-
-    def close(self) -> None:
-        if hasattr(self, "ws"):
-            self.ws.close()
-        self.proc.terminate()
-        try:
-            self.proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-
-
-def _scene(img: NDArray[np.uint8]) -> NDArray[np.int32]:
-    """The 3D part of the picture: without the panel (right), the software-WebGL notice
-    (top left) and the axes gizmo (bottom left)."""
-    h, w, _ = img.shape
-    view = img.astype(np.int32).copy()
-    view[:, w - 360 :] = 255
-    view[:170, :330] = 255
-    view[h - 80 :, :80] = 255
-    return view
-
-
-def _scene_pixels(img: NDArray[np.uint8]) -> NDArray[np.bool_]:
-    return np.any(_scene(img) < 240, axis=2)
-
-
 def _greys(img: NDArray[np.uint8]) -> int:
-    """Pixels of the valid points' grey (drawn lighter than #b0b0b0, neutral)."""
-    v = _scene(img)
-    r, g, b = v[..., 0], v[..., 1], v[..., 2]
-    neutral = (np.abs(r - g) < 10) & (np.abs(g - b) < 10)
-    return int(np.count_nonzero(neutral & (r > 140) & (r < 235)))
+    return greys(img)
 
 
 def _reds(img: NDArray[np.uint8]) -> int:
-    """Pixels of the phantoms' red (#d62728)."""
-    v = _scene(img)
-    r, g, b = v[..., 0], v[..., 1], v[..., 2]
-    return int(np.count_nonzero((r > 150) & (r - g > 80) & (r - b > 80)))
+    return reds(img)
+
+
+def _scene_pixels(img: NDArray[np.uint8]) -> NDArray[np.bool_]:
+    return np.any(scene_part(img) < 240, axis=2)
 
 
 def test_page_in_headless_chromium(tmp_path: Path) -> None:
@@ -516,23 +402,106 @@ def test_page_in_headless_chromium(tmp_path: Path) -> None:
     page = HeadlessPage(browser, tmp_path / "profile")
     try:
         page.call("Page.navigate", url=f"http://127.0.0.1:{viewer.server.get_port()}/")
-        first = page.wait_for(lambda im: _greys(im) > 5000 and _reds(im) > 1000)
+        first, _ = page.wait_for(lambda im: _greys(im) > 5000 and _reds(im) > 1000)
         Image.fromarray(first).save(tmp_path / "all.png")  # to look at when it fails
         assert _scene_pixels(first).sum() > 0.02 * first.shape[0] * first.shape[1], "blank"
-        greys, reds = _greys(first), _reds(first)
-        assert greys > 5000 and reds > 1000, (greys, reds)
+        n_grey, n_red = _greys(first), _reds(first)
+        assert n_grey > 5000 and n_red > 1000, (n_grey, n_red)
 
         viewer.label_boxes[Label.VALID].value = False  # as a click on the checkbox does
-        second = page.wait_for(lambda im: _greys(im) < 0.1 * greys, timeout=30)
+        second, _ = page.wait_for(lambda im: _greys(im) < 0.1 * n_grey, timeout=30)
         Image.fromarray(second).save(tmp_path / "no-valid.png")
-        assert _greys(second) < 0.1 * greys, (_greys(second), greys)
-        assert _reds(second) > 0.5 * reds
+        assert _greys(second) < 0.1 * n_grey, (_greys(second), n_grey)
+        assert _reds(second) > 0.5 * n_red
 
         # The phantoms to their real place: one metre nearer the camera, so they look larger.
         viewer.phantoms.value = True
-        third = page.wait_for(lambda im: _reds(im) > 1.2 * _reds(second), timeout=30)
+        third, _ = page.wait_for(lambda im: _reds(im) > 1.2 * _reds(second), timeout=30)
         Image.fromarray(third).save(tmp_path / "moved.png")
         assert _reds(third) > 1.2 * _reds(second), (_reds(third), _reds(second))
+    finally:
+        page.close()
+        viewer.close()
+
+
+def _on_screen(
+    camera: Any, point: NDArray[np.float64], rect: dict[str, float]
+) -> tuple[float, float]:
+    """Where ``point`` appears on the page (CSS pixels) to a pinhole camera at the client's
+    position looking at its look-at point, its vertical field of view and the canvas's aspect:
+    worked out here, not asked of the page."""
+    eye = np.asarray(camera.position, dtype=np.float64)
+    forward = np.asarray(camera.look_at, dtype=np.float64) - eye
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.asarray(camera.up_direction, dtype=np.float64))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    d = point - eye
+    depth = float(d @ forward)
+    half_h = np.tan(float(camera.fov) / 2.0) * depth
+    half_w = half_h * rect["width"] / rect["height"]
+    x = rect["left"] + (1.0 + float(d @ right) / half_w) / 2.0 * rect["width"]
+    y = rect["top"] + (1.0 - float(d @ up) / half_h) / 2.0 * rect["height"]
+    return x, y
+
+
+def test_click_on_a_rectangle_shows_its_type_size_and_votes(tmp_path: Path) -> None:
+    """Two objects side by side: the mirror is picked at first; a mouse click on the pane's
+    rectangle, where the camera shows it, picks the pane, and the panel on the page reads
+    its type, size and the checks' values and votes of the objects JSON."""
+    browser = _chromium()
+    pytest.importorskip("viser")
+    from reflectfilter.view.server import Viewer
+
+    scan, doc = mirror_scene()
+    pane = [[3.0, 1.0, 0.0], [3.0, 2.0, 0.0], [3.0, 2.0, 1.0], [3.0, 1.0, 1.0]]
+    glass = {
+        "id": 1,
+        "type": "glass",
+        "corners": pane,
+        "width": 1.0,
+        "height": 1.0,
+        "checks": {
+            "mean_intensity_factor": {"value": 0.9, "vote": "glass"},
+            "intensity_variation": {"value": 0.05, "vote": "glass"},
+        },
+    }
+    doc["objects"].append(glass)
+    viewer = Viewer(load_view([_write(tmp_path, "m", scan, doc)]), port=0)
+    page = HeadlessPage(browser, tmp_path / "profile")
+    try:
+        assert viewer.object_menu.value == "0: mirror 1.00 x 1.00 m"
+        assert "intensity variation: 30 % → mirror" in viewer.objects_text.content
+        page.call("Page.navigate", url=f"http://127.0.0.1:{viewer.server.get_port()}/")
+        page.wait_for(lambda im: _greys(im) > 5000)  # the scene is up
+        (client,) = viewer.server.get_clients().values()
+        got = page.call(
+            "Runtime.evaluate",
+            expression="JSON.stringify(document.querySelector('canvas').getBoundingClientRect())",
+            returnByValue=True,
+        )
+        rect = json.loads(got["result"]["value"])
+        x, y = _on_screen(client.camera, np.array([3.0, 1.5, 0.5]), rect)
+        assert rect["left"] < x < rect["left"] + rect["width"] - 360, (x, rect)  # not the panel
+        deadline = time.monotonic() + 60
+        while viewer.object_menu.value.startswith("0:") and time.monotonic() < deadline:
+            page.click(x, y)
+            time.sleep(1.0)
+        assert viewer.object_menu.value == "1: glass 1.00 x 1.00 m"
+        for text in ("mean intensity factor: 0.9 → glass", "intensity variation: 5 % → glass"):
+            assert text in viewer.objects_text.content
+
+        def panel() -> str:
+            got = page.call(
+                "Runtime.evaluate", expression="document.body.innerText", returnByValue=True
+            )
+            return str(got["result"]["value"])
+
+        while "0.9 → glass" not in panel() and time.monotonic() < deadline:
+            time.sleep(0.3)
+        text = panel()
+        assert "1: glass 1.00 x 1.00 m" in text and "intensity variation: 5 % → glass" in text
+        assert viewer.faces[1].opacity > viewer.faces[0].opacity  # the picked face stronger
     finally:
         page.close()
         viewer.close()

@@ -47,6 +47,14 @@ def view_cmd(
             "--host", metavar="ADDRESS", help="Address to listen on (0.0.0.0: every interface)."
         ),
     ] = "127.0.0.1",
+    timing: Annotated[
+        bool,
+        typer.Option(
+            "--timing",
+            help="Print on stderr where the start went (viser's import, reading the scans, "
+            "the scene), once the address is out.",
+        ),
+    ] = False,
 ) -> None:
     """A 3D view of scans and their objects in the browser.
 
@@ -59,13 +67,23 @@ def view_cmd(
     from reflectfilter.view.model import load_view
     from reflectfilter.view.server import Viewer, require_viser
 
+    t0 = time.perf_counter()
     require_viser()  # a missing extra fails before any scan is read
+    t1 = time.perf_counter()
     viewer: Viewer | None = None
     # Ctrl-C at any moment (reading, filtering, serving) is main's one line and exit code 130.
     try:
         model = load_view(paths, objects, load_config(config) if config else None)
+        t2 = time.perf_counter()
         viewer = Viewer(model, host=host, port=port)
+        t3 = time.perf_counter()
         typer.echo(f"reflectfilter view: {viewer.url} (Ctrl-C to stop)")
+        if timing:
+            typer.echo(
+                f"view: viser imported in {t1 - t0:.2f} s, scans read in {t2 - t1:.2f} s, "
+                f"server and scene in {t3 - t2:.2f} s",
+                err=True,
+            )
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:

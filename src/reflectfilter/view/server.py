@@ -2,14 +2,20 @@
 
 One point-cloud node per label, so that switching a label off is a visibility flag and not
 a new upload; the phantoms' node swaps between where they were measured and ``rx ry rz``.
-The handles are attributes of :class:`Viewer`, so that a program (or a test) drives the
-page as a user would.
+Each object is its outline, a caption (type and size) and a faint face that can be clicked:
+a click picks the object in the panel, which shows its type, size and the checks' values and
+votes (viser outlines a clickable node under the pointer). The handles are attributes of
+:class:`Viewer`, so that a program (or a test) drives the page as a user would.
+
+The page sets no environment map: viser keeps its canvas faded out until one is loaded and
+decoded, a second or more in software WebGL, and flat-shaded points need no lighting.
 """
 
 from __future__ import annotations
 
 import contextlib
 import io
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -25,6 +31,10 @@ if TYPE_CHECKING:
 POINT_SIZE = 0.025
 #: Outline colour per object type (that of its surface label).
 _TYPE_LABEL = {"mirror": Label.MIRROR_SURFACE, "glass": Label.GLASS_SURFACE}
+#: Opacity of an object's clickable face: faint, and stronger once picked.
+FACE_OPACITY, PICKED_OPACITY = 0.12, 0.4
+#: The object menu's entry when the cloud has none.
+NO_OBJECTS = "no objects"
 
 
 def require_viser() -> Any:
@@ -45,6 +55,7 @@ class Viewer:
         with contextlib.redirect_stdout(io.StringIO()):  # viser's banner: the command prints one
             self.server: viser.ViserServer = vs.ViserServer(host=host, port=port, verbose=False)
         self.server.scene.set_up_direction("+z")
+        self.server.scene.configure_environment_map(None)
         self.index = 0
         gui = self.server.gui
         gui.add_markdown(f"**{model.title}**")
@@ -68,8 +79,13 @@ class Viewer:
                 box.on_update(lambda _, lab=lab: self._set_visible(lab))
                 self.label_boxes[lab] = box
         with gui.add_folder("Objects"):
+            self.object_menu = gui.add_dropdown(
+                "object", [NO_OBJECTS], hint="Or click a rectangle in the view"
+            )
+            self.object_menu.on_update(lambda _: self._show_object())
             self.objects_text = gui.add_markdown("")
         self.clouds: dict[Label, viser.PointCloudHandle] = {}
+        self.faces: dict[int, viser.MeshHandle] = {}
         self.show(0)
         target = model.camera_target(0)
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
@@ -92,7 +108,7 @@ class Viewer:
         cloud = self.model.clouds[index]
         scene = self.server.scene
         scene.reset()  # the previous cloud's nodes
-        self.clouds = {}
+        self.clouds, self.faces = {}, {}
         for lab in Label:
             pts = cloud.points[lab]
             if not len(pts):
@@ -114,6 +130,18 @@ class Viewer:
             top = obj.centre.copy()
             top[2] = c[:, 2].max() + 0.05  # above the rectangle, clear of its points
             scene.add_label(f"/objects/{obj.id}/caption", obj.caption(), position=tuple(top))
+            face = scene.add_mesh_simple(
+                f"/objects/{obj.id}/face",
+                c.astype(np.float32),
+                np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32),
+                color=colour,
+                opacity=FACE_OPACITY,
+                side="double",
+                cast_shadow=False,
+                receive_shadow=False,
+            )
+            face.on_click(self._picker(obj.id))
+            self.faces[obj.id] = face
         if cloud.pose is not None:
             scene.add_frame(
                 "/sensor",
@@ -158,14 +186,42 @@ class Viewer:
             )
         lines += list(self.model.notes)
         self.status.content = "\n\n".join(lines)
-        if not cloud.objects:
-            self.objects_text.content = "no objects"
+        captions = [obj.caption() for obj in cloud.objects] or [NO_OBJECTS]
+        self.object_menu.options = captions
+        self.object_menu.disabled = not cloud.objects
+        if self.object_menu.value != captions[0]:
+            self.object_menu.value = captions[0]  # shows it (on_update)
+        else:
+            self._show_object()
+
+    def _picker(self, object_id: int) -> Callable[[Any], None]:
+        def on_click(_: Any) -> None:
+            self.pick(object_id)
+
+        return on_click
+
+    def pick(self, object_id: int) -> None:
+        """Pick an object of the cloud on the page, as a click on its rectangle does."""
+        for obj in self.model.clouds[self.index].objects:
+            if obj.id == object_id:
+                self.object_menu.value = obj.caption()
+
+    def _show_object(self) -> None:
+        """The picked object's type, size and the checks' values and votes; its face
+        stronger."""
+        cloud = self.model.clouds[self.index]
+        picked = next((o for o in cloud.objects if o.caption() == self.object_menu.value), None)
+        for oid, face in self.faces.items():
+            face.opacity = (
+                PICKED_OPACITY if picked is not None and oid == picked.id else FACE_OPACITY
+            )
+        if picked is None:
+            self.objects_text.content = NO_OBJECTS
             return
-        blocks = []
-        for obj in cloud.objects:
-            checks = "".join(f"\n- {line}" for line in obj.details().splitlines())
-            blocks.append(f"**{obj.caption()}**{checks}")
-        self.objects_text.content = "\n\n".join(blocks)
+        checks = "".join(f"\n- {line}" for line in picked.details().splitlines())
+        others = len(cloud.objects) - 1
+        more = f"\n\n({others} more in the menu above)" if others else ""
+        self.objects_text.content = f"**{picked.caption()}**{checks}{more}"
 
     def close(self) -> None:
         # viser announces its stop on stdout; the command has its own last line.
