@@ -313,6 +313,7 @@ def _page_times(page: HeadlessPage, wall0: float, timeout: float = 120.0) -> dic
         "first_frame_s": stamp("__firstFrame"),
         "drawn_s": shown,
         "screenshot_shows_cloud": drawn(img),
+        "screenshot": img,
     }
 
 
@@ -326,7 +327,9 @@ def _touch_sources() -> None:
         shutil.rmtree(cache, ignore_errors=True)
 
 
-def run(scan: Path | None, runs: int, browser: str | None) -> dict[str, Any]:
+def run(
+    scan: Path | None, runs: int, browser: str | None, screenshot: Path | None = None
+) -> dict[str, Any]:
     env = dict(os.environ)
     # As a user's Python does: the first start compiles the sources and keeps them compiled.
     env.pop("PYTHONDONTWRITEBYTECODE", None)
@@ -344,6 +347,12 @@ def run(scan: Path | None, runs: int, browser: str | None) -> dict[str, Any]:
         if browser:
             one_run(scan, browser, warm_profile, env)  # fills the profile's cache
         warm = [one_run(scan, browser, warm_profile, env) for _ in range(runs)]
+    for row in cold + warm:
+        img = row.pop("screenshot", None)
+    if screenshot is not None and img is not None:
+        from PIL import Image
+
+        Image.fromarray(img).save(screenshot)
     return {
         "scan": str(scan),
         "points": n,
@@ -390,9 +399,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--runs", type=int, default=3, help="cold runs and warm runs each")
     p.add_argument("--no-browser", action="store_true", help="only the command's own time")
     p.add_argument("--json", type=Path, default=None, help="write every figure as JSON")
+    p.add_argument(
+        "--screenshot", type=Path, default=None, help="save the last run's picture (PNG)"
+    )
     a = p.parse_args(argv)
     browser = None if a.no_browser else chromium()
-    doc = run(a.scan, max(1, a.runs), browser)
+    doc = run(a.scan, max(1, a.runs), browser, a.screenshot)
     print(report(doc))
     if a.json is not None:
         a.json.write_text(json.dumps(doc, indent=2), encoding="utf-8")

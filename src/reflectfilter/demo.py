@@ -14,6 +14,7 @@ from reflectfilter.config import Config
 from reflectfilter.errors import OutputError
 from reflectfilter.eval.report import fmt, point_table, target_rows, target_table
 from reflectfilter.eval.simulated import ScanEvaluation, evaluate_result
+from reflectfilter.io.outputs import write_outputs
 from reflectfilter.prefilter.objects import DetectedObject
 from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.sim import SimulatedScan, load_scene, simulate
@@ -132,10 +133,14 @@ def run_demo(
         pictures += intensity_plots(run.sim.scan, run.result, out, run.scene)
         pictures.append(label_views(run.sim.scan, run.result, out, run.scene))
     console.print("pictures: " + ", ".join(str(p) for p in pictures))
-    scan = out / "paper-mirror.pcd"
+    scans = []
+    for run in runs:  # the filtered scans and their objects, for the 3D view
+        scan = out / f"{run.scene}.out.pcd"
+        labelled = run.result.labelled_scan(run.sim.scan)
+        write_outputs(scan, scan.with_suffix(".json"), labelled, run.result.objects_json())
+        scans.append(str(scan))
     console.print(
-        f"in 3D (pip install 'reflectfilter[view]'): reflectfilter simulate paper-mirror "
-        f"--seed {seed} -o {scan} && reflectfilter view {scan}",
+        f"in 3D (pip install 'reflectfilter[view]'): reflectfilter view {' '.join(scans)}",
         soft_wrap=True,
         markup=False,
     )
