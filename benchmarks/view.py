@@ -8,9 +8,10 @@ process of its own) and stamps, from the moment it is started:
   splitting the scan, the scene);
 - *first frame*: headless Chromium (software WebGL), told to open the page at that moment,
   draws the page's first frame (its scripts are loaded and run);
-- *drawn*: the first frame that shows the cloud: a script put into the page reads each frame
-  back as it is drawn and stamps the first one whose pixels hold the valid points' grey
-  (and is not faded out); a screenshot afterwards confirms that the picture shows it.
+- *drawn*: the first frame that shows the cloud: a script put into the page reads frames back
+  as they are drawn (one every 0.1 s: reading back stalls a software renderer) and stamps
+  the first one whose pixels hold the valid points' grey and is not faded out; a screenshot
+  afterwards confirms that the picture shows it.
   (Screenshots themselves are too slow in software WebGL to time the frame: 0.5-1.5 s each.)
 
 Runs are *cold* (a fresh browser profile: nothing of the page cached, the first command
@@ -43,11 +44,11 @@ from numpy.typing import NDArray
 PANEL_PX, NOTICE_PX, GIZMO_PX = 360, (170, 330), 80
 WINDOW = (1000, 700)
 
-#: Put into the page before its own scripts: after each animation frame (the page renders in
-#: one), read the canvas back and stamp the first frame, and the first one that both holds the
-#: valid points' grey on 2 % of its pixels (every 7th pixel looked at) and is shown (viser
-#: keeps its canvas faint while it loads an environment map). Reading back right after the
-#: frame's own drawing, in the same task, sees that frame.
+#: Put into the page before its own scripts: stamp the first animation frame (the page renders
+#: in them), and the first frame, looked at every 0.1 s, that is shown (viser keeps its canvas
+#: faint while it loads an environment map) and holds the valid points' grey on 2 % of its
+#: pixels (every 7th pixel looked at). Reading the canvas back right after the frame's own
+#: drawing, in the same task, sees that frame.
 PAGE_CLOCK = """
 (() => {
   const now = () => performance.timeOrigin + performance.now();
@@ -58,10 +59,14 @@ PAGE_CLOCK = """
     if (ctx && (kind === "webgl2" || kind === "webgl")) contexts.push(ctx);
     return ctx;
   };
+  let last = 0;
   const check = () => {
+    if (now() - last < 100) return;  // reading back stalls a software renderer: 10 a second
+    last = now();
     for (const gl of contexts) {
       const w = gl.drawingBufferWidth, h = gl.drawingBufferHeight;
-      if (w < 100 || h < 100) continue;
+      const opacity = gl.canvas.style.opacity;
+      if (w < 100 || h < 100 || !(opacity === "" || parseFloat(opacity) >= 0.99)) continue;
       const bound = gl.getParameter(gl.FRAMEBUFFER_BINDING);
       gl.bindFramebuffer(gl.FRAMEBUFFER, null);
       const buf = new Uint8Array(w * h * 4);
@@ -73,8 +78,7 @@ PAGE_CLOCK = """
         n += 1;
         if (Math.abs(r - g) < 10 && Math.abs(g - b) < 10 && r > 140 && r < 235) grey += 1;
       }
-      const opacity = gl.canvas.style.opacity;
-      if (grey > 0.02 * n && (opacity === "" || parseFloat(opacity) >= 0.99)) {
+      if (grey > 0.02 * n) {
         window.__cloudShown = now();
         return;
       }
@@ -97,7 +101,7 @@ class HeadlessPage:
     screenshots are polled until the scene shows what one waits for, instead of guessing a
     fixed delay."""
 
-    def __init__(self, browser: str, profile: Path) -> None:
+    def __init__(self, browser: str, profile: Path, window: tuple[int, int] = WINDOW) -> None:
         (profile / "DevToolsActivePort").unlink(missing_ok=True)  # a former browser's
         self.proc = subprocess.Popen(
             [
@@ -115,7 +119,7 @@ class HeadlessPage:
                 "--enable-unsafe-swiftshader",
                 "--remote-debugging-port=0",
                 f"--user-data-dir={profile}",
-                f"--window-size={WINDOW[0]},{WINDOW[1]}",
+                f"--window-size={window[0]},{window[1]}",
                 "about:blank",
             ],
             stdout=subprocess.DEVNULL,
@@ -317,6 +321,30 @@ def _page_times(page: HeadlessPage, wall0: float, timeout: float = 120.0) -> dic
     }
 
 
+def picture(scan: Path | None, path: Path, browser: str) -> None:
+    """The README's picture of the page: ``scan`` (default: the paper-mirror scan) in a
+    larger window, the software-WebGL notice closed."""
+    from PIL import Image
+
+    from reflectfilter.view.model import load_view
+    from reflectfilter.view.server import Viewer
+
+    with tempfile.TemporaryDirectory(prefix="bench-view-") as tmp:
+        viewer = Viewer(load_view([scan or default_scan(Path(tmp))]), port=0)
+        page = HeadlessPage(browser, Path(tmp) / "profile", window=(1200, 960))
+        try:
+            page.call("Page.navigate", url=f"http://127.0.0.1:{viewer.server.get_port()}/")
+            page.wait_for(drawn)
+            close = "document.querySelector('.mantine-Notification-closeButton')?.click()"
+            page.call("Runtime.evaluate", expression=close)
+            time.sleep(1.0)
+            img, _ = page.wait_for(drawn)
+            Image.fromarray(img).save(path)
+        finally:
+            page.close()
+            viewer.close()
+
+
 def _touch_sources() -> None:
     """Make the next Python start compile the package's sources again (as after an install
     or a change): remove their compiled copies."""
@@ -402,8 +430,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--screenshot", type=Path, default=None, help="save the last run's picture (PNG)"
     )
+    p.add_argument(
+        "--picture", type=Path, default=None, help="only make the README's picture (PNG)"
+    )
     a = p.parse_args(argv)
     browser = None if a.no_browser else chromium()
+    if a.picture is not None:
+        if browser is None:
+            p.error("--picture needs chromium")
+        picture(a.scan, a.picture, browser)
+        return 0
     doc = run(a.scan, max(1, a.runs), browser, a.screenshot)
     print(report(doc))
     if a.json is not None:
