@@ -297,6 +297,51 @@ def test_slider_over_a_sequence(tmp_path: Path) -> None:
         viewer.close()
 
 
+def test_panel_shows_the_picked_objects_type_size_and_votes(tmp_path: Path) -> None:
+    """The objects menu lists every object; picking one (as a click on its face does) shows
+    its type, size and each check's value and vote as the objects JSON gives them."""
+    pytest.importorskip("viser")
+    from reflectfilter.view.server import Viewer
+
+    scan, doc = mirror_scene()
+    doc["objects"].append(
+        {
+            "id": 7,
+            "type": "glass",
+            "corners": [[3.0, 1.0, 0.0], [3.0, 3.5, 0.0], [3.0, 3.5, 2.0], [3.0, 1.0, 2.0]],
+            "width": 2.5,
+            "height": 2.0,
+            "checks": {
+                "mean_intensity_factor": {"value": 0.0123, "vote": "glass"},
+                "transformation": {
+                    "rotation_deg": [2.0, None, 0.25],  # not finite: written as null
+                    "translation_m": [0.5, 0.0, -0.125],
+                    "fitness": 0.4567,
+                    "vote": "abstain",
+                },
+                "intensity_variation": {"value": None, "vote": "glass"},
+            },
+        }
+    )
+    viewer = Viewer(load_view([_write(tmp_path, "m", scan, doc)]), port=0)
+    try:
+        assert viewer.object_menu.options == ("0: mirror 1.00 x 1.00 m", "7: glass 2.50 x 2.00 m")
+        assert viewer.objects_text.content.startswith("**0: mirror 1.00 x 1.00 m**")
+        viewer.pick(7)
+        text = viewer.objects_text.content
+        assert viewer.object_menu.value == "7: glass 2.50 x 2.00 m"
+        assert text.startswith("**7: glass 2.50 x 2.00 m**")
+        assert "- mean intensity factor: 0.0123 → glass" in text
+        assert "- ICP: (2.0, -, 0.2°; 0.50, 0.00, -0.12 m), fitness 0.46 → abstain" in text
+        assert "- intensity variation: - → glass" in text
+        assert "30 %" not in text  # not the mirror's
+        assert viewer.faces[7].opacity > viewer.faces[0].opacity
+        viewer.pick(99)  # no such object: nothing changes
+        assert viewer.object_menu.value == "7: glass 2.50 x 2.00 m"
+    finally:
+        viewer.close()
+
+
 # --- the command -----------------------------------------------------------------------------
 
 

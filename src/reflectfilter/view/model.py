@@ -220,6 +220,11 @@ def _fmt(value: Any, digits: int = 3) -> str:
     return str(value)
 
 
+def _numbers(values: Sequence[Any], decimals: int) -> str:
+    """Comma-separated, fixed decimals; ``-`` for a value the JSON left out (not finite)."""
+    return ", ".join("-" if v is None else f"{float(v):.{decimals}f}" for v in values)
+
+
 def objects_from_json(path: Path, doc: Any) -> list[ViewObject]:
     """The objects of an objects JSON document (as `filter --objects` writes it); errors name
     ``path``."""
@@ -236,9 +241,13 @@ def objects_from_json(path: Path, doc: Any) -> list[ViewObject]:
                 checks["mean intensity factor"] = (_fmt(f.get("value")), str(f.get("vote")))
             if "transformation" in c:
                 t = c["transformation"]
-                rot = ", ".join(f"{v:.1f}" for v in t.get("rotation_deg") or [])
-                tra = ", ".join(f"{v:.2f}" for v in t.get("translation_m") or [])
-                checks["ICP"] = (f"({rot}°; {tra} m)", str(t.get("vote")))
+                rot, tra = t.get("rotation_deg") or [], t.get("translation_m") or []
+                shown = "-"
+                if rot or tra:
+                    shown = f"({_numbers(rot, 1)}°; {_numbers(tra, 2)} m)"
+                if t.get("fitness") is not None:
+                    shown += f", fitness {_fmt(t['fitness'], 2)}"
+                checks["ICP"] = (shown, str(t.get("vote")))
             if "intensity_variation" in c:
                 v = c["intensity_variation"]
                 value = v.get("value")
