@@ -520,6 +520,11 @@ def test_click_on_a_rectangle_shows_its_type_size_and_votes(tmp_path: Path) -> N
         page.call("Page.navigate", url=f"http://127.0.0.1:{viewer.server.get_port()}/")
         page.wait_for(lambda im: _greys(im) > 5000)  # the scene is up
         (client,) = viewer.server.get_clients().values()
+        target = viewer.model.camera_target(0)
+        deadline = time.monotonic() + 60
+        while not np.allclose(client.camera.look_at, target, atol=1e-3):  # the page's report
+            assert time.monotonic() < deadline, (client.camera.look_at, target)
+            time.sleep(0.2)
         got = page.call(
             "Runtime.evaluate",
             expression="JSON.stringify(document.querySelector('canvas').getBoundingClientRect())",
@@ -532,7 +537,8 @@ def test_click_on_a_rectangle_shows_its_type_size_and_votes(tmp_path: Path) -> N
         while viewer.object_menu.value.startswith("0:") and time.monotonic() < deadline:
             page.click(x, y)
             time.sleep(1.0)
-        assert viewer.object_menu.value == "1: glass 1.00 x 1.00 m"
+        camera = (client.camera.position, client.camera.look_at, client.camera.fov)
+        assert viewer.object_menu.value == "1: glass 1.00 x 1.00 m", (x, y, rect, camera)
         for text in ("mean intensity factor: 0.9 → glass", "intensity variation: 5 % → glass"):
             assert text in viewer.objects_text.content
 
