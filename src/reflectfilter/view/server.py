@@ -57,6 +57,16 @@ class Viewer:
         self.server.scene.set_up_direction("+z")
         self.server.scene.configure_environment_map(None)
         self.index = 0
+        self.moved = False  # the phantoms at rx ry rz
+        # The camera, then the scene, then the panel: the page draws what comes first first,
+        # so the cloud is on screen before the panel is built.
+        self.server.initial_camera.up = (0.0, 0.0, 1.0)
+        self.server.initial_camera.position = tuple(model.camera_position(0))
+        self.server.initial_camera.look_at = tuple(model.camera_target(0))
+        self.clouds: dict[Label, viser.PointCloudHandle] = {}
+        self.faces: dict[int, viser.MeshHandle] = {}
+        self.label_boxes: dict[Label, viser.GuiCheckboxHandle] = {}
+        self._scene()
         gui = self.server.gui
         gui.add_markdown(f"**{model.title}**")
         self.status = gui.add_markdown("")
@@ -73,7 +83,6 @@ class Viewer:
         self.phantoms.on_update(lambda _: self._place_phantoms())
         with gui.add_folder("Labels"):
             self.legend = gui.add_html("")
-            self.label_boxes: dict[Label, viser.GuiCheckboxHandle] = {}
             for lab in Label:
                 box = gui.add_checkbox(lab.name.lower(), True)
                 box.on_update(lambda _, lab=lab: self._set_visible(lab))
@@ -84,13 +93,7 @@ class Viewer:
             )
             self.object_menu.on_update(lambda _: self._show_object())
             self.objects_text = gui.add_markdown("")
-        self.clouds: dict[Label, viser.PointCloudHandle] = {}
-        self.faces: dict[int, viser.MeshHandle] = {}
-        self.show(0)
-        target = model.camera_target(0)
-        self.server.initial_camera.up = (0.0, 0.0, 1.0)
-        self.server.initial_camera.position = tuple(model.camera_position(0))
-        self.server.initial_camera.look_at = tuple(target)
+        self._texts()
 
     @property
     def url(self) -> str:
@@ -105,7 +108,16 @@ class Viewer:
     def show(self, index: int) -> None:
         """Put cloud ``index`` of the model on the page, with its objects and sensor pose."""
         self.index = index
-        cloud = self.model.clouds[index]
+        self._scene()
+        self._texts()
+
+    def _shown(self, lab: Label) -> bool:
+        box = self.label_boxes.get(lab)
+        return True if box is None else bool(box.value)
+
+    def _scene(self) -> None:
+        """The nodes of the current cloud: its points, objects and sensor pose."""
+        cloud = self.model.clouds[self.index]
         scene = self.server.scene
         scene.reset()  # the previous cloud's nodes
         self.clouds, self.faces = {}, {}
@@ -120,7 +132,7 @@ class Viewer:
                 point_size=POINT_SIZE,
                 precision="float32",
                 point_shading="flat",  # the legend's colours, unshaded
-                visible=bool(self.label_boxes[lab].value),
+                visible=self._shown(lab),
             )
         for obj in cloud.objects:
             c = obj.corners
@@ -151,14 +163,14 @@ class Viewer:
                 position=tuple(cloud.pose.translation),
             )
             scene.add_label("/sensor/caption", "sensor", position=(0.0, 0.0, 0.35))
-        self._texts()
 
     def _positions(self, lab: Label) -> np.ndarray[Any, np.dtype[np.float32]]:
         cloud = self.model.clouds[self.index]
-        moved = lab is Label.MIRRORED and bool(self.phantoms.value)
+        moved = lab is Label.MIRRORED and self.moved
         return cloud.corrected[lab] if moved else cloud.points[lab]
 
     def _place_phantoms(self) -> None:
+        self.moved = bool(self.phantoms.value)
         handle = self.clouds.get(Label.MIRRORED)
         if handle is not None:
             handle.points = self._positions(Label.MIRRORED)
@@ -166,7 +178,7 @@ class Viewer:
     def _set_visible(self, lab: Label) -> None:
         handle = self.clouds.get(lab)
         if handle is not None:
-            handle.visible = bool(self.label_boxes[lab].value)
+            handle.visible = self._shown(lab)
 
     def _texts(self) -> None:
         cloud = self.model.clouds[self.index]
