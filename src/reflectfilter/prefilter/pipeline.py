@@ -57,6 +57,9 @@ class Result:
     objects: list[DetectedObject]
     timing_ms: dict[str, float] = field(default_factory=dict)
     config: Config = field(default_factory=Config)
+    #: Peak resident memory per stage (MB), and ``process``: the process's peak up to the end
+    #: of the last stage (:class:`reflectfilter.prefilter.timing.Timer`); empty where unknown.
+    memory_mb: dict[str, float] = field(default_factory=dict)
 
     def counts(self) -> dict[str, int]:
         """Number of points per label name."""
@@ -80,6 +83,7 @@ class Result:
             "frame": "points",
             "objects": [o.to_dict() for o in self.objects],
             "timing_ms": {k: round(v, 3) for k, v in self.timing_ms.items()},
+            "memory_mb": {k: round(v, 1) for k, v in self.memory_mb.items()},
             "config": self.config.model_dump(mode="json"),
         }
 
@@ -115,7 +119,9 @@ class PreFilter:
             )
             for o in result.objects
         ]
-        return Result(result.labels, corrected, objects, result.timing_ms, result.config)
+        return Result(
+            result.labels, corrected, objects, result.timing_ms, result.config, result.memory_mb
+        )
 
     def _process(self, scan: ScanTuple, unmoved: FloatArray | None = None) -> Result:
         """Algorithm 1 in the frame of ``scan``; corrected points are a copy of ``unmoved``
@@ -162,4 +168,4 @@ class PreFilter:
                 with timer.stage("clean_scan_tuple"):  # line 10
                     clean_scan_tuple(labels, corrected, xyz, objects)
         timer.ms["total"] = sum(timer.ms.values())
-        return Result(labels, corrected, objects, timer.ms, cfg)
+        return Result(labels, corrected, objects, timer.ms, cfg, timer.memory_mb)

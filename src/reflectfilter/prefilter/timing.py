@@ -1,20 +1,87 @@
-"""Per-stage wall-clock timings of one scan."""
+"""Per-stage wall-clock timings and peak memory of one scan.
+
+The peak memory of a stage is the process's resident set high-water mark (``VmHWM``) over
+the stage: the kernel's mark is reset to the current resident set when the stage starts
+(``/proc/self/clear_refs``, value 5) and read when it ends. That costs two small proc-file
+accesses per stage and sees every allocation (numpy, numba, native libraries), unlike
+tracemalloc, which is slow and sees Python's allocations only. Where the mark cannot be
+reset (not Linux, or a kernel that refuses), a stage's peak is known only when the
+process's mark rose during it; otherwise it is left out. The mark belongs to the process:
+two scans filtered in threads of one process at once see each other's memory.
+
+Resetting the mark lowers what the kernel reports as the process's peak at its exit
+(``/usr/bin/time``, ``wait4``) to the peak since the last stage began, so the timer keeps
+the larger figure itself: ``process`` is the process's peak from its start to the end of the
+last stage (the reading of the scan included).
+
+>>> timer = Timer()
+>>> with timer.stage("a"):
+...     _ = bytearray(1 << 20)
+>>> list(timer.ms), sorted(timer.memory_mb), timer.memory_mb["process"] >= timer.memory_mb["a"]
+(['a'], ['a', 'process'], True)
+"""
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+_STATUS = "/proc/self/status"
+_CLEAR_REFS = "/proc/self/clear_refs"
+
+
+def high_water_mb() -> float | None:
+    """The process's resident set high-water mark (MB), None where unknown."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        with open(_STATUS, encoding="ascii") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def reset_high_water() -> bool:
+    """Reset the process's resident set high-water mark to its current resident set."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        with open(_CLEAR_REFS, "w", encoding="ascii") as f:
+            f.write("5")
+    except OSError:
+        return False
+    return True
+
 
 class Timer:
-    """Milliseconds per named stage; a stage entered twice adds up."""
+    """Milliseconds and peak resident memory (MB) per named stage; a stage entered twice
+    adds up its times and keeps the larger peak."""
 
     def __init__(self) -> None:
         self.ms: dict[str, float] = {}
+        #: Peak resident set per stage, and ``process``: the process's peak so far (MB).
+        self.memory_mb: dict[str, float] = {}
+
+    def _note_process(self, mark: float | None) -> None:
+        if mark is not None:
+            self.memory_mb["process"] = max(self.memory_mb.get("process", 0.0), mark)
 
     @contextmanager
     def stage(self, name: str) -> Iterator[None]:
+        before = high_water_mb()
+        self._note_process(before)  # the peak before the reset, which would be lost
+        reset = before is not None and reset_high_water()
         t0 = time.perf_counter()
-        yield
-        self.ms[name] = self.ms.get(name, 0.0) + (time.perf_counter() - t0) * 1e3
+        try:
+            yield
+        finally:
+            self.ms[name] = self.ms.get(name, 0.0) + (time.perf_counter() - t0) * 1e3
+            after = high_water_mb()
+            if after is not None and before is not None and (reset or after > before):
+                self.memory_mb[name] = max(self.memory_mb.get(name, 0.0), after)
+            self._note_process(after)
