@@ -20,6 +20,21 @@ def _find(parent: NDArray[np.int64], i: int) -> int:
     return i
 
 
+def _shells(reach: int, cell: float, tol_max: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Cell offsets within ``reach`` that can hold a pair within ``tol_max``, nearest first,
+    and where each shell of one closest distance starts (the last entry: their number)."""
+    r = np.arange(-reach, reach + 1)
+    d = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
+    gap = np.maximum(np.abs(d) - 1, 0)
+    g2 = (gap * gap).sum(axis=1)
+    keep = (cell * np.sqrt(g2) <= tol_max) & (d != 0).any(axis=1)
+    d, g2 = d[keep], g2[keep]
+    order = np.argsort(g2, kind="stable")
+    d, g2 = d[order], g2[order]
+    starts = np.flatnonzero(np.diff(g2, prepend=-1))
+    return np.ascontiguousarray(d, np.int64), np.append(starts, d.shape[0]).astype(np.int64)
+
+
 @nb.njit(cache=True)
 def _components(
     points: NDArray[np.float64],
@@ -28,57 +43,73 @@ def _components(
     keys: NDArray[np.int64],
     starts: NDArray[np.int64],
     cell: float,
-    reach: int,
-    tol_max: float,
+    lo: NDArray[np.float64],
+    offset: int,
+    shells: NDArray[np.int64],
+    shell_starts: NDArray[np.int64],
 ) -> NDArray[np.int64]:
-    """Component labels, numbered by each component's smallest point index."""
+    """Component labels, numbered by each component's smallest point index.
+
+    Cell pairs are taken shell by shell, the nearest first over all cells: most pairs of a
+    far shell are then already joined through nearer ones and cost one lookup each, instead
+    of a search of all their point pairs that finds none (components do not depend on the
+    order in which joins are found).
+    """
     n = points.shape[0]
     parent = np.arange(n)
     n_cells = keys.shape[0]
     field = np.int64((1 << BITS) - 1)
+    # The box of a cell, widened by a hair: a point's cell comes from a floor that rounds.
+    margin = cell * 1e-6
     # All points of one cell are joined: the cell's diagonal is below the smallest tolerance.
     for c in range(n_cells):
         for t in range(starts[c] + 1, starts[c + 1]):
             parent[order[t]] = order[starts[c]]
-    for a in range(n_cells):
-        ka = keys[a]
-        ax, ay, az = ka >> 42, (ka >> 21) & field, ka & field
-        for dx in range(-reach, reach + 1):
-            for dy in range(-reach, reach + 1):
-                for dz in range(-reach, reach + 1):
-                    # Closest possible distance between the two cells, in cells.
-                    gx = max(abs(dx) - 1, 0)
-                    gy = max(abs(dy) - 1, 0)
-                    gz = max(abs(dz) - 1, 0)
-                    if cell * np.sqrt(gx * gx + gy * gy + gz * gz) > tol_max:
+    for sh in range(shell_starts.shape[0] - 1):
+        for a in range(n_cells):
+            ka = keys[a]
+            ax, ay, az = ka >> 42, (ka >> 21) & field, ka & field
+            for o in range(shell_starts[sh], shell_starts[sh + 1]):
+                bx, by, bz = ax + shells[o, 0], ay + shells[o, 1], az + shells[o, 2]
+                kb = (bx << 42) | (by << 21) | bz
+                if kb <= ka:
+                    continue  # each pair of cells once (and not a cell with itself)
+                b = np.searchsorted(keys, kb)
+                if b >= n_cells or keys[b] != kb:
+                    continue
+                ra = _find(parent, order[starts[a]])
+                rb = _find(parent, order[starts[b]])
+                if ra == rb:
+                    continue
+                # Cell b's box: a point of a farther from it than its own tolerance has no
+                # partner there.
+                x0 = lo[0] + (bx - offset) * cell - margin
+                y0 = lo[1] + (by - offset) * cell - margin
+                z0 = lo[2] + (bz - offset) * cell - margin
+                x1, y1, z1 = x0 + cell + 2 * margin, y0 + cell + 2 * margin, z0 + cell + 2 * margin
+                joined = False
+                for s in range(starts[a], starts[a + 1]):
+                    i = order[s]
+                    px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+                    gx = max(x0 - px, 0.0, px - x1)
+                    gy = max(y0 - py, 0.0, py - y1)
+                    gz = max(z0 - pz, 0.0, pz - z1)
+                    if gx * gx + gy * gy + gz * gz > tol[i] * tol[i]:
                         continue
-                    kb = ((ax + dx) << 42) | ((ay + dy) << 21) | (az + dz)
-                    if kb <= ka:
-                        continue  # each pair of cells once (and not a cell with itself)
-                    b = np.searchsorted(keys, kb)
-                    if b >= n_cells or keys[b] != kb:
-                        continue
-                    ra = _find(parent, order[starts[a]])
-                    rb = _find(parent, order[starts[b]])
-                    if ra == rb:
-                        continue
-                    joined = False
-                    for s in range(starts[a], starts[a + 1]):
-                        i = order[s]
-                        for u in range(starts[b], starts[b + 1]):
-                            j = order[u]
-                            lo, hi = (i, j) if i < j else (j, i)
-                            # As numpy's norm of p[lo] - p[hi]: ((x² + y²) + z²), then sqrt.
-                            ex = points[lo, 0] - points[hi, 0]
-                            ey = points[lo, 1] - points[hi, 1]
-                            ez = points[lo, 2] - points[hi, 2]
-                            d = np.sqrt(ex * ex + ey * ey + ez * ez)
-                            if d <= min(tol[i], tol[j]):
-                                parent[ra] = rb
-                                joined = True
-                                break
-                        if joined:
+                    for u in range(starts[b], starts[b + 1]):
+                        j = order[u]
+                        lo_, hi_ = (i, j) if i < j else (j, i)
+                        # As numpy's norm of p[lo] - p[hi]: ((x² + y²) + z²), then sqrt.
+                        ex = points[lo_, 0] - points[hi_, 0]
+                        ey = points[lo_, 1] - points[hi_, 1]
+                        ez = points[lo_, 2] - points[hi_, 2]
+                        d = np.sqrt(ex * ex + ey * ey + ez * ez)
+                        if d <= min(tol[i], tol[j]):
+                            parent[ra] = rb
+                            joined = True
                             break
+                    if joined:
+                        break
     labels = np.full(n, -1, np.int64)
     root_label = np.full(n, -1, np.int64)
     n_labels = 0
@@ -127,8 +158,9 @@ def connected_within(points: NDArray[np.float64], tol: NDArray[np.float64]) -> N
     order = np.argsort(keys, kind="stable")
     uniq, first = np.unique(keys[order], return_index=True)
     starts = np.append(first, n).astype(np.int64)
+    shells, shell_starts = _shells(reach, cell, tol_max)
     labels: NDArray[np.int64] = _components(
-        p, t, order.astype(np.int64), uniq, starts, cell, reach, tol_max
+        p, t, order.astype(np.int64), uniq, starts, cell, lo, reach + 1, shells, shell_starts
     )
     return labels
 
