@@ -20,19 +20,23 @@ def _find(parent: NDArray[np.int64], i: int) -> int:
     return i
 
 
-def _shells(reach: int, cell: float, tol_max: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """Cell offsets within ``reach`` that can hold a pair within ``tol_max``, nearest first,
-    and where each shell of one closest distance starts (the last entry: their number)."""
-    r = np.arange(-reach, reach + 1)
-    d = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
-    gap = np.maximum(np.abs(d) - 1, 0)
-    g2 = (gap * gap).sum(axis=1)
-    keep = (cell * np.sqrt(g2) <= tol_max) & (d != 0).any(axis=1)
-    d, g2 = d[keep], g2[keep]
-    order = np.argsort(g2, kind="stable")
-    d, g2 = d[order], g2[order]
-    starts = np.flatnonzero(np.diff(g2, prepend=-1))
-    return np.ascontiguousarray(d, np.int64), np.append(starts, d.shape[0]).astype(np.int64)
+def _shells(
+    reach: NDArray[np.int64], cell: float, tol_max: float
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+    """Cell offsets within ``reach`` per axis that can hold a pair within ``tol_max``,
+    nearest first; the closest possible distance of each; where each shell of one closest
+    distance starts (the last entry: their number)."""
+    axes = [np.arange(-r, r + 1) for r in reach.tolist()]
+    d = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    g = np.maximum(np.abs(d) - 1, 0)
+    gap = cell * np.sqrt((g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1] + g[:, 2] * g[:, 2]).astype(float))
+    keep = (gap <= tol_max) & (d != 0).any(axis=1)
+    d, gap = d[keep], gap[keep]
+    order = np.argsort(gap, kind="stable")
+    d, gap = d[order], gap[order]
+    starts = np.flatnonzero(np.diff(gap, prepend=-1.0))
+    shells = np.ascontiguousarray(d, np.int64)
+    return shells, np.ascontiguousarray(gap), np.append(starts, d.shape[0]).astype(np.int64)
 
 
 @nb.njit(cache=True)
@@ -46,9 +50,13 @@ def _components(
     lo: NDArray[np.float64],
     offset: int,
     shells: NDArray[np.int64],
+    gaps: NDArray[np.float64],
     shell_starts: NDArray[np.int64],
+    cell_tol: NDArray[np.float64],
 ) -> NDArray[np.int64]:
-    """Component labels, numbered by each component's smallest point index.
+    """Component labels, numbered by each component's smallest point index; ``shells``:
+    the cell offsets to search, ``gaps`` their closest possible distances; ``cell_tol``:
+    the largest tolerance in each cell.
 
     Cell pairs are taken shell by shell, the nearest first over all cells: most pairs of a
     far shell are then already joined through nearer ones and cost one lookup each, instead
@@ -70,12 +78,18 @@ def _components(
             ka = keys[a]
             ax, ay, az = ka >> 42, (ka >> 21) & field, ka & field
             for o in range(shell_starts[sh], shell_starts[sh + 1]):
+                if gaps[o] > cell_tol[a]:
+                    continue
                 bx, by, bz = ax + shells[o, 0], ay + shells[o, 1], az + shells[o, 2]
                 kb = (bx << 42) | (by << 21) | bz
                 if kb <= ka:
                     continue  # each pair of cells once (and not a cell with itself)
                 b = np.searchsorted(keys, kb)
                 if b >= n_cells or keys[b] != kb:
+                    continue
+                # A pair joins within the smaller of its two tolerances: cells too far
+                # apart for either cell's largest are never joined by any pair.
+                if gaps[o] > cell_tol[b]:
                     continue
                 ra = _find(parent, order[starts[a]])
                 rb = _find(parent, order[starts[b]])
@@ -158,9 +172,24 @@ def connected_within(points: NDArray[np.float64], tol: NDArray[np.float64]) -> N
     order = np.argsort(keys, kind="stable")
     uniq, first = np.unique(keys[order], return_index=True)
     starts = np.append(first, n).astype(np.int64)
-    shells, shell_starts = _shells(reach, cell, tol_max)
+    # No cell lies further apart along an axis than the cloud spans: a flat cloud in its
+    # own plane's coordinates (a pane's hits) searches a square of cells, not a cube.
+    per_axis = np.minimum(reach, c.max(axis=0) - c.min(axis=0)).astype(np.int64)
+    cell_tol = np.maximum.reduceat(t[order], first).astype(np.float64)
+    shells, gaps, shell_starts = _shells(per_axis, cell, tol_max)
     labels: NDArray[np.int64] = _components(
-        p, t, order.astype(np.int64), uniq, starts, cell, lo, reach + 1, shells, shell_starts
+        p,
+        t,
+        order.astype(np.int64),
+        uniq,
+        starts,
+        cell,
+        lo,
+        reach + 1,
+        shells,
+        gaps,
+        shell_starts,
+        cell_tol,
     )
     return labels
 
