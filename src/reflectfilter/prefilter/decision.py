@@ -26,7 +26,13 @@ from reflectfilter.config import Config
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.behind import BehindDecision, SightLines, decide_behind, lands_on_room
 from reflectfilter.prefilter.checks import IcpTarget, analyze_object_type
-from reflectfilter.prefilter.extent import grow_extent, grow_until_stable
+from reflectfilter.prefilter.extent import (
+    Keep,
+    LazyKeep,
+    grow_extent,
+    grow_until_stable,
+    joinable_near,
+)
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
@@ -42,8 +48,11 @@ class BehindRule(Protocol):
         """Which points deep behind the plane are phantoms the growth may follow."""
         ...
 
-    def grow(self, rect: Rectangle, seeds: FloatArray, crossings: FloatArray) -> Rectangle:
-        """The rectangle grown from its ``seeds`` over the phantoms' ``crossings``."""
+    def grow(
+        self, rect: Rectangle, seeds: FloatArray, crossings: FloatArray, keep: Keep | None = None
+    ) -> Rectangle:
+        """The rectangle grown from its ``seeds`` over the phantoms' ``crossings`` (those
+        that ``keep`` keeps, if given: it is asked only about crossings near enough)."""
         ...
 
     def pane_surface(
@@ -113,9 +122,15 @@ class PaperRule:
         )
         return near
 
-    def grow(self, rect: Rectangle, seeds: FloatArray, crossings: FloatArray) -> Rectangle:
+    def grow(
+        self, rect: Rectangle, seeds: FloatArray, crossings: FloatArray, keep: Keep | None = None
+    ) -> Rectangle:
         cfg = self.cfg
-        return grow_extent(rect, seeds, crossings, self.cands.scan.origin, cfg.objects, cfg.sensor)
+        near = joinable_near(rect, crossings, cfg.objects)
+        if keep is not None:
+            near = LazyKeep(crossings.shape[0], keep).among(near)
+        origin = self.cands.scan.origin
+        return grow_extent(rect, seeds, crossings, origin, cfg.objects, cfg.sensor, near)
 
     def pane_surface(
         self, on_plane: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType
@@ -154,8 +169,10 @@ class PerPointRule:
             plane, self.cands.scan.origin, deep, self.target, cfg.behind, cfg.sensor
         )
 
-    def grow(self, rect: Rectangle, seeds: FloatArray, crossings: FloatArray) -> Rectangle:
-        return grow_until_stable(rect, seeds, crossings, self.cands.scan.origin, self.cfg)
+    def grow(
+        self, rect: Rectangle, seeds: FloatArray, crossings: FloatArray, keep: Keep | None = None
+    ) -> Rectangle:
+        return grow_until_stable(rect, seeds, crossings, self.cands.scan.origin, self.cfg, keep)
 
     def pane_surface(
         self, on_plane: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType

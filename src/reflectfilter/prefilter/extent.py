@@ -9,6 +9,8 @@ the phantoms onto the room: T ∘ reflection is the reflection across the true p
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -100,17 +102,53 @@ def grow_extent(
     return Rectangle.from_points(plane, both[connected], sampled=True)
 
 
+#: Which of the crossings (by index) the growth may follow: asked lazily, see below.
+Keep = Callable[[NDArray[np.intp]], NDArray[np.bool_]]
+
+
+class LazyKeep:
+    """A per-crossing test asked once per crossing and only for those asked about.
+
+    The growth considers only the crossings within ``grow_limit`` of its rectangle; the
+    test of the others (a nearest-neighbour search per point deep behind the plane, most
+    of a scan behind a pane seen through) is never needed.
+    """
+
+    def __init__(self, n: int, keep: Keep) -> None:
+        self.keep = keep
+        self.known = np.zeros(n, np.bool_)
+        self.kept = np.zeros(n, np.bool_)
+
+    def among(self, mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """``mask`` and the test."""
+        ask = np.flatnonzero(mask & ~self.known)
+        if ask.size:
+            self.kept[ask] = self.keep(ask)
+            self.known[ask] = True
+        out: NDArray[np.bool_] = mask & self.kept
+        return out
+
+
 def grow_until_stable(
-    rect: Rectangle, seeds: FloatArray, crossings: FloatArray, origin: FloatArray, cfg: Config
+    rect: Rectangle,
+    seeds: FloatArray,
+    crossings: FloatArray,
+    origin: FloatArray,
+    cfg: Config,
+    keep: Keep | None = None,
 ) -> Rectangle:
     """``grow_extent`` repeated from its own result until the rectangle stops growing.
 
     One pass reaches ``grow_limit`` beyond the rectangle; a pane wider than that (the 3DRef
-    glass front: 8.6 m where the glass's own echoes cover 3.4 m) needs several.
+    glass front: 8.6 m where the glass's own echoes cover 3.4 m) needs several. ``keep``:
+    which crossings count, if not all (asked only about those near enough to join).
     """
+    lazy = None if keep is None else LazyKeep(crossings.shape[0], keep)
     previous: NDArray[np.bool_] | None = None
     for _ in range(cfg.behind.grow_passes):
         near = joinable_near(rect, crossings, cfg.objects)
+        if lazy is not None:
+            near = lazy.among(near)
         if previous is not None and np.array_equal(near, previous):
             # The same points as the pass that made ``rect``: it would make ``rect`` again.
             return rect

@@ -110,5 +110,5 @@ def _grow(
     if not cfg.objects.grow:
         return rect
     deep = xyz[plane.behind(xyz, pool, depth)]
-    crossings = plane.ray_crossings(origin, deep[rule.explained(plane, deep)])
-    return rule.grow(rect, seeds, crossings)
+    crossings = plane.ray_crossings(origin, deep)
+    return rule.grow(rect, seeds, crossings, lambda ask: rule.explained(plane, deep[ask]))
