@@ -8,12 +8,14 @@ of points on and behind them. The half turn is traced in azimuth sectors (same s
 consecutive start azimuths) to bound the simulator's own memory; the sectors' pulses are
 numbered on, so the scan is one cloud as the device would give it.
 
-Each scan is written to a temporary binary PCD and filtered by ``reflectfilter filter`` in a
-process of its own: the wall time is that process's, end to end (start, read, filter,
-write); its peak memory is the larger of the kernel's figure at its exit and the objects
-JSON's ``memory_mb.process`` (the pre-filter resets the kernel's high-water mark per stage,
-see :mod:`reflectfilter.prefilter.timing`). Before the first scan one small scan is
-filtered untimed, so that numba's kernel cache is filled.
+Each scan is simulated and written to a temporary binary PCD by one process, then filtered
+by ``reflectfilter filter`` in another: the wall time is that process's, end to end (start,
+read, filter, write); its peak memory is the larger of the kernel's figure at its exit and
+the objects JSON's ``memory_mb.process`` (the pre-filter resets the kernel's high-water
+mark per stage, see :mod:`reflectfilter.prefilter.timing`). This process imports neither
+numpy nor reflectfilter: a child's figure at exit starts from its parent's high-water mark
+(fork and exec hand it on), so the parent must stay small. Before the first scan one small
+scan is filtered untimed, so that numba's kernel cache is filled.
 """
 
 from __future__ import annotations
@@ -27,13 +29,11 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from reflectfilter.io.pcd import write_pcd
-from reflectfilter.scan import ScanTuple
-from reflectfilter.sim import SensorModel, builtin_scenes, load_scene, simulate
+if TYPE_CHECKING:
+    from reflectfilter.scan import ScanTuple
+    from reflectfilter.sim import SensorModel
 
 #: The issue's targets: points, wall seconds, peak GB.
 TARGETS = {5_000_000: (20.0, 2.0), 10_000_000: (45.0, 4.0)}
@@ -55,12 +55,18 @@ def dense_sensor(points: float, base: SensorModel, points_per_beam: float) -> Se
 
 def dense_scan(points: float, scene_name: str, seed: int) -> ScanTuple:
     """A simulated scan of about ``points`` points of the scene (see the module text)."""
+    import numpy as np
+
+    from reflectfilter.scan import ScanTuple
+    from reflectfilter.sim import SensorModel, load_scene, simulate
+
     scene = load_scene(scene_name)
     base = SensorModel()
     pilot = simulate(scene, base, seed=seed)
     sensor = dense_sensor(points, base, len(pilot.scan) / base.n_beams)
     sectors = max(1, math.ceil(sensor.n_beams / SECTOR_BEAMS))
     parts: list[ScanTuple] = []
+    viewpoint = pilot.scan.viewpoint
     offset = 0
     for s in range(sectors):
         part = sensor.model_copy(
@@ -72,7 +78,7 @@ def dense_scan(points: float, scene_name: str, seed: int) -> ScanTuple:
         )
         scan = simulate(scene, part, seed=seed * 1000 + s).scan
         assert scan.beam is not None  # the simulator numbers its pulses
-        parts.append(replace_beam(scan, scan.beam + offset))
+        parts.append(ScanTuple(scan.xyz, scan.intensity, scan.echo, scan.beam + offset))
         offset += part.n_beams
     return ScanTuple(
         np.concatenate([p.xyz for p in parts]),
@@ -80,12 +86,37 @@ def dense_scan(points: float, scene_name: str, seed: int) -> ScanTuple:
         np.concatenate([p.echo for p in parts]),
         np.concatenate([p.beam for p in parts if p.beam is not None]),
         {},
-        parts[0].viewpoint,
+        viewpoint,
     )
 
 
-def replace_beam(scan: ScanTuple, beam: np.ndarray[Any, np.dtype[np.int64]]) -> ScanTuple:
-    return ScanTuple(scan.xyz, scan.intensity, scan.echo, beam, {}, scan.viewpoint)
+def make_scan(points: float, scene: str, seed: int, path: Path) -> int:
+    """Simulate a scan of about ``points`` points into the PCD ``path``; its size."""
+    from reflectfilter.io.pcd import write_pcd
+    from reflectfilter.sim import SensorModel, load_scene, simulate
+
+    if points <= 0:  # the warm-up scan: the default sensor
+        scan = simulate(load_scene(scene), SensorModel(), seed=seed).scan
+    else:
+        scan = dense_scan(points, scene, seed)
+    write_pcd(path, scan)
+    return len(scan)
+
+
+def _make_in_child(points: float, scene: str, seed: int, path: Path) -> int:
+    cmd = [sys.executable, "-m", "benchmarks.scale", "--make", str(points), str(path)]
+    cmd += ["--scene", scene, "--seed", str(seed)]
+    done = subprocess.run(cmd, check=True, capture_output=True, text=True)
+    return int(done.stdout.split()[-1])
+
+
+def _pcd_points(path: Path) -> int:
+    """The POINTS of a kept PCD's header."""
+    with path.open("rb") as f:
+        for line in f:
+            if line.startswith(b"POINTS"):
+                return int(line.split()[1])
+    raise ValueError(f"{path}: no POINTS line")
 
 
 def run_filter(scan_path: Path, work: Path) -> dict[str, Any]:
@@ -124,15 +155,12 @@ def bench(points: list[float], scene: str, seed: int, keep: Path | None) -> dict
     with tempfile.TemporaryDirectory(prefix="rf-scale-") as tmp:
         work = Path(tmp)
         warm = work / "warm.pcd"
-        write_pcd(warm, simulate(load_scene(scene), SensorModel(), seed=seed).scan)
+        _make_in_child(0, scene, seed, warm)
         run_filter(warm, work)
         for n in points:
             t0 = time.perf_counter()
-            scan = dense_scan(n, scene, seed)
-            path = (keep or work) / f"{scene}-{len(scan)}.pcd"
-            write_pcd(path, scan)
-            size = len(scan)
-            del scan
+            path = (keep or work) / f"{scene}-{n:.0f}-{seed}.pcd"
+            size = _pcd_points(path) if path.exists() else _make_in_child(n, scene, seed, path)
             sim_s = time.perf_counter() - t0
             print(f"{size} points simulated and written in {sim_s:.0f} s", file=sys.stderr)
             row = {"points": size, "scene": scene, **run_filter(path, work)}
@@ -171,11 +199,17 @@ def print_row(row: dict[str, Any]) -> None:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.scale", description=__doc__)
     p.add_argument("--points", type=float, nargs="+", default=[2e6, 5e6, 1e7])
-    p.add_argument("--scene", default="mirror-and-glass", choices=sorted(builtin_scenes()))
+    p.add_argument("--scene", default="mirror-and-glass", help="a built-in scene's name")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--keep", type=Path, default=None, help="keep the scans in this folder")
+    p.add_argument(
+        "--keep", type=Path, default=None, help="keep the scans in this folder (and reuse them)"
+    )
     p.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
+    p.add_argument("--make", nargs=2, metavar=("POINTS", "PCD"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
+    if a.make:  # the child that simulates one scan
+        print(make_scan(float(a.make[0]), a.scene, a.seed, Path(a.make[1])))
+        return 0
     if a.keep:
         a.keep.mkdir(parents=True, exist_ok=True)
     doc = bench(a.points, a.scene, a.seed, a.keep)
