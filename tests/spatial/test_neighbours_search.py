@@ -220,3 +220,28 @@ def test_clusters_with_tolerances_far_apart_equal_the_kdtree_form(seed: int, spr
     pts = np.vstack([rng.normal(c, 0.3, (150, 3)) for c in rng.uniform(-3, 3, (4, 3))])
     tol = 0.01 * np.exp(rng.uniform(0, np.log(spread), len(pts)))
     np.testing.assert_array_equal(connected_within(pts, tol), connected_within_reference(pts, tol))
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_nearest_within_dense_with_duplicates_equals_brute_force(
+    parallel: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Hundreds of points within the radius (the far cells are ruled out by the k-th found)
+    # and exact duplicates, which tie: the lower index comes first.
+    import reflectfilter.spatial.nearest as nearest
+
+    monkeypatch.setattr(nearest, "PARALLEL_QUERIES", 1 if parallel else 10**9)
+    rng = np.random.default_rng(11)
+    base = rng.random((6000, 3)) * [1.0, 1.0, 0.05]
+    ref = np.vstack([base, base[:1500]])
+    query = rng.random((300, 3)) * [1.0, 1.0, 0.05]
+    radius, k = 0.1, 12
+    d, i = nearest_within(query, ref, radius, k)
+    for q in range(query.shape[0]):
+        e = ref - query[q]
+        d2 = e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2]
+        inside = np.flatnonzero(d2 < radius * radius)
+        best = inside[np.lexsort((inside, d2[inside]))][:k]
+        np.testing.assert_array_equal(i[q, : best.size], best)
+        np.testing.assert_array_equal(d[q, : best.size], np.sqrt(d2[best]))
+        assert (i[q, best.size :] == ref.shape[0]).all()

@@ -143,8 +143,9 @@ class SightLines:
         intensity = np.ascontiguousarray(intensity, np.float32)
         rays = _unit_rays(xyz, intensity, origin, select)
         self.directions: FloatArray = rays[0]
-        self.ranges: FloatArray = rays[1]
-        self.intensity: NDArray[np.float32] = rays[2]
+        # One NaN past the end: a neighbour not found (index len(ranges)) reads NaN.
+        self._ranges: FloatArray = np.append(rays[1], np.nan)
+        self._intensity: FloatArray = np.append(rays[2].astype(np.float64), np.nan)
         self.origin = origin
         self.step = sensor.beam_step
 
@@ -156,18 +157,13 @@ class SightLines:
         rays = points - self.origin
         rng = np.linalg.norm(rays, axis=1)
         n = points.shape[0]
-        nbr_r = np.full((n, k), np.nan)
-        nbr_i = np.full((n, k), np.nan)
-        if self.ranges.size and n:
-            dirs = rays / np.maximum(rng, 1e-12)[:, None]
-            # Chord of a small angle ≈ the angle. Only the directions near the queries are
-            # searched (a grid built per call): queries are few, returns many.
-            dist, idx = nearest_within(dirs, self.directions, spacings * self.step, k)
-            hit = np.isfinite(dist)
-            safe = np.where(hit, idx, 0)
-            nbr_r = np.where(hit, self.ranges[safe], np.nan)
-            nbr_i = np.where(hit, self.intensity[safe].astype(np.float64), np.nan)
-        return rng, nbr_r, nbr_i
+        if not (self.directions.shape[0] and n):
+            return rng, np.full((n, k), np.nan), np.full((n, k), np.nan)
+        dirs = rays / np.maximum(rng, 1e-12)[:, None]
+        # Chord of a small angle ≈ the angle. Only the directions near the queries are
+        # searched (a grid built per call): queries are few, returns many.
+        _, idx = nearest_within(dirs, self.directions, spacings * self.step, k)
+        return rng, self._ranges[idx], self._intensity[idx]
 
 
 @dataclass(frozen=True, slots=True)

@@ -37,6 +37,120 @@ def keep_nearest(
     return m + 1 if m < k else m
 
 
+#: Queries from which the search is shared out over the cores (fewer: waking the threads
+#: costs more than the search).
+PARALLEL_QUERIES = 20_000
+
+
+def _visit_order() -> NDArray[np.int64]:
+    """The 27 cells by their rank in ``NEIGHBOUR_OFFSETS``, in the order visited: the own
+    cell, then those sharing a face, an edge, a corner (the nearer first, so that the k-th
+    nearest found early rules out the far cells)."""
+    touching = np.abs(NEIGHBOUR_OFFSETS).sum(axis=1)
+    return np.argsort(touching, kind="stable").astype(np.int64)
+
+
+_VISIT = _visit_order()
+
+
+@nb.njit(cache=True)
+def _earlier(d2: float, rank: int, idx: int, bd: float, br: int, bi: int) -> bool:
+    """Whether a candidate comes first: nearer, else found earlier in the 27-cell order of
+    ``NEIGHBOUR_OFFSETS`` (``rank``), else of the lower index (its order within a cell)."""
+    if d2 != bd:
+        return d2 < bd
+    if rank != br:
+        return rank < br
+    return idx < bi
+
+
+@nb.njit(cache=True)
+def _query_cell(
+    query: NDArray[np.float64],
+    radius: float,
+    grid: Grid,
+    dist: NDArray[np.float64],
+    index: NDArray[np.int64],
+    missing: int,
+    c: int,
+    inv: float,
+    visit: NDArray[np.int64],
+) -> None:
+    """The ``k`` nearest references closer than ``radius`` to each query of cell ``c``."""
+    table, ids, cell_key, ref_sorted, r_start, q_start, q_order, r_index = grid
+    field = np.int64((1 << BITS) - 1)
+    k = dist.shape[1]
+    r2 = radius * radius
+    rx, ry, rz = ref_sorted[0], ref_sorted[1], ref_sorted[2]
+    best_d = np.empty(k, np.float64)
+    best_r = np.empty(k, np.int64)
+    best_i = np.empty(k, np.int64)
+    nid = np.empty(27, np.int64)
+    key = cell_key[c]
+    cx, cy, cz = key >> 42, (key >> 21) & field, key & field
+    for o in range(27):
+        nid[o] = lookup(
+            table,
+            ids,
+            ((cx + NEIGHBOUR_OFFSETS[o, 0]) << 42)
+            | ((cy + NEIGHBOUR_OFFSETS[o, 1]) << 21)
+            | (cz + NEIGHBOUR_OFFSETS[o, 2]),
+        )
+    cell = 1.0 / inv
+    for t in range(q_start[c], q_start[c + 1]):
+        i = q_order[t]
+        x, y, z = query[i, 0], query[i, 1], query[i, 2]
+        # Lower bounds of the distance to the cells below and above along each axis: to
+        # the query cell's faces, less a hair for the rounding of the floor that placed
+        # the points (cells are a hair wider than the radius, see CELL_SLACK).
+        hair = 1e-9 * (abs(x) + abs(y) + abs(z) + cell)
+        gap = np.empty((3, 3))
+        for a in range(3):
+            v = x if a == 0 else (y if a == 1 else z)
+            f = np.floor(v * inv)
+            gap[a, 0] = max(v - f * cell - hair, 0.0)
+            gap[a, 1] = 0.0
+            gap[a, 2] = max((f + 1.0) * cell - v - hair, 0.0)
+        m = 0
+        for u in range(27):
+            o = visit[u]
+            b = nid[o]
+            if b < 0:
+                continue
+            if m == k:
+                gx = gap[0, NEIGHBOUR_OFFSETS[o, 0] + 1]
+                gy = gap[1, NEIGHBOUR_OFFSETS[o, 1] + 1]
+                gz = gap[2, NEIGHBOUR_OFFSETS[o, 2] + 1]
+                if gx * gx + gy * gy + gz * gz > best_d[k - 1]:
+                    continue  # every point there is farther than the k-th found
+            for j in range(r_start[b], r_start[b + 1]):
+                ex = rx[j] - x
+                ey = ry[j] - y
+                ez = rz[j] - z
+                d2 = ex * ex + ey * ey + ez * ez
+                if d2 >= r2:
+                    continue
+                idx = r_index[j]
+                if m == k and not _earlier(d2, o, idx, best_d[k - 1], best_r[k - 1], best_i[k - 1]):
+                    continue
+                s = m if m < k else k - 1
+                while s > 0 and _earlier(d2, o, idx, best_d[s - 1], best_r[s - 1], best_i[s - 1]):
+                    best_d[s] = best_d[s - 1]
+                    best_r[s] = best_r[s - 1]
+                    best_i[s] = best_i[s - 1]
+                    s -= 1
+                best_d[s], best_r[s], best_i[s] = d2, o, idx
+                if m < k:
+                    m += 1
+        for s in range(k):
+            if s < m:
+                dist[i, s] = np.sqrt(best_d[s])
+                index[i, s] = best_i[s]
+            else:
+                dist[i, s] = np.inf
+                index[i, s] = missing
+
+
 @nb.njit(cache=True)
 def _nearest_cells(
     query: NDArray[np.float64],
@@ -45,47 +159,35 @@ def _nearest_cells(
     dist: NDArray[np.float64],
     index: NDArray[np.int64],
     missing: int,
+    inv: float,
+    visit: NDArray[np.int64],
 ) -> None:
-    """The ``k`` nearest references closer than ``radius`` to each query, nearest first."""
-    table, ids, cell_key, ref_sorted, r_start, q_start, q_order, r_index = grid
-    field = np.int64((1 << BITS) - 1)
-    k = dist.shape[1]
-    r2 = radius * radius
-    rx, ry, rz = ref_sorted[0], ref_sorted[1], ref_sorted[2]
-    best_d = np.empty(k, np.float64)
-    best_i = np.empty(k, np.int64)
-    for c in range(cell_key.shape[0]):
-        if q_start[c + 1] == q_start[c]:
-            continue
-        key = cell_key[c]
-        cx, cy, cz = key >> 42, (key >> 21) & field, key & field
-        for t in range(q_start[c], q_start[c + 1]):
-            i = q_order[t]
-            x, y, z = query[i, 0], query[i, 1], query[i, 2]
-            m = 0
-            for o in range(NEIGHBOUR_OFFSETS.shape[0]):
-                nkey = (
-                    ((cx + NEIGHBOUR_OFFSETS[o, 0]) << 42)
-                    | ((cy + NEIGHBOUR_OFFSETS[o, 1]) << 21)
-                    | (cz + NEIGHBOUR_OFFSETS[o, 2])
-                )
-                nid = lookup(table, ids, nkey)
-                if nid < 0:
-                    continue
-                for j in range(r_start[nid], r_start[nid + 1]):
-                    ex = rx[j] - x
-                    ey = ry[j] - y
-                    ez = rz[j] - z
-                    d2 = ex * ex + ey * ey + ez * ez
-                    if d2 < r2:
-                        m = keep_nearest(best_d, best_i, m, d2, r_index[j])
-            for s in range(k):
-                if s < m:
-                    dist[i, s] = np.sqrt(best_d[s])
-                    index[i, s] = best_i[s]
-                else:
-                    dist[i, s] = np.inf
-                    index[i, s] = missing
+    """The ``k`` nearest references closer than ``radius`` to each query, nearest first:
+    as if the 27 cells around its own were searched in the order of ``NEIGHBOUR_OFFSETS``,
+    each in index order, keeping the first of equally near ones."""
+    q_start = grid[5]
+    for c in range(grid[2].shape[0]):
+        if q_start[c + 1] > q_start[c]:
+            _query_cell(query, radius, grid, dist, index, missing, c, inv, visit)
+
+
+@nb.njit(cache=True, parallel=True)
+def _nearest_cells_parallel(
+    query: NDArray[np.float64],
+    radius: float,
+    grid: Grid,
+    dist: NDArray[np.float64],
+    index: NDArray[np.int64],
+    missing: int,
+    inv: float,
+    visit: NDArray[np.int64],
+) -> None:
+    """:func:`_nearest_cells` with the cells shared out over the cores (each query's answer
+    is its own: the same whatever the thread count)."""
+    q_start = grid[5]
+    for c in nb.prange(grid[2].shape[0]):
+        if q_start[c + 1] > q_start[c]:
+            _query_cell(query, radius, grid, dist, index, missing, c, inv, visit)
 
 
 def nearest_within(
@@ -108,18 +210,23 @@ def nearest_within(
     if not radius > 0 or k < 1:
         raise ValueError("nearest_within: the radius must be positive and k at least 1")
     n = q.shape[0]
-    dist = np.full((n, k), np.inf)
-    index = np.full((n, k), p.shape[0], np.int64)
-    sel = np.flatnonzero(np.isfinite(q).all(axis=1))
+    finite = np.isfinite(q).all(axis=1)
+    sel = np.flatnonzero(finite)
     if sel.size == 0 or p.shape[0] == 0:
-        return dist, index
+        return np.full((n, k), np.inf), np.full((n, k), p.shape[0], np.int64)
+    # Every selected row is written by the search; only the others are filled here.
+    dist = np.empty((n, k))
+    index = np.empty((n, k), np.int64)
+    dist[~finite] = np.inf
+    index[~finite] = p.shape[0]
     r = np.full(n, float(radius))
     lo, hi, _ = box_around(q, r, sel)
     cell = radius * CELL_SLACK
     if float(np.max((hi - lo) / cell)) + 3 >= MAX_CELLS_PER_AXIS:
         return nearest_within_reference(q, p, radius, k)
     grid = build_grid(p, q, sel, cell, lo, hi)
-    _nearest_cells(q, float(radius), grid, dist, index, p.shape[0])
+    search = _nearest_cells_parallel if sel.size >= PARALLEL_QUERIES else _nearest_cells
+    search(q, float(radius), grid, dist, index, p.shape[0], 1.0 / cell, _VISIT)
     return dist, index
 
 
