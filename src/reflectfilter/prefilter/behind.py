@@ -98,13 +98,14 @@ def lands_on_room(
 @nb.njit(cache=True)
 def _unit_rays(
     xyz: FloatArray, intensity: NDArray[np.float32], origin: FloatArray, select: NDArray[np.bool_]
-) -> tuple[FloatArray, FloatArray, NDArray[np.float32]]:
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Directions, ranges and intensities of the selected points at a distance from
-    ``origin``; rounded as ``rays / np.linalg.norm(rays)``."""
+    ``origin``; rounded as ``rays / np.linalg.norm(rays)``. Ranges and intensities end
+    with one NaN more: a neighbour not found (the index past the last direction) reads it."""
     n = xyz.shape[0]
     directions = np.empty((n, 3))
-    ranges = np.empty(n)
-    selected = np.empty(n, np.float32)
+    ranges = np.empty(n + 1)
+    selected = np.empty(n + 1)
     m = 0
     for i in range(n):
         if not select[i]:
@@ -114,10 +115,12 @@ def _unit_rays(
         if not r > 0:
             continue
         ranges[m] = r
-        selected[m] = intensity[i]
+        selected[m] = np.float64(intensity[i])
         directions[m, 0], directions[m, 1], directions[m, 2] = x / r, y / r, z / r
         m += 1
-    return directions[:m], ranges[:m], selected[:m]
+    ranges[m] = np.nan
+    selected[m] = np.nan
+    return directions[:m], ranges[: m + 1], selected[: m + 1]
 
 
 class SightLines:
@@ -143,9 +146,9 @@ class SightLines:
         intensity = np.ascontiguousarray(intensity, np.float32)
         rays = _unit_rays(xyz, intensity, origin, select)
         self.directions: FloatArray = rays[0]
-        # One NaN past the end: a neighbour not found (index len(ranges)) reads NaN.
-        self._ranges: FloatArray = np.append(rays[1], np.nan)
-        self._intensity: FloatArray = np.append(rays[2].astype(np.float64), np.nan)
+        # One NaN past the end: a neighbour not found (index len(directions)) reads NaN.
+        self._ranges: FloatArray = rays[1]
+        self._intensity: FloatArray = rays[2]
         self.origin = origin
         self.step = sensor.beam_step
 
