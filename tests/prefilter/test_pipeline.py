@@ -78,7 +78,7 @@ def test_output_is_aligned_with_input(sims, results) -> None:  # type: ignore[no
     assert np.array_equal(out.fields["label"], res.labels)
     assert out.fields["rx"].dtype == np.float32
     doc = res.objects_json()
-    assert set(doc) == {"frame", "objects", "timing_ms", "config"}
+    assert set(doc) == {"frame", "objects", "timing_ms", "memory_mb", "config"}
     assert doc["frame"] == "points"
     obj = doc["objects"][0]
     assert set(obj["checks"]) == {"mean_intensity_factor", "transformation", "intensity_variation"}
