@@ -17,7 +17,7 @@ import os
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, BinaryIO
 
 import numba
 import numpy as np
@@ -321,15 +321,11 @@ def write_pcd(path: StrPath, scan: ScanTuple, data: DataKind = "binary") -> None
         f"POINTS {n}\n"
         f"DATA {data}\n"
     ).encode("ascii")
-    body: bytes | memoryview
+    body: bytes | memoryview | None = None
     if data == "ascii":
         body = _ascii_rows([col for _, col in cols]).encode("ascii")
     elif data == "binary":
-        record = np.dtype([_le_field(f"c{i}", col) for i, (_, col) in enumerate(cols)])
-        out = np.empty(n, record)
-        for i, (_, col) in enumerate(cols):
-            out[f"c{i}"] = col
-        body = out.view(np.uint8).data  # written as it lies in memory, not copied first
+        pass  # written in blocks of records below
     else:
         plain = b"".join(
             np.ascontiguousarray(col, dtype=col.dtype.newbyteorder("<")).tobytes()
@@ -339,7 +335,27 @@ def write_pcd(path: StrPath, scan: ScanTuple, data: DataKind = "binary") -> None
         body = struct.pack("<II", len(packed), len(plain)) + packed
     with atomic_write(path) as tmp, open(tmp, "wb") as fh:
         fh.write(header)
-        fh.write(body)
+        if body is not None:
+            fh.write(body)
+        else:
+            _write_records(fh, [col for _, col in cols], n)
+
+
+#: Records of a binary body gathered at once: a block stays in the caches while its columns
+#: are interleaved, and a scan of millions of points needs no second copy of itself.
+_RECORD_BLOCK = 1 << 18
+
+
+def _write_records(fh: BinaryIO, cols: list[NDArray[Any]], n: int) -> None:
+    """The columns as little-endian records (one per point, fields in order), in blocks."""
+    record = np.dtype([_le_field(f"c{i}", col) for i, col in enumerate(cols)])
+    block = np.empty(min(n, _RECORD_BLOCK), record)
+    for start in range(0, n, _RECORD_BLOCK):
+        stop = min(n, start + _RECORD_BLOCK)
+        out = block[: stop - start]
+        for i, col in enumerate(cols):
+            out[f"c{i}"] = col[start:stop]
+        fh.write(out.view(np.uint8).data)  # written as it lies in memory, not copied first
 
 
 def _le_field(name: str, col: NDArray[Any]) -> tuple[Any, ...]:
