@@ -6,8 +6,11 @@ and prints per stream: latency per scan (header stamp to the labelled cloud rece
 median and 95th percentile, scans dropped (the node's count and messages lost before it),
 node memory (VmRSS) after the first and after the last scan, and whether every labelled
 cloud received equals ``PreFilter(config).process`` of its scan as published (float32
-positions; the 3DRef frames also against their PLY values). Needs ROS 1 (README: "Live
-node (ROS 1)").
+positions; the 3DRef frames also against their PLY values). A drop is a published cloud
+whose labelled cloud never arrived here. Per stream it also prints where a scan's time went
+in the node (its ``/diagnostics`` over every scan: reception, queue wait, decoding, filter,
+encoding, publishing, and all but the filter), and the conversions of a 3DRef frame timed
+alone in this process. Needs ROS 1 (README: "Live node (ROS 1)").
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import Config
 from reflectfilter.io.ros import CloudData, cloud_arrays, encode_cloud
 from reflectfilter.node.convert import cloud_view, stamp_ns
+from reflectfilter.node.worker import STAGES
 from reflectfilter.prefilter.pipeline import PreFilter
 from reflectfilter.scan import ScanTuple
 
@@ -115,6 +119,8 @@ class Checkpoint:
     lost: int
     rss_kb: int
     filter_ms: str
+    stages: tuple[tuple[str, str, str], ...] = ()  # (stage, median ms, p95 ms), the node's
+    node_latency: str = "-"  # its own stamp-to-published median / p95
 
 
 @dataclass
@@ -130,6 +136,8 @@ class Figures:
     equal_to_ply: bool | None = None
     wall_s: float = 0.0
     filter_ms: str = "-"
+    stages: tuple[tuple[str, str, str], ...] = ()
+    node_latency: str = "-"
     load: tuple[float, float] = (0.0, 0.0)
 
     def checkpoint(self, rss: int) -> Checkpoint:
@@ -143,6 +151,8 @@ class Figures:
             self.lost,
             rss,
             self.filter_ms,
+            self.stages,
+            self.node_latency,
         )
         self.checkpoints.append(c)
         return c
@@ -154,9 +164,16 @@ class Figures:
                 f"  after {c.published} published: {c.received} labelled received; latency per "
                 f"scan (stamp to labelled cloud) median {c.latency_median_ms:.1f} ms, 95th "
                 f"percentile {c.latency_p95_ms:.1f} ms; filter alone median {c.filter_ms} ms; "
-                f"dropped {c.dropped} by the node + {c.lost} before it; node memory "
-                f"{c.rss_kb / 1024:.1f} MB"
+                f"dropped {c.dropped} by the node + {c.lost} before it, "
+                f"{c.published - c.received} labelled clouds never received here; node "
+                f"memory {c.rss_kb / 1024:.1f} MB"
             )
+            if c.stages:
+                lines.append(
+                    "    per scan in the node, median / 95th percentile ms: "
+                    + ", ".join(f"{n} {m} / {p}" for n, m, p in c.stages)
+                    + f"; stamp to published in the node {c.node_latency} ms"
+                )
         if len(self.checkpoints) >= 2:
             a, b = self.checkpoints[0].rss_kb, self.checkpoints[-1].rss_kb
             lines.append(
@@ -194,6 +211,7 @@ class Stream:
             self._on_labelled,
             queue_size=None,
             buff_size=1 << 26,
+            tcp_nodelay=True,
         )
         self.diag = rospy.Subscriber("/diagnostics", DiagnosticArray, self._on_diag)
 
@@ -260,6 +278,15 @@ class Stream:
             self.figures.dropped = int(self.status.get("scans dropped", 0))
             self.figures.lost = int(self.status.get("messages lost before the node", 0))
             self.figures.filter_ms = self.status.get("filter median ms", "-")
+            st = self.status
+            self.figures.node_latency = (
+                f"{st.get('latency median ms', '-')} / {st.get('latency p95 ms', '-')}"
+            )
+            self.figures.stages = tuple(
+                (n, self.status[f"{n} median ms"], self.status[f"{n} p95 ms"])
+                for n in (*STAGES, "overhead")
+                if f"{n} median ms" in self.status
+            )
 
     def close(self) -> None:
         self.pub.unregister()
@@ -311,6 +338,7 @@ def run_stream(
                 f"__name:={node_name}",
                 f"_topics:={topic}",
                 "_diagnostics_period:=0.5",
+                f"_diagnostics_window:={max(counts)}",
                 *node_args,
             ],
             env=env,
@@ -382,6 +410,7 @@ def main(argv: list[str] | None = None) -> int:
                 np.array_equal(PreFilter(cfg).process(s).labels, f.labels)
                 for s, f in zip(scans, frames, strict=True)
             )
+            conversion = conversion_row(frames, cfg)
             counts = sorted({a.frames, max(a.frames, a.memory_scans)})
             fig = run_stream(
                 env,
@@ -418,7 +447,65 @@ def main(argv: list[str] | None = None) -> int:
         rospy.signal_shutdown("done")
     for fig in results:
         print(fig.row())
+    if plys:
+        print(conversion)
     return 0
+
+
+def conversion_row(frames: Sequence[Frame], cfg: Config, repeat: int = 10) -> str:
+    """The node's conversions of a 3DRef frame timed here, in one thread and without
+    transport: what they cost when nothing else wants the CPU."""
+    from sensor_msgs.msg import PointCloud2, PointField
+    from std_msgs.msg import Header
+
+    from reflectfilter.node.convert import cloud_scan, labelled_cloud, marker_specs, valid_cloud
+
+    def msg_of(parts: CloudData, data: bytes) -> Any:
+        return PointCloud2(
+            header=Header(frame_id="hesai"),
+            height=parts.height,
+            width=parts.width,
+            fields=[PointField(f.name, f.offset, f.datatype, f.count) for f in parts.fields],
+            is_bigendian=False,
+            point_step=parts.point_step,
+            row_step=parts.row_step,
+            data=data,
+            is_dense=False,
+        )
+
+    times: dict[str, list[float]] = {}
+
+    def timed(name: str, fn: Any) -> Any:
+        t0 = time.perf_counter()
+        out = fn()
+        times.setdefault(name, []).append((time.perf_counter() - t0) * 1e3)
+        return out
+
+    import io
+
+    for f in frames:
+        raw = io.BytesIO()
+        msg_of(f.parts, f.data).serialize(raw)
+        scan0, _ = cloud_scan(cloud_view(msg_of(f.parts, f.data)))
+        result = PreFilter(cfg).process(scan0)
+        labelled0 = result.labelled_scan(scan0)
+        for _ in range(repeat):
+            msg = timed("rospy decode", lambda raw=raw: PointCloud2().deserialize(raw.getvalue()))
+            view = cloud_view(msg)
+            timed("decode", lambda view=view: cloud_scan(view))
+            lab = timed(
+                "encode",
+                lambda view=view, lab0=labelled0, res=result: (
+                    labelled_cloud(lab0, None, view),
+                    valid_cloud(lab0, view),
+                    marker_specs(res.objects),
+                )[0],
+            )
+            out = msg_of(lab, lab.data.tobytes())
+            timed("rospy encode", lambda out=out: out.serialize(io.BytesIO()))
+    return "3DRef frame conversions in one thread, no transport, median ms: " + ", ".join(
+        f"{k} {np.median(v):.2f}" for k, v in times.items()
+    )
 
 
 def _importable(name: str) -> bool:

@@ -2,11 +2,12 @@
 
 import sys
 
+import numba
 import numpy as np
 import pytest
 
 from reflectfilter.prefilter.pipeline import PreFilter
-from reflectfilter.prefilter.timing import Timer, high_water_mb, reset_high_water
+from reflectfilter.prefilter.timing import WARM_UP, Timer, high_water_mb, reset_high_water
 from reflectfilter.scan import ScanTuple
 
 MB = 1 << 20
@@ -55,7 +56,32 @@ def test_objects_json_carries_memory_beside_the_unchanged_timings() -> None:
     doc = PreFilter().process(scan).objects_json()
     assert {"distance_threshold", "outlier", "total"} <= set(doc["timing_ms"])
     if _resettable():
-        stages = set(doc["timing_ms"]) - {"total"}
+        stages = set(doc["timing_ms"]) - {"total", WARM_UP}
         assert set(doc["memory_mb"]) == stages | {"process"}
         assert all(v > 0 for v in doc["memory_mb"].values())
         assert doc["memory_mb"]["process"] >= max(doc["memory_mb"].values())
+
+
+def test_compiling_a_kernel_counts_as_warm_up_not_as_the_stage() -> None:
+    @numba.njit  # defined here, so that no cache holds it: the first call compiles
+    def twice(x: np.ndarray) -> np.ndarray:
+        return x * 2.0
+
+    timer = Timer()
+    with timer.stage("first"):
+        twice(np.ones(3))
+    with timer.stage("second"):
+        twice(np.ones(3))
+    assert timer.ms[WARM_UP] > 0
+    # The stage's own work is a multiplication of three numbers; the compile took longer.
+    assert timer.ms["first"] < timer.ms[WARM_UP]
+    assert set(timer.ms) == {"first", "second", WARM_UP}
+
+
+def test_a_stage_without_kernels_to_load_has_no_warm_up() -> None:
+    timer = Timer()
+    with timer.stage("plain"):
+        sum(range(100))
+    with timer.stage("plain"):
+        sum(range(100))
+    assert set(timer.ms) == {"plain"}

@@ -1,4 +1,9 @@
-"""Per-stage wall-clock timings and peak memory of one scan.
+"""Per-stage wall-clock timings and peak memory of one scan, with the kernels' loading kept
+apart.
+
+The first scan a process filters loads each numba kernel from its cache (or compiles it):
+hundreds of milliseconds that belong to no stage. Time spent under numba's compiler lock,
+which both take, is counted as ``warm_up``, and each stage's figure is its own work.
 
 The peak memory of a stage is the process's resident set high-water mark (``VmHWM``) over
 the stage: the kernel's mark is reset to the current resident set when the stage starts
@@ -27,6 +32,11 @@ import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+
+from numba.core import event as numba_event
+
+#: The key of the time spent loading or compiling kernels, over all stages.
+WARM_UP = "warm_up"
 
 _STATUS = "/proc/self/status"
 _CLEAR_REFS = "/proc/self/clear_refs"
@@ -60,7 +70,11 @@ def reset_high_water() -> bool:
 
 class Timer:
     """Milliseconds and peak resident memory (MB) per named stage; a stage entered twice
-    adds up its times and keeps the larger peak."""
+    adds up its times and keeps the larger peak.
+
+    The compiler lock is process-wide: a kernel loaded by another thread while a stage runs
+    is counted as this stage's warm-up too (only during the first scans of a process).
+    """
 
     def __init__(self) -> None:
         self.ms: dict[str, float] = {}
@@ -76,12 +90,16 @@ class Timer:
         before = high_water_mb()
         self._note_process(before)  # the peak before the reset, which would be lost
         reset = before is not None and reset_high_water()
-        t0 = time.perf_counter()
-        try:
+        loading = numba_event.TimingListener()  # type: ignore[no-untyped-call]
+        with numba_event.install_listener("numba:compiler_lock", loading):
+            t0 = time.perf_counter()
             yield
-        finally:
-            self.ms[name] = self.ms.get(name, 0.0) + (time.perf_counter() - t0) * 1e3
-            after = high_water_mb()
-            if after is not None and before is not None and (reset or after > before):
-                self.memory_mb[name] = max(self.memory_mb.get(name, 0.0), after)
-            self._note_process(after)
+            wall = (time.perf_counter() - t0) * 1e3
+        jit = loading.duration * 1e3 if loading.done else 0.0
+        self.ms[name] = self.ms.get(name, 0.0) + wall - jit
+        if jit > 0:
+            self.ms[WARM_UP] = self.ms.get(WARM_UP, 0.0) + jit
+        after = high_water_mb()
+        if after is not None and before is not None and (reset or after > before):
+            self.memory_mb[name] = max(self.memory_mb.get(name, 0.0), after)
+        self._note_process(after)
