@@ -20,6 +20,25 @@ def _find(parent: NDArray[np.int64], i: int) -> int:
     return i
 
 
+def _shells(
+    reach: NDArray[np.int64], cell: float, tol_max: float
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
+    """Cell offsets within ``reach`` per axis that can hold a pair within ``tol_max``,
+    nearest first; the closest possible distance of each; where each shell of one closest
+    distance starts (the last entry: their number)."""
+    axes = [np.arange(-r, r + 1) for r in reach.tolist()]
+    d = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    g = np.maximum(np.abs(d) - 1, 0)
+    gap = cell * np.sqrt((g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1] + g[:, 2] * g[:, 2]).astype(float))
+    keep = (gap <= tol_max) & (d != 0).any(axis=1)
+    d, gap = d[keep], gap[keep]
+    order = np.argsort(gap, kind="stable")
+    d, gap = d[order], gap[order]
+    starts = np.flatnonzero(np.diff(gap, prepend=-1.0))
+    shells = np.ascontiguousarray(d, np.int64)
+    return shells, np.ascontiguousarray(gap), np.append(starts, d.shape[0]).astype(np.int64)
+
+
 @nb.njit(cache=True)
 def _components(
     points: NDArray[np.float64],
@@ -28,64 +47,83 @@ def _components(
     keys: NDArray[np.int64],
     starts: NDArray[np.int64],
     cell: float,
-    reach: NDArray[np.int64],
-    tol_max: float,
+    lo: NDArray[np.float64],
+    offset: int,
+    shells: NDArray[np.int64],
+    gaps: NDArray[np.float64],
+    shell_starts: NDArray[np.int64],
     cell_tol: NDArray[np.float64],
 ) -> NDArray[np.int64]:
-    """Component labels, numbered by each component's smallest point index; ``reach``:
-    the cells searched per axis and side; ``cell_tol``: the largest tolerance in each cell."""
+    """Component labels, numbered by each component's smallest point index; ``shells``:
+    the cell offsets to search, ``gaps`` their closest possible distances; ``cell_tol``:
+    the largest tolerance in each cell.
+
+    Cell pairs are taken shell by shell, the nearest first over all cells: most pairs of a
+    far shell are then already joined through nearer ones and cost one lookup each, instead
+    of a search of all their point pairs that finds none (components do not depend on the
+    order in which joins are found).
+    """
     n = points.shape[0]
     parent = np.arange(n)
     n_cells = keys.shape[0]
     field = np.int64((1 << BITS) - 1)
+    # The box of a cell, widened by a hair: a point's cell comes from a floor that rounds.
+    margin = cell * 1e-6
     # All points of one cell are joined: the cell's diagonal is below the smallest tolerance.
     for c in range(n_cells):
         for t in range(starts[c] + 1, starts[c + 1]):
             parent[order[t]] = order[starts[c]]
-    for a in range(n_cells):
-        ka = keys[a]
-        ax, ay, az = ka >> 42, (ka >> 21) & field, ka & field
-        for dx in range(-reach[0], reach[0] + 1):
-            for dy in range(-reach[1], reach[1] + 1):
-                for dz in range(-reach[2], reach[2] + 1):
-                    # Closest possible distance between the two cells, in cells.
-                    gx = max(abs(dx) - 1, 0)
-                    gy = max(abs(dy) - 1, 0)
-                    gz = max(abs(dz) - 1, 0)
-                    gap = cell * np.sqrt(gx * gx + gy * gy + gz * gz)
-                    if gap > tol_max or gap > cell_tol[a]:
+    for sh in range(shell_starts.shape[0] - 1):
+        for a in range(n_cells):
+            ka = keys[a]
+            ax, ay, az = ka >> 42, (ka >> 21) & field, ka & field
+            for o in range(shell_starts[sh], shell_starts[sh + 1]):
+                if gaps[o] > cell_tol[a]:
+                    continue
+                bx, by, bz = ax + shells[o, 0], ay + shells[o, 1], az + shells[o, 2]
+                kb = (bx << 42) | (by << 21) | bz
+                if kb <= ka:
+                    continue  # each pair of cells once (and not a cell with itself)
+                b = np.searchsorted(keys, kb)
+                if b >= n_cells or keys[b] != kb:
+                    continue
+                # A pair joins within the smaller of its two tolerances: cells too far
+                # apart for either cell's largest are never joined by any pair.
+                if gaps[o] > cell_tol[b]:
+                    continue
+                ra = _find(parent, order[starts[a]])
+                rb = _find(parent, order[starts[b]])
+                if ra == rb:
+                    continue
+                # Cell b's box: a point of a farther from it than its own tolerance has no
+                # partner there.
+                x0 = lo[0] + (bx - offset) * cell - margin
+                y0 = lo[1] + (by - offset) * cell - margin
+                z0 = lo[2] + (bz - offset) * cell - margin
+                x1, y1, z1 = x0 + cell + 2 * margin, y0 + cell + 2 * margin, z0 + cell + 2 * margin
+                joined = False
+                for s in range(starts[a], starts[a + 1]):
+                    i = order[s]
+                    px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+                    gx = max(x0 - px, 0.0, px - x1)
+                    gy = max(y0 - py, 0.0, py - y1)
+                    gz = max(z0 - pz, 0.0, pz - z1)
+                    if gx * gx + gy * gy + gz * gz > tol[i] * tol[i]:
                         continue
-                    kb = ((ax + dx) << 42) | ((ay + dy) << 21) | (az + dz)
-                    if kb <= ka:
-                        continue  # each pair of cells once (and not a cell with itself)
-                    b = np.searchsorted(keys, kb)
-                    if b >= n_cells or keys[b] != kb:
-                        continue
-                    # A pair joins within the smaller of its two tolerances: cells too far
-                    # apart for either cell's largest are never joined by any pair.
-                    if gap > cell_tol[b]:
-                        continue
-                    ra = _find(parent, order[starts[a]])
-                    rb = _find(parent, order[starts[b]])
-                    if ra == rb:
-                        continue
-                    joined = False
-                    for s in range(starts[a], starts[a + 1]):
-                        i = order[s]
-                        for u in range(starts[b], starts[b + 1]):
-                            j = order[u]
-                            lo, hi = (i, j) if i < j else (j, i)
-                            # As numpy's norm of p[lo] - p[hi]: ((x² + y²) + z²), then sqrt.
-                            ex = points[lo, 0] - points[hi, 0]
-                            ey = points[lo, 1] - points[hi, 1]
-                            ez = points[lo, 2] - points[hi, 2]
-                            d = np.sqrt(ex * ex + ey * ey + ez * ez)
-                            if d <= min(tol[i], tol[j]):
-                                parent[ra] = rb
-                                joined = True
-                                break
-                        if joined:
+                    for u in range(starts[b], starts[b + 1]):
+                        j = order[u]
+                        lo_, hi_ = (i, j) if i < j else (j, i)
+                        # As numpy's norm of p[lo] - p[hi]: ((x² + y²) + z²), then sqrt.
+                        ex = points[lo_, 0] - points[hi_, 0]
+                        ey = points[lo_, 1] - points[hi_, 1]
+                        ez = points[lo_, 2] - points[hi_, 2]
+                        d = np.sqrt(ex * ex + ey * ey + ez * ez)
+                        if d <= min(tol[i], tol[j]):
+                            parent[ra] = rb
+                            joined = True
                             break
+                    if joined:
+                        break
     labels = np.full(n, -1, np.int64)
     root_label = np.full(n, -1, np.int64)
     n_labels = 0
@@ -138,8 +176,20 @@ def connected_within(points: NDArray[np.float64], tol: NDArray[np.float64]) -> N
     # own plane's coordinates (a pane's hits) searches a square of cells, not a cube.
     per_axis = np.minimum(reach, c.max(axis=0) - c.min(axis=0)).astype(np.int64)
     cell_tol = np.maximum.reduceat(t[order], first).astype(np.float64)
+    shells, gaps, shell_starts = _shells(per_axis, cell, tol_max)
     labels: NDArray[np.int64] = _components(
-        p, t, order.astype(np.int64), uniq, starts, cell, per_axis, tol_max, cell_tol
+        p,
+        t,
+        order.astype(np.int64),
+        uniq,
+        starts,
+        cell,
+        lo,
+        reach + 1,
+        shells,
+        gaps,
+        shell_starts,
+        cell_tol,
     )
     return labels
 
