@@ -215,6 +215,33 @@ class CheckConfig(_Section):
     #: the reflected points onto the room is the physical proof.
     vote: VoteMode = VoteMode.WEIGHTED
     icp_weight: float = Field(3.0, ge=0)
+    #: The two physical tests of the points behind the plane (see
+    #: :mod:`reflectfilter.prefilter.type_cues`): at most this many of them, taken evenly.
+    cue_max_points: int = Field(3000, ge=10)
+    #: A reflected point lands within max(land_distance, land_spacings · beam spacing at its
+    #: range) of a valid point; its direction is looked at within ``sight_spacings`` beam
+    #: spacings (``sight_neighbours`` returns); a hidden place must miss by ``miss_factor``
+    #: × that tolerance.
+    land_distance: float = Field(0.1, gt=0)
+    land_spacings: float = Field(1.0, ge=0)
+    sight_spacings: float = Field(1.0, gt=0)
+    sight_neighbours: int = Field(16, ge=1, le=64)
+    miss_factor: float = Field(2.0, ge=1)
+    #: A landing point at most this bright against its source (ranges taken out) is as dim
+    #: as only a glass reflection makes it: R² ≤ 0.35² = 0.12 for glass, ≥ 0.8² = 0.64 for a
+    #: mirror; 0.28 is their geometric mean.
+    dim_ratio: float = Field(0.28, gt=0)
+    #: Fewer decided points than this: the geometry test abstains.
+    cue_min_points: int = Field(30, ge=1)
+    #: Thresholds of the two tests: glass above.
+    contradicted_threshold: float = Field(0.15, gt=0, lt=1)
+    dim_threshold: float = Field(0.5, gt=0, lt=1)
+    #: The weight of each check in the weighted vote (the geometric ones: ``icp_weight``,
+    #: ``geometry_weight``, ``brightness_weight``); the majority vote counts the paper's three.
+    intensity_factor_weight: float = Field(1.0, ge=0)
+    variation_weight: float = Field(1.0, ge=0)
+    geometry_weight: float = Field(0.0, ge=0)
+    brightness_weight: float = Field(0.0, ge=0)
 
 
 class PostFilterConfig(_Section):

@@ -20,6 +20,12 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig, Config, VoteMode
 from reflectfilter.labels import ObjectType, Vote
+from reflectfilter.prefilter.type_cues import (
+    RoomSight,
+    reflect_and_look,
+    reflection_brightness,
+    reflection_geometry,
+)
 from reflectfilter.scan import ScanTuple
 from reflectfilter.spatial.cells import in_box
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
@@ -58,8 +64,37 @@ class TransformationResult(CheckResult):
         )
 
 
-#: The checks in the paper's order, as named in the objects JSON.
-CHECK_NAMES = ("mean_intensity_factor", "transformation", "intensity_variation")
+@dataclass(frozen=True, slots=True)
+class GeometryResult(CheckResult):
+    """Reflection geometry (:func:`type_cues.reflection_geometry`): the value is the share
+    of the decided reflected points that the room contradicts."""
+
+    lands: float = 0.0  #: share of the tested points that land on the room
+    decided: int = 0  #: points landing or contradicted
+    n: int = 0  #: points tested
+
+
+@dataclass(frozen=True, slots=True)
+class BrightnessResult(CheckResult):
+    """Reflection brightness (:func:`type_cues.reflection_brightness`): the value is the
+    share of the landing points as dim as a glass reflection makes them."""
+
+    median_ratio: float | None = None
+    n: int = 0
+
+
+def _abstain() -> CheckResult:
+    return CheckResult(None, Vote.ABSTAIN)
+
+
+#: The checks as named in the objects JSON: the paper's three in its order, then ours.
+CHECK_NAMES = (
+    "mean_intensity_factor",
+    "transformation",
+    "intensity_variation",
+    "reflection_geometry",
+    "reflection_brightness",
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,10 +103,18 @@ class TypeChecks:
     transformation: TransformationResult
     intensity_variation: CheckResult
     type: ObjectType = field(default=ObjectType.UNRESOLVED)
+    reflection_geometry: CheckResult = field(default_factory=_abstain)
+    reflection_brightness: CheckResult = field(default_factory=_abstain)
 
     def results(self) -> list[CheckResult]:
-        """The three checks in the order of :data:`CHECK_NAMES`."""
-        return [self.mean_intensity_factor, self.transformation, self.intensity_variation]
+        """The checks in the order of :data:`CHECK_NAMES`."""
+        return [
+            self.mean_intensity_factor,
+            self.transformation,
+            self.intensity_variation,
+            self.reflection_geometry,
+            self.reflection_brightness,
+        ]
 
     def transformed(self, rotation: FloatArray, translation: FloatArray) -> TypeChecks:
         """The checks with the registration in the frame x ↦ R x + t."""
@@ -95,7 +138,18 @@ class TypeChecks:
                 "value": _number(self.intensity_variation.value),
                 "vote": self.intensity_variation.vote.value,
             },
+            "reflection_geometry": _cue_dict(self.reflection_geometry),
+            "reflection_brightness": _cue_dict(self.reflection_brightness),
         }
+
+
+def _cue_dict(c: CheckResult) -> dict[str, Any]:
+    out: dict[str, Any] = {"value": _number(c.value), "vote": c.vote.value}
+    if isinstance(c, GeometryResult):
+        out |= {"lands": _number(c.lands), "decided": c.decided, "n": c.n}
+    elif isinstance(c, BrightnessResult):
+        out |= {"median_ratio": _number(c.median_ratio), "n": c.n}
+    return out
 
 
 def _finite(intensity: NDArray[np.float32]) -> NDArray[np.float32]:
@@ -179,7 +233,10 @@ class IcpTarget:
         import small_gicp
 
         self.n_points = int(points.shape[0] if select is None else np.count_nonzero(select))
+        self.select = select
         self.voxel = voxel
+        #: The room's returns by direction, built on first use for the scan they belong to.
+        self.sight: tuple[int, RoomSight] | None = None
         self.points: FloatArray = voxel_centroids(points, voxel, select)
         self.cloud = small_gicp.PointCloud(self.points)
         # A k-d tree answers exact nearest neighbours however many threads built it.
@@ -311,18 +368,26 @@ def transformation_check(
     )
 
 
-def check_weights(cfg: CheckConfig) -> tuple[float, float, float]:
-    """The weight of each check in the vote, in the order of :data:`CHECK_NAMES`: the
-    geometric check carries the physical proof, so it weighs ``icp_weight``."""
-    return (1.0, cfg.icp_weight, 1.0)
+def check_weights(cfg: CheckConfig) -> tuple[float, ...]:
+    """The weight of each check in the vote, in the order of :data:`CHECK_NAMES`. The
+    majority vote (the paper's rule) counts the paper's three checks only."""
+    if cfg.vote is VoteMode.MAJORITY:
+        return (1.0, 1.0, 1.0, 0.0, 0.0)
+    return (
+        cfg.intensity_factor_weight,
+        cfg.icp_weight,
+        cfg.variation_weight,
+        cfg.geometry_weight,
+        cfg.brightness_weight,
+    )
 
 
 def vote_score(checks: list[CheckResult], mode: VoteMode, weights: tuple[float, ...] = ()) -> float:
     """The checks' votes summed: > 0 mirror, < 0 glass; abstentions count nothing.
 
-    ``majority``: one vote each. ``weighted``: each vote counts with its margin from its
-    threshold (capped at 1), times the check's weight, so a check sitting on its threshold
-    hardly counts.
+    ``majority``: one vote each of the checks whose weight is not 0. ``weighted``: each
+    vote counts with its margin from its threshold (capped at 1), times the check's weight,
+    so a check sitting on its threshold hardly counts.
     """
     if mode is VoteMode.WEIGHTED:
         w = weights or (1.0,) * len(checks)
@@ -333,8 +398,13 @@ def vote_score(checks: list[CheckResult], mode: VoteMode, weights: tuple[float, 
                 if c.vote is not Vote.ABSTAIN
             )
         )
+    w = weights or (1.0,) * len(checks)
     return float(
-        sum((1 if c.vote is Vote.MIRROR else -1) for c in checks if c.vote is not Vote.ABSTAIN)
+        sum(
+            (1 if c.vote is Vote.MIRROR else -1)
+            for c, wi in zip(checks, w, strict=True)
+            if c.vote is not Vote.ABSTAIN and wi > 0
+        )
     )
 
 
@@ -367,9 +437,69 @@ def analyze_object_type(
     target: IcpTarget,
     cfg: Config,
 ) -> TypeChecks:
-    """Algorithm 3: the three checks of the points on the object and behind it, and their vote."""
+    """Algorithm 3: the checks of the points on the object and behind it, and their vote."""
     c = cfg.checks
     mif = mean_intensity_factor(scan.intensity[on_idx], scan.intensity[behind_idx], c)
     trans = transformation_check(rect.plane, scan.xyz[behind_idx], target, c)
     var = intensity_variation(scan.intensity[behind_idx], c)
-    return TypeChecks(mif, trans, var, vote([mif, trans, var], c.vote, check_weights(c)))
+    geo, bright = reflection_checks(scan, rect, behind_idx, target, cfg)
+    checks = [mif, trans, var, geo, bright]
+    kind = vote(checks, c.vote, check_weights(c))
+    return TypeChecks(mif, trans, var, kind, geo, bright)
+
+
+def _room_sight(scan: ScanTuple, target: IcpTarget) -> RoomSight:
+    """The room's returns by direction from the sensor, once per scan."""
+    if target.sight is None or target.sight[0] != id(scan):
+        sel = np.arange(len(scan)) if target.select is None else np.flatnonzero(target.select)
+        sight = RoomSight.of(scan.xyz[sel], scan.intensity[sel], scan.origin)
+        target.sight = (id(scan), sight)
+    return target.sight[1]
+
+
+def reflection_checks(
+    scan: ScanTuple,
+    rect: Rectangle,
+    behind_idx: NDArray[np.intp],
+    target: IcpTarget,
+    cfg: Config,
+) -> tuple[CheckResult, CheckResult]:
+    """The reflection geometry and brightness tests (:mod:`type_cues`) and their votes."""
+    c = cfg.checks
+    if behind_idx.size < c.cue_min_points or target.n_points < c.icp_min_points:
+        return _abstain(), _abstain()
+    idx = behind_idx[:: -(-behind_idx.size // c.cue_max_points)]
+    sight = _room_sight(scan, target)
+    xyz = scan.xyz[idx]
+    r = reflect_and_look(rect.plane, xyz, sight, target.nearest_distance, c, cfg.sensor)
+    g = reflection_geometry(r)
+    if g.decided < c.cue_min_points:
+        geo: CheckResult = GeometryResult(None, Vote.ABSTAIN, 0.0, g.lands, g.decided, g.n)
+    else:
+        thr = c.contradicted_threshold
+        is_glass = g.contradicted > thr
+        span = (1.0 - thr) if is_glass else thr
+        geo = GeometryResult(
+            g.contradicted,
+            Vote.GLASS if is_glass else Vote.MIRROR,
+            abs(g.contradicted - thr) / span,
+            g.lands,
+            g.decided,
+            g.n,
+        )
+    own_rng = np.linalg.norm(xyz - scan.origin, axis=1)
+    b = reflection_brightness(r, scan.intensity[idx], own_rng, sight, c, cfg.sensor)
+    if b.n < c.cue_min_points:
+        bright: CheckResult = BrightnessResult(None, Vote.ABSTAIN, 0.0, None, b.n)
+    else:
+        thr = c.dim_threshold
+        is_glass = b.dim > thr
+        span = (1.0 - thr) if is_glass else thr
+        bright = BrightnessResult(
+            b.dim,
+            Vote.GLASS if is_glass else Vote.MIRROR,
+            abs(b.dim - thr) / span,
+            b.median_ratio,
+            b.n,
+        )
+    return geo, bright

@@ -1,0 +1,197 @@
+"""Beyond the paper: two physical tests of an object's type from the points behind its plane.
+
+Each point ``p`` measured behind the plane is reflected back across it, ``q``. Were ``p`` a
+phantom, ``q`` would be the real surface it images, and the beam would have reached ``q`` from
+the plane. What the scan shows about ``q`` is evidence:
+
+- **reflection geometry** (:func:`reflection_geometry`): ``q`` *lands* on the room when a
+  valid point lies near it. It is *contradicted* when the sensor looked in the direction of
+  ``q`` and measured every return there farther than ``q`` (it saw through that place: no
+  surface stood there), or every return nearer than ``q`` and no valid point near it (``q``
+  lies beyond a surface the sensor saw, which a ray from the plane to ``q`` would have had to
+  cross). Behind a mirror every point is a phantom and no contradiction is possible but by
+  the failure cases; behind glass the points are real surfaces beyond it, and only where the
+  world is mirror-symmetric about the pane (the walls, floor and ceiling of a corridor
+  perpendicular to it) do their reflections land. So the share contradicted is what only
+  glass shows. Failure cases: a surface the direct beams miss (thinner than the beam
+  spacing) or see only at grazing incidence looks free; a place the mirror sees around an
+  occluder that hides it from the sensor looks hidden (hence the miss tolerance and the
+  near-miss rule); a plane tilted by a degree moves ``q`` by 2 cm per metre behind it; a
+  pane in a perfectly symmetric corridor shows no contradiction at all.
+- **brightness** (:func:`reflection_brightness`): a phantom is its source seen via the
+  reflector, out and back: R² of the source's brightness measured directly (ranges taken
+  out: a calibrated reflectivity as it is, a raw amplitude by the sensor's curve a / d² + b).
+  A mirror (R ≥ 0.8) gives R² ≥ 0.64, glass even when tinted or coated (R ≤ 0.35) R² ≤ 0.12;
+  real surfaces behind glass carry their own reflectivity times (1 − R)², unrelated to the
+  place they mirror onto. So among the points that land, the share at most as bright as a
+  glass reflection can make them (``dim_ratio`` × the source) is what only glass shows.
+  Failure cases: the return matched as the source is not the true one (another surface in
+  that direction, a dual-return sensor's strongest/last choice); a raw amplitude also
+  follows the incidence, which differs between the phantom's path and the direct view; a
+  dark real surface behind clear glass that mirrors onto a bright one looks dim.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.config import CheckConfig, SensorProfile
+from reflectfilter.spatial.geometry import FloatArray, Plane
+from reflectfilter.spatial.nearest import nearest_within
+
+
+@dataclass(frozen=True, slots=True)
+class RoomSight:
+    """The valid returns of a scan as the sensor saw them: unit directions from ``origin``,
+    ranges and intensities."""
+
+    origin: FloatArray
+    directions: FloatArray
+    ranges: FloatArray
+    intensity: NDArray[np.float32]
+
+    @classmethod
+    def of(cls, xyz: FloatArray, intensity: NDArray[np.float32], origin: FloatArray) -> RoomSight:
+        rays = np.asarray(xyz, np.float64) - origin
+        rng = np.linalg.norm(rays, axis=1)
+        ok = np.isfinite(rng) & (rng > 0)
+        return cls(
+            np.asarray(origin, np.float64),
+            rays[ok] / rng[ok, None],
+            rng[ok],
+            np.asarray(intensity, np.float32)[ok],
+        )
+
+    def look(
+        self, points: FloatArray, radius: float, k: int
+    ) -> tuple[FloatArray, NDArray[np.int64], FloatArray]:
+        """Per point: its range, and the indices and ranges ``(n, k)`` of up to ``k`` returns
+        within the angle ``radius`` (radians) of its direction (``len(ranges)`` and NaN where
+        there are fewer)."""
+        rays = points - self.origin
+        rng = np.linalg.norm(rays, axis=1)
+        dirs = rays / np.maximum(rng, 1e-12)[:, None]
+        # Chord of a small angle ≈ the angle.
+        dist, idx = nearest_within(dirs, self.directions, radius, k)
+        hit = np.isfinite(dist)
+        nbr: FloatArray = np.where(hit, self.ranges[np.where(hit, idx, 0)], np.nan)
+        index: NDArray[np.int64] = np.where(hit, idx, self.ranges.size)
+        return rng, index, nbr
+
+
+@dataclass(frozen=True, slots=True)
+class ReflectedPoints:
+    """The points behind a plane reflected back across it, and what the room says of each."""
+
+    q: FloatArray  #: the reflected points
+    ranges: FloatArray  #: their range from the sensor
+    tolerance: FloatArray  #: how near a room point must lie for a landing
+    lands: NDArray[np.bool_]
+    free: NDArray[np.bool_]  #: every return in its direction lies beyond it
+    hidden: NDArray[np.bool_]  #: every return in its direction lies before it, no near miss
+    source: NDArray[np.int64]  #: the return in its direction nearest in range (or -1)
+
+
+def reflect_and_look(
+    plane: Plane,
+    behind: FloatArray,
+    sight: RoomSight,
+    nearest_distance: Callable[[FloatArray, FloatArray], FloatArray],
+    cfg: CheckConfig,
+    sensor: SensorProfile,
+) -> ReflectedPoints:
+    """Reflect ``behind`` across ``plane`` and test each reflected point against the room.
+
+    ``nearest_distance(points, upper)``: the distance to the nearest valid point, exact up to
+    ``upper``.
+    """
+    q = plane.reflect(behind)
+    step = sensor.beam_step
+    rng, idx, nbr = sight.look(q, cfg.sight_spacings * step, cfg.sight_neighbours)
+    tol = np.maximum(cfg.land_distance, cfg.land_spacings * rng * step)
+    bound = cfg.miss_factor * tol
+    landing = nearest_distance(q, bound)
+    lands = landing <= tol
+    found = np.isfinite(nbr)
+    nearest = np.where(found, nbr, np.inf).min(axis=1)
+    farthest = np.where(found, nbr, -np.inf).max(axis=1)
+    seen = np.isfinite(nearest)
+    free = seen & (rng < nearest - tol)
+    hidden = seen & (rng > farthest + bound) & ~(landing <= bound)
+    gap = np.abs(np.where(found, nbr, np.inf) - rng[:, None])
+    best = np.argmin(gap, axis=1)
+    rows = np.arange(q.shape[0])
+    near = gap[rows, best] <= tol
+    source = np.where(near, idx[rows, best], -1).astype(np.int64)
+    return ReflectedPoints(q, rng, tol, lands, free, hidden, source)
+
+
+@dataclass(frozen=True, slots=True)
+class GeometryFigures:
+    n: int  #: reflected points tested
+    lands: float  #: share that lands on the room
+    contradicted: float  #: share, among those landing or contradicted, that is contradicted
+    decided: int  #: points landing or contradicted
+
+
+def reflection_geometry(r: ReflectedPoints) -> GeometryFigures:
+    """The shares of :class:`ReflectedPoints` that land and that are contradicted (seen free
+    beats a landing: a valid point may lie beside the place the sensor saw through)."""
+    contra = r.free | (r.hidden & ~r.lands)
+    decided = contra | r.lands
+    n_dec = int(decided.sum())
+    n = int(r.q.shape[0])
+    return GeometryFigures(
+        n,
+        float(r.lands.mean()) if n else 0.0,
+        float(contra.sum() / n_dec) if n_dec else 0.0,
+        n_dec,
+    )
+
+
+def range_free(
+    intensity: NDArray[np.floating], ranges: FloatArray, sensor: SensorProfile
+) -> FloatArray:
+    """Intensities with their fall with range taken out (a calibrated reflectivity as it is,
+    a raw amplitude divided by the sensor's curve a / d² + b at its range)."""
+    i = np.asarray(intensity, np.float64)
+    if sensor.intensity_calibrated:
+        return i
+    d = np.maximum(ranges, 1e-3)
+    out: FloatArray = i / (sensor.intensity_a / (d * d) + sensor.intensity_b)
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class BrightnessFigures:
+    n: int  #: landing points with a source
+    median_ratio: float  #: median brightness over the source's, ranges taken out
+    dim: float  #: share at most ``dim_ratio`` × the source
+
+
+def reflection_brightness(
+    r: ReflectedPoints,
+    own: NDArray[np.float32],
+    own_ranges: FloatArray,
+    sight: RoomSight,
+    cfg: CheckConfig,
+    sensor: SensorProfile,
+) -> BrightnessFigures:
+    """How bright the landing points are against the returns they would mirror."""
+    use = r.lands & ~r.free & (r.source >= 0)
+    if not use.any():
+        return BrightnessFigures(0, float("nan"), float("nan"))
+    src = r.source[use]
+    mine = range_free(own[use], own_ranges[use], sensor)
+    theirs = range_free(sight.intensity[src], sight.ranges[src], sensor)
+    ok = np.isfinite(mine) & np.isfinite(theirs) & (theirs > 0) & (mine >= 0)
+    if not ok.any():
+        return BrightnessFigures(0, float("nan"), float("nan"))
+    ratio = mine[ok] / theirs[ok]
+    return BrightnessFigures(
+        int(ok.sum()), float(np.median(ratio)), float(np.mean(ratio <= cfg.dim_ratio))
+    )
