@@ -36,7 +36,6 @@ from reflectfilter.profiles import apply_profile
 from reflectfilter.sim.families import draw
 from reflectfilter.sim.truth import SimulatedScan
 
-
 #: What the reflection tests report beside their value.
 _DETAILS = ("lands", "decided", "n", "median_ratio")
 
@@ -89,12 +88,12 @@ def scene_rows(
             "size": [round(float(obj.rectangle.width), 2), round(float(obj.rectangle.height), 2)],
             "score": vote_score(checks.results(), cfg.checks.vote, check_weights(cfg.checks)),
         }
-        for name, res in zip(CHECK_NAMES, checks.results(), strict=True):
+        for name, check in zip(CHECK_NAMES, checks.results(), strict=True):
             row[name] = {
-                "value": res.value,
-                "vote": res.vote.value,
-                "margin": res.margin,
-                **{f: getattr(res, f) for f in _DETAILS if hasattr(res, f)},
+                "value": check.value,
+                "vote": check.vote.value,
+                "margin": check.margin,
+                **{f: getattr(check, f) for f in _DETAILS if hasattr(check, f)},
             }
         t = checks.transformation
         row["transformation"].update(

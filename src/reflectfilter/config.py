@@ -207,14 +207,13 @@ class CheckConfig(_Section):
     similar: float = Field(0.2, gt=0, le=1)
     vary: float = Field(0.4, gt=0, le=1)
     min_points: int = Field(10, ge=1)
-    #: ``weighted`` (measured better than the paper's majority: see the README): the
-    #: geometric check weighs ``icp_weight`` against 1 for each intensity check. Both
-    #: intensity checks sit near their thresholds in the paper's own table (38 % and 51 % about
-    #: a 0.4 threshold) and
-    #: point the wrong way on a mirror that reflects evenly lit walls; the registration of
-    #: the reflected points onto the room is the physical proof.
+    #: ``weighted`` (measured better than the paper's majority: see the README): each check
+    #: counts with its margin times its weight (below). Both intensity checks sit near their
+    #: thresholds in the paper's own table (38 % and 51 % about a 0.4 threshold) and point
+    #: the wrong way on a mirror that reflects evenly lit walls; what the points behind the
+    #: plane show when reflected back onto the room is the physical proof.
     vote: VoteMode = VoteMode.WEIGHTED
-    icp_weight: float = Field(3.0, ge=0)
+    icp_weight: float = Field(0.0, ge=0)
     #: The two physical tests of the points behind the plane (see
     #: :mod:`reflectfilter.prefilter.type_cues`): at most this many of them, taken evenly.
     cue_max_points: int = Field(3000, ge=10)
@@ -231,17 +230,30 @@ class CheckConfig(_Section):
     #: as only a glass reflection makes it: R² ≤ 0.35² = 0.12 for glass, ≥ 0.8² = 0.64 for a
     #: mirror; 0.28 is their geometric mean.
     dim_ratio: float = Field(0.28, gt=0)
-    #: Fewer decided points than this: the geometry test abstains.
-    cue_min_points: int = Field(30, ge=1)
-    #: Thresholds of the two tests: glass above.
-    contradicted_threshold: float = Field(0.15, gt=0, lt=1)
-    dim_threshold: float = Field(0.5, gt=0, lt=1)
-    #: The weight of each check in the weighted vote (the geometric ones: ``icp_weight``,
-    #: ``geometry_weight``, ``brightness_weight``); the majority vote counts the paper's three.
-    intensity_factor_weight: float = Field(1.0, ge=0)
+    #: Fewer points than this landing or contradicted (landing with a source, for the
+    #: brightness): the test abstains. A share of 50 is known to about ±7 %.
+    cue_min_points: int = Field(50, ge=1)
+    #: Reflection geometry: more than this share of the decided points contradicted → glass,
+    #: else mirror. Dev split, 20 scenes a family: mirrors 0–0.06, glass mostly above 0.18.
+    contradicted_threshold: float = Field(0.12, gt=0, lt=1)
+    #: Reflection brightness: more than this share of the landing points dim → glass; fewer
+    #: is no evidence (a real surface behind glass is as bright as a mirror's phantom). Dev
+    #: split: mirrors at most 0.30 on the calibrated sensor.
+    dim_threshold: float = Field(0.4, gt=0, lt=1)
+    #: A raw amplitude also follows the incidence, which differs between the phantom's path
+    #: and the direct view: on the dev split the test told nothing on the Hokuyo (it said
+    #: "not dim" behind 9 of 9 mirrors and 9 of 9 panes). So it abstains on a raw sensor.
+    brightness_raw: bool = False
+    #: The weight of each check in the weighted vote. Fitted on the dev split, 20 scenes of
+    #: every family together (a grid over 0–4 per weight, each family counting alike): the
+    #: geometry and brightness tests carry the vote; the paper's point-to-point ICP check
+    #: adds nothing there (it slides along walls behind a mirror and registers the phantoms
+    #: of tinted glass), so it weighs 0 but is still run and reported (and measures a
+    #: mirror's plane). The majority vote counts the paper's three checks only.
+    intensity_factor_weight: float = Field(0.5, ge=0)
     variation_weight: float = Field(1.0, ge=0)
-    geometry_weight: float = Field(0.0, ge=0)
-    brightness_weight: float = Field(0.0, ge=0)
+    geometry_weight: float = Field(2.5, ge=0)
+    brightness_weight: float = Field(4.0, ge=0)
 
 
 class PostFilterConfig(_Section):

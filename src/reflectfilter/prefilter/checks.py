@@ -487,19 +487,19 @@ def reflection_checks(
             g.decided,
             g.n,
         )
+    if not (cfg.sensor.intensity_calibrated or c.brightness_raw):
+        return geo, _abstain()
     own_rng = np.linalg.norm(xyz - scan.origin, axis=1)
     b = reflection_brightness(r, scan.intensity[idx], own_rng, sight, c, cfg.sensor)
     if b.n < c.cue_min_points:
         bright: CheckResult = BrightnessResult(None, Vote.ABSTAIN, 0.0, None, b.n)
     else:
+        # Only glass makes its phantoms dim; bright points behind a plane are a mirror's
+        # phantoms or real surfaces behind glass alike: no vote.
         thr = c.dim_threshold
         is_glass = b.dim > thr
-        span = (1.0 - thr) if is_glass else thr
+        margin = (b.dim - thr) / (1.0 - thr) if is_glass else 0.0
         bright = BrightnessResult(
-            b.dim,
-            Vote.GLASS if is_glass else Vote.MIRROR,
-            abs(b.dim - thr) / span,
-            b.median_ratio,
-            b.n,
+            b.dim, Vote.GLASS if is_glass else Vote.ABSTAIN, margin, b.median_ratio, b.n
         )
     return geo, bright

@@ -1,0 +1,191 @@
+"""The type decision on scans whose truth is computed from geometry, not by the pipeline.
+
+Two scenes built here and in tests/analytic.py from ray–plane intersections: a mirror on the
+wall of a box room (every point behind it is a phantom whose source is a wall of the room),
+and a clear pane across a corridor whose walls, floor and ceiling continue behind it (every
+point behind it is real; those on the continuing walls reflect onto the walls in front, by
+symmetry, but the end wall reflects to a place in front of the pane where the sensor saw
+through to the back wall).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from reflectfilter import Config, Label, Pose, PreFilter
+from reflectfilter.config import CheckConfig, SensorProfile, VoteMode
+from reflectfilter.labels import ObjectType, Vote
+from reflectfilter.prefilter.checks import (
+    CheckResult,
+    IcpTarget,
+    check_weights,
+    reflection_checks,
+    vote,
+)
+from reflectfilter.prefilter.type_cues import RoomSight, reflect_and_look, reflection_geometry
+from reflectfilter.spatial.geometry import Plane, Rectangle
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import analytic
+
+F64 = analytic.F64
+
+#: The corridor: x from the back wall to the end wall, 2 m wide, 2.4 m high.
+CORRIDOR_LO, CORRIDOR_HI = np.array([-3.0, -1.0, 0.0]), np.array([7.0, 1.0, 2.4])
+PANE_X = 2.5
+
+
+def _box_hit(lo: F64, hi: F64, origin: F64, dirs: F64) -> tuple[F64, F64]:
+    """Distance from ``origin`` inside the box to its faces along each ray, and the Lambert
+    factor ρ·cos θ of the face met (ρ 0.6 on every face)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(dirs < 0, (lo - origin) / dirs, (hi - origin) / dirs)
+    t = np.where(dirs == 0, np.inf, t)
+    axis = np.argmin(t, axis=1)
+    rows = np.arange(dirs.shape[0])
+    return t[rows, axis], 0.6 * np.abs(dirs[rows, axis])
+
+
+def corridor_pane_scene(seed: int = 0, lobe_deg: float = 4.0) -> analytic.AnalyticScan:
+    """A clear pane filling the corridor's section at x = PANE_X, the sensor 2.5 m before it.
+
+    Beams through the pane go on to the corridor behind it and return (1 − R)² of their
+    intensity (R = 0.077, the pane's two surfaces); the pane returns an echo of its own only
+    within ``lobe_deg`` of its normal. Its reflection is too weak to be detected.
+    """
+    pose = analytic.yaw_pose((0.0, 0.2, 1.0), 8.0)
+    rng = np.random.default_rng(seed)
+    dirs_s, beam = analytic.grid((-180.0, 178.5), (-30.0, 90.0))
+    dirs = dirs_s @ pose.rotation_matrix().T
+    o = pose.translation
+    pane = analytic.Rect(
+        np.array([PANE_X, 0.0, 1.2]), np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0]), 1.0, 1.2
+    )
+    n = dirs.shape[0]
+    wall_t, wall_f = _box_hit(CORRIDOR_LO, CORRIDOR_HI, o, dirs)
+    tp, through = pane.hit(o, dirs)
+    through &= tp < wall_t
+    seen = through & (np.abs(dirs @ pane.normal) >= np.cos(np.deg2rad(lobe_deg)))
+    loss = np.where(through, (1.0 - analytic.PANE_R) ** 2, 1.0)
+    noise = rng.normal(1.0, 0.03, n)
+    inten = loss * wall_f * analytic.curve(wall_t) * noise
+    zeros = np.zeros((n, 3))
+    echoes = [
+        (seen, tp, rng.uniform(150.0, 600.0, n), Label.GLASS_SURFACE, zeros),
+        (~through, wall_t, inten, Label.VALID, zeros),
+        (through, wall_t, inten, Label.BEHIND_GLASS, zeros),
+    ]
+    return analytic._assemble(pose, dirs, beam, echoes, pane)
+
+
+def _truth_checks(
+    scene: analytic.AnalyticScan, behind_label: int, brightness_raw: bool = False
+) -> tuple[CheckResult, CheckResult]:
+    """The two reflection tests on the true plane, the true points behind it and the true
+    room: no detection involved."""
+    plane = Plane(scene.rect.normal, -float(scene.rect.normal @ scene.rect.centre)).facing(
+        scene.scan.origin
+    )
+    room = scene.label == Label.VALID
+    target = IcpTarget(scene.scan.xyz, 0.05, room, 0.5)
+    corners = scene.rect.centre + np.array(
+        [
+            s * scene.rect.half_u * scene.rect.u + t * scene.rect.half_v * scene.rect.v
+            for s, t in ((-1, -1), (1, -1), (1, 1), (-1, 1))
+        ]
+    )
+    rect = Rectangle.from_points(plane, corners)
+    behind = np.flatnonzero(scene.label == behind_label)
+    cfg = Config().updated(checks={"brightness_raw": brightness_raw})
+    return reflection_checks(scene.scan, rect, behind, target, cfg)
+
+
+def test_corridor_scene_is_what_it_claims() -> None:
+    """Behind the pane the walls continue (they mirror onto the walls in front) and the end
+    wall mirrors to a place between the sensor and the back wall, which the sensor saw."""
+    scene = corridor_pane_scene()
+    behind = scene.scan.xyz[scene.label == Label.BEHIND_GLASS]
+    assert behind.shape[0] > 2000
+    assert (behind[:, 0] > PANE_X).all()
+    mirrored = 2 * PANE_X - behind[:, 0]
+    end_wall = np.isclose(behind[:, 0], CORRIDOR_HI[0], atol=0.01)
+    assert end_wall.mean() > 0.05
+    # In front of the back wall, where the sensor saw through to it.
+    assert (mirrored[end_wall] > CORRIDOR_LO[0]).all()
+    on_walls = ~end_wall
+    assert (mirrored[on_walls] > CORRIDOR_LO[0]).all()  # inside the corridor
+
+
+def test_reflection_tests_on_the_true_mirror() -> None:
+    geo, bright = _truth_checks(analytic.mirror_scene(), Label.MIRRORED, brightness_raw=True)
+    # Every reflected phantom is a wall point of the room: nothing contradicts it.
+    assert geo.vote is Vote.MIRROR and geo.value is not None and geo.value < 0.05
+    assert geo.lands > 0.8  # type: ignore[attr-defined]
+    # A phantom of a mirror is as bright as its source (ranges taken out), not R² ≤ 0.12:
+    # few are dim, and being bright is no vote (real points behind glass are bright too).
+    assert bright.vote is Vote.ABSTAIN and bright.value is not None and bright.value < 0.2
+
+
+def test_reflection_tests_on_the_true_corridor_pane() -> None:
+    scene = corridor_pane_scene()
+    geo, _ = _truth_checks(scene, Label.BEHIND_GLASS)
+    behind = scene.scan.xyz[scene.label == Label.BEHIND_GLASS]
+    end_share = np.isclose(behind[:, 0], CORRIDOR_HI[0], atol=0.01).mean()
+    # The end wall's reflection lies where the sensor saw free space: contradicted, about
+    # the end wall's share of the points behind.
+    assert geo.vote is Vote.GLASS and geo.value is not None
+    assert geo.value > 0.5 * end_share
+
+
+def test_free_space_contradicts_a_reflection() -> None:
+    """A point whose reflection lies where the sensor measured returns farther: seen free."""
+    origin = np.zeros(3)
+    plane = Plane(np.array([-1.0, 0.0, 0.0]), 2.0)  # x = 2, the sensor in front
+    # The sensor saw a wall at x = -4 behind itself; a point at x = 5 reflects to x = -1.
+    ys = np.linspace(-0.5, 0.5, 41)
+    zs = np.linspace(-0.5, 0.5, 41)
+    wall = np.array([[-4.0, y, z] for y in ys for z in zs])
+    sight = RoomSight.of(wall, np.ones(len(wall), np.float32), origin)
+    target = IcpTarget(wall, 0.02)
+    behind = np.array([[5.0, 0.1, 0.0], [10.0, 0.1, 0.0]])  # reflected: x = -1 and x = -6
+    cfg, sensor = CheckConfig(), SensorProfile()
+    r = reflect_and_look(plane, behind, sight, target.nearest_distance, cfg, sensor)
+    assert r.free.tolist() == [True, False]
+    assert r.hidden.tolist() == [False, True]
+    assert reflection_geometry(r).contradicted == 1.0
+
+
+def test_the_mirror_on_a_wall_is_typed_mirror() -> None:
+    scene = analytic.mirror_scene()
+    res = PreFilter().process(scene.scan)
+    assert [o.type for o in res.objects] == [ObjectType.MIRROR]
+    assert res.objects[0].checks.reflection_geometry.vote is Vote.MIRROR
+
+
+def test_the_corridor_pane_is_typed_glass() -> None:
+    scene = corridor_pane_scene()
+    res = PreFilter().process(scene.scan)
+    assert res.objects
+    assert all(o.type is ObjectType.GLASS for o in res.objects), [o.type for o in res.objects]
+    assert all(o.checks.reflection_geometry.vote is Vote.GLASS for o in res.objects)
+
+
+def test_the_paper_rule_counts_its_three_checks_only() -> None:
+    """``checks.vote: majority`` is the paper's vote: the two reflection tests do not count."""
+    m, g = CheckResult(1.0, Vote.MIRROR, 1.0), CheckResult(1.0, Vote.GLASS, 1.0)
+    paper = CheckConfig(vote=VoteMode.MAJORITY)
+    assert check_weights(paper) == (1.0, 1.0, 1.0, 0.0, 0.0)
+    assert vote([g, m, g, m, m], VoteMode.MAJORITY, check_weights(paper)) is ObjectType.GLASS
+    # The weighted vote counts them, with their weights.
+    ours = CheckConfig()
+    assert vote([g, m, g, m, m], VoteMode.WEIGHTED, check_weights(ours)) is ObjectType.MIRROR
+
+
+def test_the_mirror_seen_from_a_pose_off_the_room_axes() -> None:
+    pose = Pose(np.array([-0.5, -0.6, 1.1]), np.array([np.cos(0.3), 0.0, 0.0, np.sin(0.3)]))
+    scene = analytic.mirror_scene(pose)
+    res = PreFilter().process(scene.scan)
+    assert [o.type for o in res.objects] == [ObjectType.MIRROR]
