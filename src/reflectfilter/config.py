@@ -226,6 +226,9 @@ class CheckConfig(_Section):
     sight_spacings: float = Field(1.0, gt=0)
     sight_neighbours: int = Field(16, ge=1, le=64)
     miss_factor: float = Field(2.0, ge=1)
+    #: Places along the ray from the plane to a hidden reflected point at which it is asked
+    #: whether it crossed a surface the sensor saw.
+    crossing_samples: int = Field(12, ge=1, le=64)
     #: A landing point at most this bright against its source (ranges taken out) is as dim
     #: as only a glass reflection makes it: R² ≤ 0.35² = 0.12 for glass, ≥ 0.8² = 0.64 for a
     #: mirror; 0.28 is their geometric mean.

@@ -189,3 +189,30 @@ def test_the_mirror_seen_from_a_pose_off_the_room_axes() -> None:
     scene = analytic.mirror_scene(pose)
     res = PreFilter().process(scene.scan)
     assert [o.type for o in res.objects] == [ObjectType.MIRROR]
+
+
+def _wall(x: float, y: tuple[float, float], z: tuple[float, float], step: float) -> F64:
+    ys, zs = np.arange(y[0], y[1], step), np.arange(z[0], z[1], step)
+    out: F64 = np.array([[x, a, b] for a in ys for b in zs])
+    return out
+
+
+def test_hidden_counts_only_where_the_ray_from_the_plane_crosses_a_seen_surface() -> None:
+    """A place hidden from the sensor by a box right before it is no contradiction (the
+    mirror sees past the box); one beyond a wall that the ray from the plane must cross is."""
+    origin = np.zeros(3)
+    cfg, sensor = CheckConfig(), SensorProfile()
+    # A small box face 0.5 m before the sensor towards -x, and a wall at x = -6.
+    box = _wall(-0.5, (0.1, 0.2), (-0.05, 0.05), 0.005)
+    far = _wall(-6.0, (-3.0, 3.0), (-1.0, 1.0), 0.05)
+    room = np.vstack([box, far])
+    sight = RoomSight.of(room, np.ones(len(room), np.float32), origin)
+    target = IcpTarget(room, 0.02)
+    plane = Plane(np.array([0.0, -1.0, 0.0]), 3.0)  # a mirror at y = 3, the sensor before it
+    # The places the phantoms would image: beyond the wall (the ray from the mirror to it
+    # crosses the wall at y ≈ 0), and before the wall, where only the box hides it from the
+    # sensor (the ray from the mirror passes the box by 3 m).
+    sources = np.array([[-8.0, -2.0, 0.0], [-5.5, 1.5, 0.0]])
+    r = reflect_and_look(plane, plane.reflect(sources), sight, target.nearest_distance, cfg, sensor)
+    assert r.hidden.tolist() == [True, False]
+    assert not r.lands.any() and not r.free.any()

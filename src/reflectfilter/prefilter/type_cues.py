@@ -7,17 +7,17 @@ the plane. What the scan shows about ``q`` is evidence:
 - **reflection geometry** (:func:`reflection_geometry`): ``q`` *lands* on the room when a
   valid point lies near it. It is *contradicted* when the sensor looked in the direction of
   ``q`` and measured every return there farther than ``q`` (it saw through that place: no
-  surface stood there), or every return nearer than ``q`` and no valid point near it (``q``
-  lies beyond a surface the sensor saw, which a ray from the plane to ``q`` would have had to
-  cross). Behind a mirror every point is a phantom and no contradiction is possible but by
-  the failure cases; behind glass the points are real surfaces beyond it, and only where the
-  world is mirror-symmetric about the pane (the walls, floor and ceiling of a corridor
-  perpendicular to it) do their reflections land. So the share contradicted is what only
-  glass shows. Failure cases: a surface the direct beams miss (thinner than the beam
-  spacing) or see only at grazing incidence looks free; a place the mirror sees around an
-  occluder that hides it from the sensor looks hidden (hence the miss tolerance and the
-  near-miss rule); a plane tilted by a degree moves ``q`` by 2 cm per metre behind it; a
-  pane in a perfectly symmetric corridor shows no contradiction at all.
+  surface stood there), or every return nearer than ``q`` and no valid point near it, and the
+  ray from the plane to ``q`` passes through a surface the sensor saw
+  (:func:`crosses_seen_surface`). Behind a mirror every point is a phantom and no
+  contradiction is possible but by the failure cases; behind glass the points are real
+  surfaces beyond it, and only where the world is mirror-symmetric about the pane (the
+  walls, floor and ceiling of a corridor perpendicular to it) do their reflections land. So
+  the share contradicted is what only glass shows. Failure cases: a surface the direct beams
+  miss (thinner than the beam spacing) or see only at grazing incidence looks free; a
+  surface crossed between two samples of the ray is missed; a plane tilted by a degree
+  moves ``q`` by 2 cm per metre behind it; a pane in a perfectly symmetric corridor shows no
+  contradiction at all.
 - **brightness** (:func:`reflection_brightness`): a phantom is its source seen via the
   reflector, out and back: R² of the source's brightness measured directly (ranges taken
   out: a calibrated reflectivity as it is, a raw amplitude by the sensor's curve a / d² + b).
@@ -122,12 +122,58 @@ def reflect_and_look(
     seen = np.isfinite(nearest)
     free = seen & (rng < nearest - tol)
     hidden = seen & (rng > farthest + bound) & ~(landing <= bound)
+    # Hidden from the sensor is not yet hidden from the plane: the reflected ray may pass
+    # beside the surface that hides the place from the sensor (a mirror sees behind furniture
+    # that stands before the sensor). It counts when the ray from the plane crosses it.
+    h = np.flatnonzero(hidden)
+    if h.size:
+        c = plane.ray_crossings(sight.origin, behind[h])
+        hidden[h] = crosses_seen_surface(c, q[h], sight, cfg, sensor)
     gap = np.abs(np.where(found, nbr, np.inf) - rng[:, None])
     best = np.argmin(gap, axis=1)
     rows = np.arange(q.shape[0])
     near = gap[rows, best] <= tol
     source = np.where(near, idx[rows, best], -1).astype(np.int64)
     return ReflectedPoints(q, rng, tol, lands, free, hidden, source)
+
+
+def crosses_seen_surface(
+    start: FloatArray, end: FloatArray, sight: RoomSight, cfg: CheckConfig, sensor: SensorProfile
+) -> NDArray[np.bool_]:
+    """Whether each segment from ``start`` (on the plane) to ``end`` passes through a surface
+    the sensor saw.
+
+    The segment is sampled at ``crossing_samples`` places and its end. Seen from the sensor,
+    a sample lies *before* the first return in its direction (in the free space the sensor
+    measured), on it or *behind* it. The segment crosses a seen surface where one sample is
+    before and the next just behind (or on it, then just behind): the surface lies between
+    them. Entering the shadow of
+    something nearer the sensor is no crossing (the next sample lies deep behind it).
+    Fails where a surface is crossed between samples that both lie behind others (a wall
+    behind a wall), where the sensor saw nothing in a sample's direction (beyond its range),
+    or between two samples closer than the surface's thickness.
+    """
+    n, k = start.shape[0], cfg.crossing_samples
+    f = np.arange(1, k + 2) / (k + 1)  # the interior samples and the end itself
+    x = start[:, None, :] + f[None, :, None] * (end - start)[:, None, :]
+    step = sensor.beam_step
+    rng, _, nbr = sight.look(x.reshape(-1, 3), cfg.sight_spacings * step, cfg.sight_neighbours)
+    with np.errstate(invalid="ignore"):
+        first = np.where(np.isfinite(nbr), nbr, np.inf).min(axis=1)
+    tol = np.maximum(cfg.land_distance, cfg.land_spacings * rng * step)
+    depth = (rng - first).reshape(n, k + 1)  # −inf where nothing was seen
+    tol2 = tol.reshape(n, k + 1)
+    before = np.isfinite(depth) & (depth < -tol2)
+    on = np.abs(depth) <= tol2
+    # Just behind: the segment passed the surface since the last sample, so the sample lies
+    # at most about a step behind it along the sensor's ray (twice, for a ray that meets
+    # the surface obliquely); deep behind, the surface hiding it stands elsewhere.
+    seg_step = np.linalg.norm(end - start, axis=1)[:, None] / (k + 1)
+    just = (depth > tol2) & (depth <= 2.0 * seg_step + tol2)
+    # Before, then just behind; or before, on the surface, then just behind.
+    out: NDArray[np.bool_] = (before[:, :-1] & just[:, 1:]).any(axis=1)
+    out |= (before[:, :-2] & on[:, 1:-1] & just[:, 2:]).any(axis=1)
+    return out
 
 
 @dataclass(frozen=True, slots=True)
