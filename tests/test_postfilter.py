@@ -23,7 +23,12 @@ from reflectfilter.postfilter.evidence import CellCounts, PlaneGrid, grow_region
 from reflectfilter.postfilter.fusion import type_score
 from reflectfilter.postfilter.output import Phantoms, fused_map, objects_json
 from reflectfilter.postfilter.poses import PoseTable
-from reflectfilter.prefilter.checks import CheckResult, TransformationResult, TypeChecks
+from reflectfilter.prefilter.checks import (
+    CheckResult,
+    TransformationResult,
+    TypeChecks,
+    check_weights,
+)
 from reflectfilter.prefilter.objects import DetectedObject
 from reflectfilter.prefilter.pipeline import PreFilter, Result
 from reflectfilter.scan import Pose, ScanTuple
@@ -143,7 +148,13 @@ def test_type_score_sums_scans_by_margin() -> None:
 
     cfg = Config().checks
     one = type_score([d], cfg)
-    assert one == pytest.approx(-(1 + cfg.icp_weight + 1))  # weighted as the pre-filter's vote
+    # Weighted as the pre-filter's vote: each check's weight times its capped margin.
+    expect = sum(
+        w * min(1.0, c.margin) * (1 if c.vote is Vote.MIRROR else -1)
+        for c, w in zip(d.object.checks.results(), check_weights(cfg), strict=True)
+        if c.vote is not Vote.ABSTAIN
+    )
+    assert one < 0 and one == pytest.approx(expect)
     assert type_score([d, d], cfg) == pytest.approx(one)  # two detections of one scan: once
     weak = view(1, ObjectType.MIRROR, 0.1)  # a scan whose checks sit on their thresholds
     assert type_score([d, weak], cfg) < 0

@@ -95,10 +95,9 @@ def test_plane_mirror_and_the_room_it_reflects(pose: object) -> None:
     assert abs(abs(float(normal @ scene.rect.normal)) - 1.0) < 1e-3
 
 
-@pytest.mark.xfail(
-    strict=True, reason="ICP dragged by the part of the image in the sensor's blind cone"
-)
 def test_mirror_whose_image_falls_partly_where_the_sensor_never_looked() -> None:
+    """The point-to-point ICP is dragged off here (see BLIND_CONE_POSE); the reflection
+    geometry, which moves nothing, still sees the image land on the room."""
     scene = analytic.mirror_scene(BLIND_CONE_POSE)
     v = scene.true_xyz[scene.label == Label.MIRRORED] - BLIND_CONE_POSE.translation
     assert np.mean(v[:, 2] < -np.tan(np.deg2rad(30.0)) * np.hypot(v[:, 0], v[:, 1])) > 0.05

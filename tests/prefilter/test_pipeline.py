@@ -81,7 +81,8 @@ def test_output_is_aligned_with_input(sims, results) -> None:  # type: ignore[no
     assert set(doc) == {"frame", "objects", "timing_ms", "config"}
     assert doc["frame"] == "points"
     obj = doc["objects"][0]
-    assert set(obj["checks"]) == {"mean_intensity_factor", "transformation", "intensity_variation"}
+    paper = {"mean_intensity_factor", "transformation", "intensity_variation"}
+    assert set(obj["checks"]) == paper | {"reflection_geometry", "reflection_brightness"}
     assert len(obj["corners"]) == 4 and len(obj["plane"]) == 4
 
 
