@@ -141,17 +141,19 @@ def crosses_seen_surface(
     start: FloatArray, end: FloatArray, sight: RoomSight, cfg: CheckConfig, sensor: SensorProfile
 ) -> NDArray[np.bool_]:
     """Whether each segment from ``start`` (on the plane) to ``end`` passes through a surface
-    the sensor saw.
+    the sensor saw, or cannot be shown to pass beside it.
 
     The segment is sampled at ``crossing_samples`` places and its end. Seen from the sensor,
     a sample lies *before* the first return in its direction (in the free space the sensor
-    measured), on it or *behind* it. The segment crosses a seen surface where one sample is
-    before and the next just behind (or on it, then just behind): the surface lies between
-    them. Entering the shadow of
-    something nearer the sensor is no crossing (the next sample lies deep behind it).
-    Fails where a surface is crossed between samples that both lie behind others (a wall
-    behind a wall), where the sensor saw nothing in a sample's direction (beyond its range),
-    or between two samples closer than the surface's thickness.
+    measured), on it or *behind* it; where the sensor saw nothing, it is unknown. The
+    segment crosses a seen surface where one sample is before and the next just behind (or
+    on it, then just behind): the surface lies between them. Where one sample is before and
+    the next deep behind, the segment enters the shadow of something nearer the sensor: it
+    may pass beside it (a mirror sees behind furniture that stands before the sensor), so
+    without a crossing that is no evidence. A segment that goes behind only through unknown
+    samples counts as crossing, as the sensor's own line of sight says. Fails where a surface
+    is crossed between samples that both lie behind others (a wall behind a wall), or
+    between two samples closer than the surface's thickness.
     """
     n, k = start.shape[0], cfg.crossing_samples
     f = np.arange(1, k + 2) / (k + 1)  # the interior samples and the end itself
@@ -171,8 +173,11 @@ def crosses_seen_surface(
     seg_step = np.linalg.norm(end - start, axis=1)[:, None] / (k + 1)
     just = (depth > tol2) & (depth <= 2.0 * seg_step + tol2)
     # Before, then just behind; or before, on the surface, then just behind.
-    out: NDArray[np.bool_] = (before[:, :-1] & just[:, 1:]).any(axis=1)
-    out |= (before[:, :-2] & on[:, 1:-1] & just[:, 2:]).any(axis=1)
+    crossing = (before[:, :-1] & just[:, 1:]).any(axis=1)
+    crossing |= (before[:, :-2] & on[:, 1:-1] & just[:, 2:]).any(axis=1)
+    # Before, then deep behind: the ray enters the shadow of something nearer the sensor.
+    shadow = (before[:, :-1] & (depth[:, 1:] > 2.0 * seg_step + tol2[:, 1:])).any(axis=1)
+    out: NDArray[np.bool_] = crossing | ~shadow
     return out
 
 
