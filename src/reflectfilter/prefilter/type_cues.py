@@ -15,7 +15,8 @@ the plane. What the scan shows about ``q`` is evidence:
   walls, floor and ceiling of a corridor perpendicular to it) do their reflections land. So
   the share contradicted is what only glass shows. Failure cases: a surface the direct beams
   miss (thinner than the beam spacing) or see only at grazing incidence looks free; a
-  surface crossed between two samples of the ray is missed; a plane tilted by a degree
+  surface crossed where the sensor saw behind another is missed, and a place hidden from the
+  sensor in directions where it saw nothing counts as crossed; a plane tilted by a degree
   moves ``q`` by 2 cm per metre behind it; a pane in a perfectly symmetric corridor shows no
   contradiction at all.
 - **brightness** (:func:`reflection_brightness`): a phantom is its source seen via the
