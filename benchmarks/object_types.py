@@ -95,12 +95,12 @@ def scene_rows(
                 "margin": check.margin,
                 **{f: getattr(check, f) for f in _DETAILS if hasattr(check, f)},
             }
-        t = checks.transformation
+        tr = checks.transformation
         row["transformation"].update(
-            fitness=t.fitness,
-            converged=t.converged,
-            translation_m=list(t.translation_m),
-            rotation_deg=list(t.rotation_deg),
+            fitness=tr.fitness,
+            converged=tr.converged,
+            translation_m=list(tr.translation_m),
+            rotation_deg=list(tr.rotation_deg),
         )
         rows.append(row)
     for k, t in enumerate(true_objs):
