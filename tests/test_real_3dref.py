@@ -105,8 +105,9 @@ def test_profile_is_picked_from_the_layout(scans: dict[str, ScanTuple]) -> None:
         assert profile_for_scan(scan) == "hesai-qt64"
 
 
-#: Measured (all frames pooled): recall 0.902, precision 0.873, kept 0.788, glass surface
-#: 0.799, ordinary false alarms 0.0051; the paper's rule: 0.728, 0.648, 0.056.
+#: Measured (all frames pooled): recall 0.902, precision 0.876, kept 0.799, glass surface
+#: 0.796, ordinary false alarms 0.0055; the paper's rule, the front typed glass: recall 0,
+#: kept 0.986.
 POOLED_AT_LEAST = {
     "reflections_recall": 0.87,
     "reflections_precision": 0.85,
@@ -123,8 +124,12 @@ def test_figures_pooled(evaluated: list[FrameEvaluation]) -> None:
     assert point.ordinary_false_alarm <= 0.007
     assert point.n_reflections == 1413 + 1456 + 1472
     assert point.n_behind == 515 + 479 + 494
-    # The per-point decision beats the paper's per-object rule on the first two figures.
-    assert point.first_two_mean > total["per_object"].first_two_mean + 0.3
+    # The per-point decision beats the paper's per-object rule on the first two figures. With
+    # the front typed glass, that rule labels no phantom at all: its precision counts as 0.
+    paper = total["per_object"]
+    paper_precision = np.nan_to_num(paper.reflections_precision, nan=0.0)
+    paper_mean = (0.5 * (paper.reflections_recall + paper_precision) + paper.behind_kept) / 2
+    assert point.first_two_mean > paper_mean + 0.3
     assert all(row["met"] for row in target_rows(total))
 
 
