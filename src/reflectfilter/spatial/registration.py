@@ -30,6 +30,16 @@ from reflectfilter.spatial.cells import (
 )
 
 FloatArray = NDArray[np.float64]
+#: The fine grid (hash table, cell ids, sorted coordinates (3, n), start per cell) and the
+#: coarse grid's hash table and cell ids.
+ReachCells = tuple[
+    NDArray[np.int64],
+    NDArray[np.int64],
+    FloatArray,
+    NDArray[np.int64],
+    NDArray[np.int64],
+    NDArray[np.int64],
+]
 
 
 #: Fine cells per reach: a query whose nearest point is within one fine cell (the usual
@@ -86,14 +96,7 @@ def _nearest_one(
     x: float,
     y: float,
     z: float,
-    grid: tuple[
-        NDArray[np.int64],
-        NDArray[np.int64],
-        FloatArray,
-        NDArray[np.int64],
-        NDArray[np.int64],
-        NDArray[np.int64],
-    ],
+    grid: ReachCells,
     inv: float,
     cell: float,
     coarse_inv: float,
@@ -153,14 +156,7 @@ def _nearest_one(
 @nb.njit(cache=True, parallel=True)
 def _nearest_all(
     query: FloatArray,
-    grid: tuple[
-        NDArray[np.int64],
-        NDArray[np.int64],
-        FloatArray,
-        NDArray[np.int64],
-        NDArray[np.int64],
-        NDArray[np.int64],
-    ],
+    grid: ReachCells,
     inv: float,
     cell: float,
     coarse_inv: float,
@@ -191,14 +187,7 @@ def _nearest_all(
 @nb.njit(cache=True)
 def _icp(
     source: FloatArray,
-    grid: tuple[
-        NDArray[np.int64],
-        NDArray[np.int64],
-        FloatArray,
-        NDArray[np.int64],
-        NDArray[np.int64],
-        NDArray[np.int64],
-    ],
+    grid: ReachCells,
     inv: float,
     cell: float,
     coarse_inv: float,
