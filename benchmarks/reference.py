@@ -2,7 +2,8 @@
 
 * :func:`unoptimised`: every kernel the speed work replaced, in its plain form (k-d tree
   radius counts, sort-based echo grouping, numpy range and box masks, the on-surface and
-  vision-cone tests on the whole cloud in numpy, Euclidean clusters from all pairs and
+  vision-cone tests on the whole cloud in numpy, the type cues' lines of sight by a k-d
+  tree and their ray samples in numpy, Euclidean clusters from all pairs and
   scipy's connected components, k-d trees for the line of sight over every direction of
   the scan, for the pairing of returns and for the sample spacing, qhull's convex hull,
   small_gicp's sorted voxel grid for the ICP target). The labels must equal ours to the
@@ -32,6 +33,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import BoxFilterConfig, CleanConfig, RangeFilterConfig
 from reflectfilter.errors import MissingExtraError
 from reflectfilter.prefilter.reflections import identify_reflections_reference
+from reflectfilter.prefilter.type_cues import crosses_seen_surface_reference
 from reflectfilter.scan import Pose, ScanTuple
 from reflectfilter.spatial.clusters import connected_within_reference
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
@@ -39,6 +41,7 @@ from reflectfilter.spatial.nearest import nearest_within_reference
 from reflectfilter.spatial.outline import nearest_along_reference
 from reflectfilter.spatial.radius import count_neighbours_reference
 from reflectfilter.spatial.registration import ReachGridReference
+from reflectfilter.spatial.sight import DirectionGridReference, unit_rays_reference
 
 
 def _distance_threshold(ranges: NDArray[np.float64], cfg: RangeFilterConfig) -> NDArray[np.bool_]:
@@ -151,6 +154,11 @@ def unoptimised() -> Iterator[None]:
                 "reflectfilter.prefilter.checks.ReachGrid": ReachGridReference,
                 "reflectfilter.spatial.outline._nearest_along": nearest_along_reference,
                 "reflectfilter.spatial.outline.convex_hull_2d": _convex_hull_qhull,
+                "reflectfilter.prefilter.type_cues.unit_rays": unit_rays_reference,
+                "reflectfilter.prefilter.type_cues.DirectionGrid": DirectionGridReference,
+                "reflectfilter.prefilter.type_cues.crosses_seen_surface": (
+                    crosses_seen_surface_reference
+                ),
             },
         )
         yield

@@ -35,14 +35,14 @@ the plane. What the scan shows about ``q`` is evidence:
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig, SensorProfile
 from reflectfilter.spatial.geometry import FloatArray, Plane
-from reflectfilter.spatial.nearest import nearest_within
+from reflectfilter.spatial.sight import DirectionGrid, unit_rays
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,18 +54,32 @@ class RoomSight:
     directions: FloatArray
     ranges: FloatArray
     intensity: NDArray[np.float32]
+    #: The directions on a grid per search radius, built on first use: every question of
+    #: the scan (each reflected point, each sample of a ray) shares it.
+    grids: dict[float, DirectionGrid] = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def of(cls, xyz: FloatArray, intensity: NDArray[np.float32], origin: FloatArray) -> RoomSight:
-        rays = np.asarray(xyz, np.float64) - origin
+        o = np.asarray(origin, np.float64)
+        dirs, rng, kept = unit_rays(np.ascontiguousarray(xyz, np.float64), o)
+        return cls(o, dirs, rng, np.asarray(intensity, np.float32)[kept])
+
+    def grid(self, radius: float) -> DirectionGrid:
+        """The directions on cells for searches within the angle ``radius``."""
+        grid = self.grids.get(radius)
+        if grid is None:
+            grid = self.grids[radius] = DirectionGrid(self.directions, radius)
+        return grid
+
+    def _ask(
+        self, points: FloatArray, radius: float, k: int
+    ) -> tuple[FloatArray, NDArray[np.int64], FloatArray]:
+        rays = points - self.origin
         rng = np.linalg.norm(rays, axis=1)
-        ok = np.isfinite(rng) & (rng > 0)
-        return cls(
-            np.asarray(origin, np.float64),
-            rays[ok] / rng[ok, None],
-            rng[ok],
-            np.asarray(intensity, np.float32)[ok],
-        )
+        dirs = rays / np.maximum(rng, 1e-12)[:, None]
+        # Chord of a small angle ≈ the angle.
+        index, first = self.grid(radius).look(dirs, self.ranges, k)
+        return rng, index, first
 
     def look(
         self, points: FloatArray, radius: float, k: int
@@ -73,15 +87,18 @@ class RoomSight:
         """Per point: its range, and the indices and ranges ``(n, k)`` of up to ``k`` returns
         within the angle ``radius`` (radians) of its direction (``len(ranges)`` and NaN where
         there are fewer)."""
-        rays = points - self.origin
-        rng = np.linalg.norm(rays, axis=1)
-        dirs = rays / np.maximum(rng, 1e-12)[:, None]
-        # Chord of a small angle ≈ the angle.
-        dist, idx = nearest_within(dirs, self.directions, radius, k)
-        hit = np.isfinite(dist)
-        nbr: FloatArray = np.where(hit, self.ranges[np.where(hit, idx, 0)], np.nan)
-        index: NDArray[np.int64] = np.where(hit, idx, self.ranges.size)
+        rng, index, _ = self._ask(points, radius, k)
+        hit = index < self.ranges.size
+        nbr: FloatArray = np.where(hit, self.ranges[np.where(hit, index, 0)], np.nan)
         return rng, index, nbr
+
+    def look_first(
+        self, points: FloatArray, radius: float, k: int
+    ) -> tuple[FloatArray, FloatArray]:
+        """Per point: its range, and the least range of the returns :meth:`look` finds
+        (``inf`` where none)."""
+        rng, _, first = self._ask(points, radius, k)
+        return rng, first
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,13 +173,23 @@ def crosses_seen_surface(
     is crossed between samples that both lie behind others (a wall behind a wall), or
     between two samples closer than the surface's thickness.
     """
+    step = sensor.beam_step
+    grid = sight.grid(cfg.sight_spacings * step)
+    land = (cfg.land_distance, cfg.land_spacings, step)
+    return grid.crossings(
+        start, end, sight.origin, sight.ranges, cfg.crossing_samples, cfg.sight_neighbours, land
+    )
+
+
+def crosses_seen_surface_reference(
+    start: FloatArray, end: FloatArray, sight: RoomSight, cfg: CheckConfig, sensor: SensorProfile
+) -> NDArray[np.bool_]:
+    """:func:`crosses_seen_surface` in numpy, every sample of every segment at once."""
     n, k = start.shape[0], cfg.crossing_samples
     f = np.arange(1, k + 2) / (k + 1)  # the interior samples and the end itself
     x = start[:, None, :] + f[None, :, None] * (end - start)[:, None, :]
     step = sensor.beam_step
-    rng, _, nbr = sight.look(x.reshape(-1, 3), cfg.sight_spacings * step, cfg.sight_neighbours)
-    with np.errstate(invalid="ignore"):
-        first = np.where(np.isfinite(nbr), nbr, np.inf).min(axis=1)
+    rng, first = sight.look_first(x.reshape(-1, 3), cfg.sight_spacings * step, cfg.sight_neighbours)
     tol = np.maximum(cfg.land_distance, cfg.land_spacings * rng * step)
     depth = (rng - first).reshape(n, k + 1)  # −inf where nothing was seen
     tol2 = tol.reshape(n, k + 1)

@@ -1,0 +1,397 @@
+"""A scan's returns by direction from the sensor, on a cell grid built once per scan (numba).
+
+A scan's lines of sight are asked about many times (each reflected point, each sample of a
+ray from a plane); a grid of the unit directions built once answers each question by its
+27 cells, where a grid built per question passes over every return again.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.spatial.cells import BITS, CELL_SLACK, NEIGHBOUR_OFFSETS, build_grid, lookup
+from reflectfilter.spatial.nearest import (
+    _VISIT,
+    PARALLEL_QUERIES,
+    _earlier,
+    nearest_within_reference,
+)
+
+FloatArray = NDArray[np.float64]
+
+
+@nb.njit(cache=True)
+def unit_rays(
+    xyz: FloatArray, origin: FloatArray
+) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
+    """Directions, ranges and indices of the points at a finite, non-zero distance from
+    ``origin``; rounded as ``rays / np.linalg.norm(rays, axis=1)``."""
+    n = xyz.shape[0]
+    directions = np.empty((n, 3))
+    ranges = np.empty(n)
+    kept = np.empty(n, np.int64)
+    m = 0
+    for i in range(n):
+        x, y, z = xyz[i, 0] - origin[0], xyz[i, 1] - origin[1], xyz[i, 2] - origin[2]
+        r = np.sqrt(x * x + y * y + z * z)
+        if not (np.isfinite(r) and r > 0):
+            continue
+        ranges[m] = r
+        kept[m] = i
+        directions[m, 0], directions[m, 1], directions[m, 2] = x / r, y / r, z / r
+        m += 1
+    return directions[:m], ranges[:m], kept[:m]
+
+
+def unit_rays_reference(
+    xyz: FloatArray, origin: FloatArray
+) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
+    """:func:`unit_rays` in numpy."""
+    rays = np.asarray(xyz, np.float64) - origin
+    rng = np.linalg.norm(rays, axis=1)
+    ok = np.isfinite(rng) & (rng > 0)
+    return rays[ok] / rng[ok, None], rng[ok], np.flatnonzero(ok).astype(np.int64)
+
+
+@nb.njit(cache=True)
+def _knn_one(
+    x: float,
+    y: float,
+    z: float,
+    r2: float,
+    table: NDArray[np.int64],
+    ids: NDArray[np.int64],
+    ref_sorted: FloatArray,
+    r_start: NDArray[np.int64],
+    r_index: NDArray[np.int64],
+    inv: float,
+    base: NDArray[np.int64],
+    visit: NDArray[np.int64],
+    best_d: FloatArray,
+    best_r: NDArray[np.int64],
+    best_i: NDArray[np.int64],
+) -> int:
+    """The ``len(best_d)`` nearest references closer than the radius to one query, in the
+    order and with the ties of :func:`reflectfilter.spatial.nearest.nearest_within`; how
+    many were found."""
+    k = best_d.shape[0]
+    cell = 1.0 / inv
+    cx = np.int64(np.floor(x * inv)) - base[0]
+    cy = np.int64(np.floor(y * inv)) - base[1]
+    cz = np.int64(np.floor(z * inv)) - base[2]
+    hair = 1e-9 * (abs(x) + abs(y) + abs(z) + cell)
+    gap = np.empty((3, 3))
+    for a in range(3):
+        v = x if a == 0 else (y if a == 1 else z)
+        f = np.floor(v * inv)
+        gap[a, 0] = max(v - f * cell - hair, 0.0)
+        gap[a, 1] = 0.0
+        gap[a, 2] = max((f + 1.0) * cell - v - hair, 0.0)
+    rx, ry, rz = ref_sorted[0], ref_sorted[1], ref_sorted[2]
+    m = 0
+    for u in range(27):
+        o = visit[u]
+        b = lookup(
+            table,
+            ids,
+            ((cx + NEIGHBOUR_OFFSETS[o, 0]) << 42)
+            | ((cy + NEIGHBOUR_OFFSETS[o, 1]) << 21)
+            | (cz + NEIGHBOUR_OFFSETS[o, 2]),
+        )
+        if b < 0:
+            continue
+        if m == k:
+            gx = gap[0, NEIGHBOUR_OFFSETS[o, 0] + 1]
+            gy = gap[1, NEIGHBOUR_OFFSETS[o, 1] + 1]
+            gz = gap[2, NEIGHBOUR_OFFSETS[o, 2] + 1]
+            if gx * gx + gy * gy + gz * gz > best_d[k - 1]:
+                continue  # every point there is farther than the k-th found
+        for j in range(r_start[b], r_start[b + 1]):
+            ex = rx[j] - x
+            ey = ry[j] - y
+            ez = rz[j] - z
+            d2 = ex * ex + ey * ey + ez * ez
+            if d2 >= r2:
+                continue
+            idx = r_index[j]
+            if m == k and not _earlier(d2, o, idx, best_d[k - 1], best_r[k - 1], best_i[k - 1]):
+                continue
+            s = m if m < k else k - 1
+            while s > 0 and _earlier(d2, o, idx, best_d[s - 1], best_r[s - 1], best_i[s - 1]):
+                best_d[s] = best_d[s - 1]
+                best_r[s] = best_r[s - 1]
+                best_i[s] = best_i[s - 1]
+                s -= 1
+            best_d[s], best_r[s], best_i[s] = d2, o, idx
+            if m < k:
+                m += 1
+    return m
+
+
+@nb.njit(cache=True)
+def _inside(x: float, y: float, z: float) -> bool:
+    # A unit direction (or the zero vector); anything else is outside the grid's box.
+    return abs(x) <= 1.5 and abs(y) <= 1.5 and abs(z) <= 1.5
+
+
+@nb.njit(cache=True, parallel=True)
+def _look(
+    query: FloatArray,
+    ranges: FloatArray,
+    grid: tuple[
+        NDArray[np.int64],
+        NDArray[np.int64],
+        FloatArray,
+        NDArray[np.int64],
+        NDArray[np.int64],
+        NDArray[np.int64],
+    ],
+    r2: float,
+    inv: float,
+    visit: NDArray[np.int64],
+    index: NDArray[np.int64],
+    first: FloatArray,
+    parallel: bool,
+) -> None:
+    """Per query the indices of the ``index.shape[1]`` nearest directions (``len(ranges)``
+    where fewer) and the least range among them (``inf`` where none)."""
+    table, ids, ref_sorted, r_start, r_index, base = grid
+    n, k = index.shape
+    missing = ranges.shape[0]
+    chunks = 64 if parallel else 1
+    for c in nb.prange(chunks):
+        best_d = np.empty(k, np.float64)
+        best_r = np.empty(k, np.int64)
+        best_i = np.empty(k, np.int64)
+        for i in range(c * n // chunks, (c + 1) * n // chunks):
+            x, y, z = query[i, 0], query[i, 1], query[i, 2]
+            m = 0
+            if _inside(x, y, z):
+                m = _knn_one(
+                    x, y, z, r2, table, ids, ref_sorted, r_start, r_index, inv, base, visit,
+                    best_d, best_r, best_i,
+                )  # fmt: skip
+            low = np.inf
+            for s in range(k):
+                if s < m:
+                    index[i, s] = best_i[s]
+                    low = min(low, ranges[best_i[s]])
+                else:
+                    index[i, s] = missing
+            first[i] = low
+
+
+class DirectionGrid:
+    """Unit directions on cells a hair wider than ``radius``: the ``k`` nearest within it,
+    as :func:`reflectfilter.spatial.nearest.nearest_within` finds them (same order, same
+    ties), with each query's cells found by hashing instead of a grid built per call.
+
+    >>> dirs = np.array([[1.0, 0, 0], [0.0, 1, 0], [0.999, 0.0447, 0]])
+    >>> g = DirectionGrid(dirs / np.linalg.norm(dirs, axis=1)[:, None], 0.1)
+    >>> idx, first = g.look(np.array([[1.0, 0, 0]]), np.array([5.0, 6, 4]), 3)
+    >>> idx.tolist(), first.tolist()
+    ([[0, 2, 3]], [4.0])
+    """
+
+    def __init__(self, directions: FloatArray, radius: float) -> None:
+        if not radius > 0:
+            raise ValueError("DirectionGrid: the radius must be positive")
+        p = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3)
+        self.n = int(p.shape[0])
+        self.radius = float(radius)
+        cell = self.radius * CELL_SLACK
+        # The box of every unit direction, with room for the 27 cells about any of them.
+        lo, hi = np.full(3, -1.5 - 2 * cell), np.full(3, 1.5 + 2 * cell)
+        self.inv = 1.0 / cell  # as build_grid computes it
+        if float(np.max((hi - lo) * self.inv)) + 3 >= (1 << BITS) - 1:
+            raise ValueError("DirectionGrid: the radius is too small for the cell keys")
+        base = (np.floor(lo * self.inv) - 1).astype(np.int64)
+        none = np.zeros(0, np.int64)
+        table, ids, _, ref_sorted, r_start, _, _, r_index = build_grid(p, p, none, cell, lo, hi)
+        self._grid = (table, ids, ref_sorted, r_start, r_index, base)
+
+    def look(
+        self, query: FloatArray, ranges: FloatArray, k: int
+    ) -> tuple[NDArray[np.int64], FloatArray]:
+        """Per query direction: the indices ``(n, k)`` of up to ``k`` directions closer than
+        the radius, nearest first (``n`` of the grid where fewer), and the least of their
+        ``ranges`` (one per direction of the grid; ``inf`` where none)."""
+        q = np.ascontiguousarray(query, dtype=np.float64).reshape(-1, 3)
+        rng = np.ascontiguousarray(ranges, dtype=np.float64)
+        if k < 1 or rng.shape[0] != self.n:
+            raise ValueError("DirectionGrid.look: k must be at least 1, one range a direction")
+        index = np.empty((q.shape[0], k), np.int64)
+        first = np.empty(q.shape[0])
+        _look(
+            q,
+            rng,
+            self._grid,
+            self.radius**2,
+            self.inv,
+            _VISIT,
+            index,
+            first,
+            q.shape[0] >= PARALLEL_QUERIES,
+        )
+        return index, first
+
+    def crossings(
+        self,
+        start: FloatArray,
+        end: FloatArray,
+        origin: FloatArray,
+        ranges: FloatArray,
+        samples: int,
+        k: int,
+        land: tuple[float, float, float],
+    ) -> NDArray[np.bool_]:
+        """Whether each segment from ``start`` to ``end`` crosses a surface seen from
+        ``origin`` (returns at ``ranges`` in the grid's directions), or cannot be shown to
+        pass beside it, by ``samples`` places along it and its end: as
+        :func:`reflectfilter.prefilter.type_cues.crosses_seen_surface_reference` decides it,
+        where the rule is described. ``land``: the landing tolerance max(a, b · range · c)."""
+        s = np.ascontiguousarray(start, dtype=np.float64).reshape(-1, 3)
+        e = np.ascontiguousarray(end, dtype=np.float64).reshape(-1, 3)
+        rng = np.ascontiguousarray(ranges, dtype=np.float64)
+        if k < 1 or samples < 1 or rng.shape[0] != self.n or e.shape != s.shape:
+            raise ValueError("DirectionGrid.crossings: bad sample count, k or array shapes")
+        out = np.empty(s.shape[0], np.bool_)
+        fractions = np.arange(1, samples + 2) / (samples + 1)
+        _crossings(
+            s,
+            e,
+            np.ascontiguousarray(origin, dtype=np.float64),
+            fractions,
+            rng,
+            self._grid,
+            self.radius**2,
+            self.inv,
+            _VISIT,
+            k,
+            (float(land[0]), float(land[1]), float(land[2])),
+            out,
+            s.shape[0] * (samples + 1) >= PARALLEL_QUERIES,
+        )
+        return out
+
+
+class DirectionGridReference:
+    """:class:`DirectionGrid` by scipy's k-d tree (:func:`nearest_within_reference`)."""
+
+    def __init__(self, directions: FloatArray, radius: float) -> None:
+        self.directions = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3)
+        self.radius = float(radius)
+
+    def look(
+        self, query: FloatArray, ranges: FloatArray, k: int
+    ) -> tuple[NDArray[np.int64], FloatArray]:
+        _, index = nearest_within_reference(query, self.directions, self.radius, k)
+        n = self.directions.shape[0]
+        found = index < n
+        first = np.where(found, np.asarray(ranges)[np.minimum(index, max(n - 1, 0))], np.inf)
+        low: FloatArray = first.min(axis=1) if k else np.full(index.shape[0], np.inf)
+        return index, low
+
+
+@nb.njit(cache=True)
+def _sample_depth(
+    start: FloatArray,
+    end: FloatArray,
+    origin: FloatArray,
+    i: int,
+    f: float,
+    ranges: FloatArray,
+    grid: tuple[
+        NDArray[np.int64],
+        NDArray[np.int64],
+        FloatArray,
+        NDArray[np.int64],
+        NDArray[np.int64],
+        NDArray[np.int64],
+    ],
+    r2: float,
+    inv: float,
+    visit: NDArray[np.int64],
+    best: tuple[FloatArray, NDArray[np.int64], NDArray[np.int64]],
+    land_distance: float,
+    land_spacings: float,
+    step: float,
+) -> tuple[float, float]:
+    """The sample at ``f`` along segment ``i``: its range less the least range of the
+    returns in its direction (``-inf`` where none), and its landing tolerance (rounded as
+    the numpy form computes them)."""
+    table, ids, ref_sorted, r_start, r_index, base = grid
+    rays = np.empty(3)
+    for a in range(3):
+        rays[a] = (start[i, a] + f * (end[i, a] - start[i, a])) - origin[a]
+    rng = np.sqrt(rays[0] * rays[0] + rays[1] * rays[1] + rays[2] * rays[2])
+    scale = max(rng, 1e-12)
+    x, y, z = rays[0] / scale, rays[1] / scale, rays[2] / scale
+    m = 0
+    if _inside(x, y, z):
+        m = _knn_one(
+            x, y, z, r2, table, ids, ref_sorted, r_start, r_index, inv, base, visit,
+            best[0], best[1], best[2],
+        )  # fmt: skip
+    first = np.inf
+    for s in range(m):
+        first = min(first, ranges[best[2][s]])
+    return rng - first, max(land_distance, land_spacings * rng * step)
+
+
+@nb.njit(cache=True, parallel=True)
+def _crossings(
+    start: FloatArray,
+    end: FloatArray,
+    origin: FloatArray,
+    fractions: FloatArray,
+    ranges: FloatArray,
+    grid: tuple[
+        NDArray[np.int64],
+        NDArray[np.int64],
+        FloatArray,
+        NDArray[np.int64],
+        NDArray[np.int64],
+        NDArray[np.int64],
+    ],
+    r2: float,
+    inv: float,
+    visit: NDArray[np.int64],
+    k: int,
+    land: tuple[float, float, float],
+    out: NDArray[np.bool_],
+    parallel: bool,
+) -> None:
+    """:meth:`DirectionGrid.crossings`, segment by segment from its end back to its start,
+    stopping at the first crossing (they lie near the end: the surface hiding the end)."""
+    n, ns = start.shape[0], fractions.shape[0]
+    chunks = 64 if parallel else 1
+    for c in nb.prange(chunks):
+        best = (np.empty(k, np.float64), np.empty(k, np.int64), np.empty(k, np.int64))
+        for i in range(c * n // chunks, (c + 1) * n // chunks):
+            dx, dy, dz = end[i, 0] - start[i, 0], end[i, 1] - start[i, 1], end[i, 2] - start[i, 2]
+            seg = np.sqrt(dx * dx + dy * dy + dz * dz) / ns
+            # The states of the two samples after the current one: before the first
+            # return, on it, just behind it, deep behind it.
+            on1 = just1 = deep1 = False
+            just2 = False
+            crossing = shadow = False
+            for j in range(ns - 1, -1, -1):
+                depth, tol = _sample_depth(
+                    start, end, origin, i, fractions[j], ranges, grid, r2, inv, visit, best,
+                    land[0], land[1], land[2],
+                )  # fmt: skip
+                before = np.isfinite(depth) and depth < -tol
+                on = abs(depth) <= tol
+                just = depth > tol and depth <= 2.0 * seg + tol
+                deep = depth > 2.0 * seg + tol
+                if j < ns - 1 and before and (just1 or (j < ns - 2 and on1 and just2)):
+                    crossing = True
+                    break
+                if j < ns - 1 and before and deep1:
+                    shadow = True
+                just2 = just1
+                on1, just1, deep1 = on, just, deep
+            out[i] = crossing or not shadow
