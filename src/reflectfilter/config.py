@@ -360,11 +360,37 @@ class BehindConfig(_Section):
     weight_intensity: float = Field(2.0, ge=0)
     #: The prior: the log-odds of the share of phantoms among the points behind the same
     #: plane that have geometric evidence, kept within [prior_clip, 1 − prior_clip]. It
-    #: decides the points without evidence and tips the weak ones: behind a mirror (share
-    #: ≈ 1) a phantom seen "free" at a grazing table top stays a phantom, behind plain glass
-    #: (the simulated corridor doors: share 0.17) a point that lands by symmetry stays real.
+    #: decides the points without evidence and, behind a mirror, tips the weak ones (share
+    #: ≈ 1: a phantom seen "free" at a grazing table top stays a phantom). Behind glass it
+    #: decides only the points without evidence: a landing that continues the room's
+    #: surface through the pane is no evidence there (``continue_*``).
     weight_prior: float = Field(1.0, ge=0)
     prior_clip: float = Field(0.02, gt=0, lt=0.5)
+    #: Behind glass: a point that lies on the room's surface where its reflection lands,
+    #: continued through the pane, is as well a real surface as a phantom (a corridor's walls,
+    #: floor and ceiling perpendicular to the pane reflect onto themselves), so its landing is
+    #: no evidence. The surface's normal is fitted to the valid points within
+    #: ``continue_tolerances`` landing tolerances of the reflected point (at least
+    #: ``continue_min_points``); the point continues it when it lies within the landing
+    #: tolerance of its plane, or the normal is within ``continue_angle_deg`` of the pane's
+    #: plane (a normal fitted to noisy samples is a few degrees off).
+    continue_surfaces: bool = True
+    continue_tolerances: float = Field(3.0, gt=0)
+    continue_min_points: int = Field(6, ge=3)
+    continue_angle_deg: float = Field(8.0, ge=0, lt=90)
+    #: Where no plane fits (an edge or corner of the room): places between the reflected
+    #: point and the pane at which the room must go on.
+    continue_samples: int = Field(4, ge=1, le=16)
+    #: On a continuing surface a phantom and the real continuation lie in the same place; a
+    #: landing there stays evidence of a phantom when the point is at most this bright
+    #: against its source, ranges taken out: R² of the most reflective glass (R ≤ 0.35). The
+    #: continuation keeps (1 − R)² of its own brightness.
+    continue_dim_ratio: float = Field(0.12, ge=0)
+    #: The prior behind glass from the geometric evidence alone, without the dim landings on
+    #: continuing surfaces. Off: those count too (on 3DRef they are the floor's phantoms
+    #: that show the front reflects, and 60 % of its phantoms image places the sensor did
+    #: not see, which the prior decides: phantom recall 0.38 on, 0.90 off).
+    prior_geometry_only: bool = False
 
 
 class Config(_Section):

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from reflectfilter import Config, Label, PreFilter
+from reflectfilter import Config, Label, Pose, PreFilter
 from reflectfilter.labels import ObjectType
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -103,6 +103,82 @@ def test_mirror_whose_image_falls_partly_where_the_sensor_never_looked() -> None
     assert np.mean(v[:, 2] < -np.tan(np.deg2rad(30.0)) * np.hypot(v[:, 0], v[:, 1])) > 0.05
     res = PreFilter().process(scene.scan)
     assert [o.type for o in res.objects] == [ObjectType.MIRROR]
+
+
+#: A corridor (metres) closed across by a clear pane at x = CORRIDOR_PANE_X that goes on
+#: behind it, longer behind than in front (its end walls do not mirror onto each other).
+CORRIDOR_LO, CORRIDOR_HI = np.array([-2.0, -1.2, 0.0]), np.array([12.0, 1.3, 2.5])
+CORRIDOR_PANE_X = 4.0
+CORRIDOR_POSES = {
+    "on the axis": analytic.yaw_pose((1.5, 0.2, 0.9), 0.0),
+    "near, turned": analytic.yaw_pose((2.0, -0.3, 1.1), 12.0),
+    "far, low, turned": analytic.yaw_pose((0.5, 0.4, 0.7), -20.0),
+}
+
+
+def _corridor_hit(origin: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance along each ray to the corridor's face it meets and its Lambert factor."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(dirs < 0, (CORRIDOR_LO - origin) / dirs, (CORRIDOR_HI - origin) / dirs)
+    t = np.where(dirs == 0, np.inf, t)
+    axis = np.argmin(t, axis=1)
+    rows = np.arange(dirs.shape[0])
+    face = 2 * axis + (dirs[rows, axis] > 0)
+    return t[rows, axis], analytic.ROOM_RHO[face] * np.abs(dirs[rows, axis])
+
+
+def corridor_scene(pose: Pose, seed: int = 0) -> analytic.AnalyticScan:
+    """The clear pane across the corridor, built as ``analytic.pane_scene`` builds its pane:
+    a weak echo of the pane within 4° of its normal, and every beam through it measures the
+    corridor behind at (1 − R)² of its brightness."""
+    rng = np.random.default_rng(seed)
+    dirs_s, beam = analytic.grid((-180.0, 178.5), (-30.0, 90.0))
+    dirs = dirs_s @ pose.rotation_matrix().T
+    o = pose.translation
+    pane = analytic.Rect(
+        np.array([CORRIDOR_PANE_X, *(0.5 * (CORRIDOR_LO + CORRIDOR_HI))[1:]]),
+        np.array([0.0, 1.0, 0.0]),
+        np.array([0.0, 0.0, 1.0]),
+        0.5 * float(CORRIDOR_HI[1] - CORRIDOR_LO[1]),
+        0.5 * float(CORRIDOR_HI[2] - CORRIDOR_LO[2]),
+    )
+    n = dirs.shape[0]
+    wall_t, wall_f = _corridor_hit(o, dirs)
+    tp, through = pane.hit(o, dirs)
+    through &= tp < wall_t
+    seen = through & (np.abs(dirs @ pane.normal) >= np.cos(np.deg2rad(4.0)))
+    loss = np.where(through, (1.0 - analytic.PANE_R) ** 2, 1.0)
+    bright = wall_f * analytic.curve(wall_t) * rng.normal(1.0, 0.03, n)
+    zeros = np.zeros((n, 3))
+    echoes = [
+        (seen, tp, rng.uniform(150.0, 600.0, n), Label.GLASS_SURFACE, zeros),
+        (~through, wall_t, bright, Label.VALID, zeros),
+        (through, wall_t, loss * bright, Label.BEHIND_GLASS, zeros),
+    ]
+    return analytic._assemble(pose, dirs, beam, echoes, pane)
+
+
+@pytest.mark.parametrize("pose", CORRIDOR_POSES.values(), ids=CORRIDOR_POSES.keys())
+def test_clear_pane_across_a_corridor_keeps_the_corridor_behind(pose: Pose) -> None:
+    """Behind a pane across a corridor every real point, reflected across the pane, lies on
+    the corridor's walls, floor or ceiling in front of it (they run perpendicular to it), so
+    that the reflection lands is no evidence of a phantom there: all of them are real."""
+    scene = corridor_scene(pose)
+    behind = scene.label == Label.BEHIND_GLASS
+    assert behind.sum() > 2000
+    # The construction: most real points behind mirror onto the corridor's faces in front.
+    back = scene.rect.reflect(scene.scan.xyz[behind])
+    on_face = np.isclose(back, CORRIDOR_LO, atol=2e-3) | np.isclose(back, CORRIDOR_HI, atol=2e-3)
+    assert np.mean(on_face.any(axis=1) & (back[:, 0] > CORRIDOR_LO[0])) > 0.5
+    res = PreFilter().process(scene.scan)
+    assert res.objects and all(o.type is ObjectType.GLASS for o in res.objects)
+    labels = res.labels
+    assert np.isin(labels[behind], [Label.VALID, Label.BEHIND_GLASS]).mean() >= 0.99
+    assert np.mean(labels[behind] == Label.MIRRORED) <= 0.01
+    on = scene.label == Label.GLASS_SURFACE
+    assert np.mean(labels[on] == Label.GLASS_SURFACE) >= 0.95
+    assert np.mean(labels[scene.label == Label.VALID] == Label.VALID) >= 0.99
+    np.testing.assert_array_equal(res.corrected, scene.scan.xyz)
 
 
 def _check_pane(scene: analytic.AnalyticScan, labels: np.ndarray) -> None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reflectfilter.config import BehindConfig, SensorProfile
+from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.behind import (
     NONE,
@@ -18,12 +18,14 @@ from reflectfilter.prefilter.behind import (
     REAL,
     BehindDecision,
     SightLines,
+    continues_surface,
     decide_behind,
     landing_tolerance,
     lands_on_room,
     pulse_evidence,
 )
 from reflectfilter.prefilter.checks import IcpTarget
+from reflectfilter.prefilter.type_cues import RoomSight
 from reflectfilter.spatial.geometry import Plane
 
 PLANE = Plane(np.array([-1.0, 0.0, 0.0]), 5.0)  # x = 5, normal towards the sensor
@@ -51,7 +53,11 @@ def _decide(
     kind: ObjectType = ObjectType.GLASS,
     room: np.ndarray = ROOM,
     room_i: np.ndarray = ROOM_I,
+    typed_test: bool = False,
+    cfg: BehindConfig = CFG,
 ) -> BehindDecision:
+    """``typed_test``: behind glass, the geometry of the type test (the valid returns by
+    direction given)."""
     n = len(behind)
     return decide_behind(
         PLANE,
@@ -61,9 +67,11 @@ def _decide(
         np.arange(n) if pulse is None else pulse,
         IcpTarget(room, 0.01),
         SightLines(room, room_i, ORIGIN, sensor),
-        CFG,
+        cfg,
         sensor,
         kind,
+        RoomSight.of(room, room_i.astype(np.float32), ORIGIN) if typed_test else None,
+        CheckConfig() if typed_test else None,
     )
 
 
@@ -192,3 +200,117 @@ def test_lands_on_room() -> None:
 def test_empty_behind_set() -> None:
     d = _decide(np.zeros((0, 3)))
     assert d.phantom.size == 0 and d.n_phantom == 0
+
+
+def _side_wall(y: float, x: tuple[float, float], step: float = 0.02) -> np.ndarray:
+    """A wall y = const from x[0] to x[1], z in [-1, 1]: perpendicular to the plane x = 5."""
+    xx, zz = np.meshgrid(np.arange(x[0], x[1] + 1e-9, step), np.arange(-1.0, 1.0 + 1e-9, step))
+    return np.c_[xx.ravel(), np.full(xx.size, y), zz.ravel()]
+
+
+#: A corridor's side wall in front of the plane (y = 1.5, up to 0.1 m before it) and the
+#: room's walls across it (x = 2 ahead, x = -1 behind the sensor).
+CORRIDOR = np.vstack([ROOM, _side_wall(1.5, (0.0, 4.9))])
+CORRIDOR_I = np.full(len(CORRIDOR), 100.0, np.float32)
+
+
+def test_a_point_continuing_the_surface_it_mirrors_onto() -> None:
+    # (7, 1.5, 0.2) lies on the side wall continued through the plane and mirrors onto it at
+    # (3, 1.5, 0.2); (8, 0.1, 0) mirrors onto the wall x = 2, parallel to the plane: a real
+    # surface there would lie 2 · 3 m off it.
+    pts = np.array([[7.0, 1.5, 0.2], [8.0, 0.1, 0.0]])
+    tol = np.full(2, 0.1)
+    got = continues_surface(PLANE, pts, PLANE.reflect(pts), tol, CORRIDOR, CFG)
+    assert got.tolist() == [True, False]
+    # A surface tilted 20° from perpendicular to the plane: its mirror image is another
+    # plane, 2 · 2 m · sin 20° = 1.4 m from the point 2 m behind the plane.
+    a = np.deg2rad(20.0)
+    tilted = _side_wall(0.0, (0.0, 4.0)) @ np.array(
+        [[np.cos(a), np.sin(a), 0.0], [-np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]]
+    )
+    q = tilted[np.argmin(np.abs(tilted[:, 0] - 3.0) + np.abs(tilted[:, 2]))][None, :]
+    assert not continues_surface(PLANE, PLANE.reflect(q), q, tol[:1], tilted, CFG)[0]
+    # A single line of samples spans no plane: no normal, no continuation.
+    line = np.c_[np.arange(0.0, 4.9, 0.02), np.full(245, 1.5), np.zeros(245)]
+    assert not continues_surface(PLANE, pts[:1], PLANE.reflect(pts[:1]), tol[:1], line, CFG)[0]
+    assert continues_surface(PLANE, pts[:0], pts[:0], tol[:0], CORRIDOR, CFG).size == 0
+    # At the edge where the side wall meets a floor (z = -1), both perpendicular to the plane,
+    # no plane fits; the room goes on from q straight to the plane, so the edge continues.
+    xx, yy = np.meshgrid(np.arange(0.0, 4.9, 0.02), np.arange(-1.0, 1.5 + 1e-9, 0.02))
+    floor = np.c_[xx.ravel(), yy.ravel(), np.full(xx.size, -1.0)]
+    corner = np.vstack([CORRIDOR, floor])
+    edge = np.array([[7.0, 1.5, -1.0]])
+    q = PLANE.reflect(edge)
+    near = IcpTarget(corner, 0.01).nearest_distance
+    assert not continues_surface(PLANE, edge, q, tol[:1], corner, CFG)[0]
+    assert continues_surface(PLANE, edge, q, tol[:1], corner, CFG, nearest=near)[0]
+    # The wall parallel to the plane does not go on towards it.
+    q = PLANE.reflect(pts[1:])
+    assert not continues_surface(PLANE, pts[1:], q, tol[:1], corner, CFG, nearest=near)[0]
+
+
+def test_behind_glass_a_landing_on_a_continuing_surface_counts_only_when_dim() -> None:
+    """Behind glass across a corridor the real side wall behind it mirrors onto the side wall
+    in front: it lands, and a phantom of that wall would lie in the same place. Only the
+    brightness tells them: a reflection via glass returns at most R² ≤ 0.12 of its source, the
+    wall seen through the pane (1 − R)² of its own. So the bright wall's landing is no
+    evidence, the contradicted points make the prior and the wall stays real; a landing on
+    the wall parallel to the plane, where no continuation can lie, still counts."""
+    wall = np.array([[x, 1.5, z] for x in (6.0, 7.0, 8.0) for z in (-0.3, 0.0, 0.3)])
+    seen_through = np.array([[9.5, 0.05, 0.0], [9.5, -0.1, 0.1]])  # reflected: seen free
+    lands = np.array([[8.0, 0.1, 0.0]])  # reflected onto the wall x = 2
+    behind = np.vstack([wall, seen_through, lands])
+    # Raw amplitudes ρ · cos(incidence) · (a / d² + b). The walls in front measure 100; the
+    # wall seen through clear glass (1 − R)² ≈ 0.85 of the same ρ at its own range and
+    # incidence (on y = 1.5 the cosine is 1.5 / range); the phantom R² = 0.01 of its source.
+    rng = np.linalg.norm(behind, axis=1)
+    src = np.linalg.norm(PLANE.reflect(behind), axis=1)
+    curve = lambda d: SENSOR.intensity_a / d**2 + SENSOR.intensity_b  # noqa: E731
+    incidence = np.where(np.isclose(behind[:, 1], 1.5), src / rng, 1.0)
+    same = 100.0 * curve(rng) / curve(src) * incidence
+    intensity = same * np.r_[np.full(len(behind) - 1, 0.85), 0.01]
+    # Brightness alone calls no landing real here (as the spinning lidar's profile sets it).
+    cfg = CFG.model_copy(update={"glass_brighter_factor": 1.0})
+    args = {"room": CORRIDOR, "room_i": CORRIDOR_I, "intensity": intensity, "cfg": cfg}
+    # The old geometry: every point on the wall behind lands, the prior says phantom.
+    old = _decide(behind, **args)  # type: ignore[arg-type]
+    assert (old.geometry[: len(wall)] == PHANTOM).all()
+    assert old.phantom[: len(wall)].all()
+    d = _decide(behind, typed_test=True, **args)  # type: ignore[arg-type]
+    assert d.geometry.tolist() == [NONE] * len(wall) + [REAL, REAL, PHANTOM]
+    assert d.phantom_share == pytest.approx(1 / 3)
+    assert d.phantom.tolist() == [False] * len(wall) + [False, False, True]
+    # As dim as a reflection via glass makes it, a landing on the continuing wall is a
+    # phantom on its own evidence; the prior stays that of the geometry alone. With no
+    # source matched in its direction it is no evidence either way.
+    dim = intensity * np.r_[np.full(len(wall), 0.05), np.ones(3)]
+    d = _decide(behind, typed_test=True, **{**args, "intensity": dim})  # type: ignore[arg-type]
+    assert (d.geometry[: len(wall)] == PHANTOM).all() and d.phantom[: len(wall)].all()
+    assert d.phantom_share == pytest.approx(10 / 12)
+    # A point without evidence (reflected where the sensor saw nothing) takes the prior: of
+    # all landings (10 of 12 phantoms), or of the geometry alone (1 of 3), as configured.
+    up = np.vstack([behind, [[8.0, 0.0, 9.0]]])
+    up_args = {**args, "intensity": np.r_[dim, 10.0]}
+    d = _decide(up, typed_test=True, **up_args)  # type: ignore[arg-type]
+    assert d.geometry[-1] == NONE and d.phantom[-1]
+    alone = cfg.model_copy(update={"prior_geometry_only": True})
+    d = _decide(up, typed_test=True, **{**up_args, "cfg": alone})  # type: ignore[arg-type]
+    assert d.geometry[-1] == NONE and not d.phantom[-1]
+    far = CORRIDOR_I.copy()
+    far[len(ROOM) :] = np.nan  # the side wall's returns carry no intensity
+    d = _decide(behind, typed_test=True, **{**args, "room_i": far})  # type: ignore[arg-type]
+    assert (d.geometry[: len(wall)] == NONE).all()
+    # Without the continuation test the wall is a phantom again.
+    off = cfg.model_copy(update={"continue_surfaces": False})
+    d = _decide(behind, typed_test=True, **{**args, "cfg": off})  # type: ignore[arg-type]
+    assert (d.geometry[: len(wall)] == PHANTOM).all() and d.phantom[: len(wall)].all()
+
+
+def test_behind_glass_the_type_tests_contradiction_decides() -> None:
+    """Seen free and hidden behind a seen surface are real; behind a mirror the geometry
+    stays that of the points' own sight lines."""
+    behind = np.array([[9.5, 0.05, 0.0], [12.0, 0.0, 0.0], [8.0, 0.0, 0.0]])
+    d = _decide(behind, typed_test=True)
+    assert d.geometry.tolist() == [REAL, REAL, PHANTOM]
+    m = _decide(behind, kind=ObjectType.MIRROR, typed_test=True)
+    assert m.geometry.tolist() == _decide(behind, kind=ObjectType.MIRROR).geometry.tolist()

@@ -10,6 +10,22 @@ Each point behind the plane is decided here on its own evidence:
   sensor measured returns in the direction of ``q`` farther than ``q`` (no surface can have
   been there), *hidden* when all returns in that direction lie in front of it (the sensor
   cannot have seen a surface there, directly or by recognising it); neither without returns.
+- **behind glass** the geometry is that of the type test
+  (:func:`reflectfilter.prefilter.type_cues.reflect_and_look`): the point is *contradicted*
+  (real) when the sensor saw through ``q`` or the ray from the plane to ``q`` crosses a
+  surface the sensor saw (a reflected ray cannot have passed there). A landing is evidence
+  of a phantom only where the point does not *continue* the surface it lands on
+  (:func:`continues_surface`): the walls, floor and ceiling of a corridor perpendicular to
+  the pane reflect onto themselves, so every real point on them behind the pane lands, and
+  a phantom of them would lie exactly where the real surface does. There only brightness
+  tells them: a phantom is at most R² ≤ ``continue_dim_ratio`` of its source (ranges, and
+  for raw amplitudes the incidence, taken out), the continuation (1 − R)² of its own; a
+  brighter point is real, a dimmer one keeps its landing. Failure cases: a dark real
+  surface behind the pane that continues a bright one is taken for a phantom; the matched
+  source is not the true one (another return in that direction); a phantom of a surface
+  tilted by less than ``continue_angle_deg`` from perpendicular is taken for its
+  continuation; a continuing surface not sampled between ``q`` and the pane (hidden, one
+  line of samples) is not recognised and its landing counts.
 - **pulse**: one pane splits a pulse into a reflected and a transmitted part, so an echo
   whose pulse has another echo behind the plane that is real (the transmitted part) is the
   reflected part; one whose other echo is a phantom is the transmitted part as likely as the
@@ -25,9 +41,12 @@ Each point behind the plane is decided here on its own evidence:
   seen at very different incidences; a dark real surface behind glass that mirrors onto a
   bright one stays a phantom.
 - **prior**: the share of phantoms among the points behind the same plane that have
-  geometric evidence (the object's type when none has): it decides the points without
-  evidence and tips weak evidence, e.g. a landing behind plain glass whose walls continue
-  through it (they reflect onto themselves).
+  geometric evidence (the object's type when none has). It decides the points without
+  evidence; behind a mirror (and glass without the type test's view of the room) it also
+  tips weak evidence, e.g. a phantom seen "free" at a grazing table top stays a phantom.
+  Behind glass with the type test's geometry it decides those points only: a point is a
+  phantom there on its own evidence (a pane that lets most through still shows the
+  phantoms that land, 3DRef: a fifth of the points behind its front).
 
 The evidence is summed as log-odds of a phantom (weights in :class:`BehindConfig`); a
 positive sum is a phantom.
@@ -49,6 +68,7 @@ positive sum is a phantom.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,9 +76,10 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.config import BehindConfig, SensorProfile
+from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.checks import IcpTarget
+from reflectfilter.prefilter.type_cues import RoomSight, reflect_and_look
 from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.spatial.nearest import nearest_within
 
@@ -92,6 +113,84 @@ def lands_on_room(
     q = plane.reflect(xyz)
     tol = landing_tolerance(np.linalg.norm(q - origin, axis=1), cfg, sensor)
     out: NDArray[np.bool_] = target.nearest_distance(q, tol) <= tol
+    return out
+
+
+def surface_normals(
+    q: FloatArray, radius: FloatArray, room: FloatArray, min_points: int
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """The unit normal of the ``room`` surface at each point ``q``, fitted (least squares) to
+    the room points within ``radius`` of it, and whether they span a plane (at least
+    ``min_points``, not a line of samples)."""
+    n = q.shape[0]
+    if n == 0 or room.shape[0] == 0:
+        return np.zeros((n, 3)), np.zeros(n, np.bool_)
+    dist, idx = nearest_within(q, room, float(radius.max()), 4 * min_points)
+    near = dist <= radius[:, None]
+    count = near.sum(axis=1)
+    pts = room[np.where(near, idx, 0)]
+    w = near[:, :, None].astype(np.float64)
+    centre = (pts * w).sum(axis=1) / np.maximum(count, 1)[:, None]
+    d = (pts - centre[:, None, :]) * w
+    evals, evecs = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
+    # A plane: the smallest spread well below the other two (not a line of samples).
+    planar: NDArray[np.bool_] = (count >= min_points) & (evals[:, 0] < 0.2 * evals[:, 1])
+    normal: FloatArray = evecs[:, :, 0]
+    return normal, planar
+
+
+def continues_surface(
+    plane: Plane,
+    xyz: FloatArray,
+    q: FloatArray,
+    tol: FloatArray,
+    room: FloatArray,
+    cfg: BehindConfig,
+    normals: tuple[FloatArray, NDArray[np.bool_]] | None = None,
+    nearest: Callable[[FloatArray, FloatArray], FloatArray] | None = None,
+) -> NDArray[np.bool_]:
+    """Whether each point ``xyz`` behind ``plane`` lies on the room's surface at its
+    reflection ``q``, continued through the plane.
+
+    The surface's normal ``m`` is fitted (least squares) to the ``room`` points within
+    ``continue_tolerances`` × ``tol`` of ``q``. The point lies ``2 h |m · n|`` off that
+    surface's plane, ``h`` its depth behind the pane and ``n`` the pane's normal: it continues
+    the surface when that is within ``tol``, or ``m`` lies within ``continue_angle_deg`` of
+    the pane's plane. False where fewer than ``continue_min_points`` points are near or they
+    do not span a plane (a line of samples). ``normals``: :func:`surface_normals` at ``q``,
+    if known. With ``nearest(points, upper)`` (the distance to the nearest room point) the
+    room is also asked whether it goes on from ``q`` straight towards the plane: where at
+    least half of ``continue_samples`` places evenly between them lie within ``tol`` of a room
+    point, the point continues it too. That holds where no plane fits or the fit takes in
+    another surface: an edge or corner of the room (a corridor's edges run through the pane
+    as its walls do). Fails where the room is not sampled between ``q`` and the pane
+    (hidden from the sensor, sampled sparser than ``tol``).
+
+    >>> plane = Plane(np.array([-1.0, 0, 0]), 5.0)  # x = 5
+    >>> g = np.arange(0.0, 1.0, 0.05)
+    >>> side = np.array([[x, 1.0, z] for x in g + 2.5 for z in g])  # a wall y = 1
+    >>> back = np.array([[4.0, y, z] for y in g for z in g])  # a wall x = 4
+    >>> pts = np.array([[7.0, 1.0, 0.5], [6.0, 0.5, 0.5]])  # reflected: on y = 1, on x = 4
+    >>> q = plane.reflect(pts)
+    >>> continues_surface(plane, pts, q, np.full(2, 0.1), np.vstack([side, back]),
+    ...                   BehindConfig()).tolist()
+    [True, False]
+    """
+    if normals is None:
+        normals = surface_normals(q, cfg.continue_tolerances * tol, room, cfg.continue_min_points)
+    m, planar = normals
+    depth = np.abs(plane.signed_distance(xyz))
+    off = 2.0 * depth * np.abs(m @ plane.normal)
+    slack = 2.0 * depth * np.sin(np.deg2rad(cfg.continue_angle_deg))
+    out: NDArray[np.bool_] = planar & (off <= np.maximum(tol, slack))
+    if nearest is not None and q.shape[0]:
+        k = cfg.continue_samples
+        f = np.arange(1, k + 1) / (k + 1)
+        h = plane.signed_distance(q)  # in front of the plane: towards it is −normal
+        x = q[:, None, :] - (f[None, :] * h[:, None])[:, :, None] * plane.normal
+        t = np.repeat(tol, k)
+        on_room = (nearest(x.reshape(-1, 3), t) <= t).reshape(-1, k)
+        out |= on_room.mean(axis=1) >= 0.5
     return out
 
 
@@ -180,7 +279,8 @@ class BehindDecision:
     pulse: NDArray[np.int8]  #: +1 / −1 from the other echoes of its pulse behind the plane
     intensity: NDArray[np.int8]  #: −1 brighter than the surface it would mirror
     #: Share of phantoms among the points with geometric evidence (0.5 when none has); its
-    #: log-odds is the prior of every point behind the plane.
+    #: log-odds is the prior of every point behind the plane (behind glass: of those with
+    #: evidence by geometry alone, not by brightness on a continuing surface).
     phantom_share: float
 
     @property
@@ -243,6 +343,62 @@ def pulse_evidence(pulse: NDArray[np.int64], geometry: NDArray[np.int8]) -> NDAr
     return out
 
 
+def _unit(v: FloatArray) -> FloatArray:
+    out: FloatArray = v / np.maximum(np.linalg.norm(v, axis=1), 1e-12)[:, None]
+    return out
+
+
+def _glass_geometry(
+    plane: Plane,
+    xyz: FloatArray,
+    intensity: NDArray[np.float32],
+    target: IcpTarget,
+    room: RoomSight,
+    cfg: BehindConfig,
+    checks: CheckConfig,
+    sensor: SensorProfile,
+) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_]]:
+    """The geometric evidence behind glass (see the module text), which points land, and
+    which landings count only by their brightness (on a continuing surface)."""
+    r = reflect_and_look(plane, xyz, room, target.nearest_distance, checks, sensor)
+    geometry = np.zeros(xyz.shape[0], np.int8)
+    geometry[r.lands] = PHANTOM
+    by_brightness = np.zeros(xyz.shape[0], np.bool_)
+    if cfg.continue_surfaces:
+        on = np.flatnonzero(r.lands)
+        tol = r.tolerance[on]
+        normals = surface_normals(
+            r.q[on], cfg.continue_tolerances * tol, target.points, cfg.continue_min_points
+        )
+        same = continues_surface(
+            plane, xyz[on], r.q[on], tol, target.points, cfg, normals, target.nearest_distance
+        )
+        # On a continuing surface a phantom lies where the real continuation would: only its
+        # brightness tells them, R² of its source at most (ranges taken out) against the
+        # continuation's (1 − R)² of its own. A landing that dim stays evidence of a phantom;
+        # a brighter one is none (the intensity cue calls it real if bright enough).
+        src = r.source[on]
+        own = range_free(intensity[on], np.linalg.norm(xyz[on] - room.origin, axis=1), sensor)
+        theirs = range_free(room.intensity[np.maximum(src, 0)], room.ranges[src], sensor)
+        known = (src >= 0) & np.isfinite(theirs) & np.isfinite(own)
+        if not sensor.intensity_calibrated:
+            # A raw amplitude also follows the cosine of incidence. The reflected beam meets
+            # a continuing surface at ``q`` as the direct one meets it at the point (its
+            # mirror image), not as the sensor sees ``q``: the source's brightness is
+            # carried over to the point's incidence.
+            m = normals[0]
+            cos_p = np.abs(np.sum(m * _unit(xyz[on] - room.origin), axis=1))
+            cos_q = np.abs(np.sum(m * _unit(r.q[on] - room.origin), axis=1))
+            theirs = theirs * cos_p / np.maximum(cos_q, 1e-3)
+        dim = own <= cfg.continue_dim_ratio * theirs
+        geometry[on[same & ~(known & dim)]] = NONE
+        by_brightness[on[same & known & dim]] = True
+    # A contradiction beats a landing, as in the type test.
+    contradicted = r.free | (r.hidden & ~r.lands)
+    geometry[contradicted] = REAL
+    return geometry, r.lands, by_brightness & ~contradicted
+
+
 def decide_behind(
     plane: Plane,
     origin: FloatArray,
@@ -254,13 +410,17 @@ def decide_behind(
     cfg: BehindConfig,
     sensor: SensorProfile,
     kind: ObjectType,
+    room: RoomSight | None = None,
+    checks: CheckConfig | None = None,
 ) -> BehindDecision:
     """Decide, for each point ``xyz`` behind ``plane``, phantom or real surface.
 
     ``pulse``: the pulse id of each point (an echo of the pane itself in the same pulse
     carries no evidence either way, see the module text);
     ``target``: the valid points (the room); ``sight``: the scan's returns by direction;
-    ``kind``: the object's type, the prior when no point has geometric evidence.
+    ``kind``: the object's type, the prior when no point has geometric evidence;
+    ``room`` and ``checks``: the valid returns by direction and the type test's settings;
+    given, the geometry behind glass is the type test's (see the module text).
     """
     n = xyz.shape[0]
     if n == 0:
@@ -275,20 +435,29 @@ def decide_behind(
     bound = cfg.miss_factor * tol
     landing = target.nearest_distance(q, bound) if target.n_points else np.full(n, np.inf)
     lands = landing <= tol
-    found = np.isfinite(nbr_r)
-    nearest = np.where(found, nbr_r, np.inf).min(axis=1)
-    farthest = np.where(found, nbr_r, -np.inf).max(axis=1)
-    seen: NDArray[np.bool_] = np.isfinite(nearest)
-    free = seen & (rng < nearest - tol)
-    # A near miss is no evidence of a real surface: the room may be sampled sparser than one
-    # beam spacing there (a floor at grazing incidence), and the plane is known to a degree.
-    near_miss = landing <= cfg.miss_factor * tol
-    hidden = seen & (rng > farthest + cfg.miss_factor * tol) & ~near_miss
     geometry = np.zeros(n, np.int8)
-    geometry[lands] = PHANTOM
-    # Seen free beats landing: a valid point may lie near the place the sensor saw through
-    # (beside an edge), but nothing stood where the beam passed.
-    geometry[free | (hidden & ~lands)] = REAL
+    by_brightness = np.zeros(n, np.bool_)
+    glass_test = kind is ObjectType.GLASS and room is not None and checks is not None
+    if glass_test:
+        assert room is not None and checks is not None
+        geometry, lands, by_brightness = _glass_geometry(
+            plane, xyz, intensity, target, room, cfg, checks, sensor
+        )
+    else:
+        found = np.isfinite(nbr_r)
+        nearest = np.where(found, nbr_r, np.inf).min(axis=1)
+        farthest = np.where(found, nbr_r, -np.inf).max(axis=1)
+        seen: NDArray[np.bool_] = np.isfinite(nearest)
+        free = seen & (rng < nearest - tol)
+        # A near miss is no evidence of a real surface: the room may be sampled sparser than
+        # one beam spacing there (a floor at grazing incidence), and the plane is known to a
+        # degree.
+        near_miss = landing <= cfg.miss_factor * tol
+        hidden = seen & (rng > farthest + cfg.miss_factor * tol) & ~near_miss
+        geometry[lands] = PHANTOM
+        # Seen free beats landing: a valid point may lie near the place the sensor saw
+        # through (beside an edge), but nothing stood where the beam passed.
+        geometry[free | (hidden & ~lands)] = REAL
 
     pulse_cue = pulse_evidence(pulse, geometry)
 
@@ -311,10 +480,15 @@ def decide_behind(
     # walls continue through it every real point lands (they reflect onto themselves).
     consistent = (geometry == PHANTOM) & (intensity_cue != REAL)
     share = float(np.mean(consistent[decided])) if decided.any() else 0.5
+    # The prior from geometry alone (``prior_geometry_only``): a dark continuation of a
+    # bright surface behind clear glass must not make the rest of its points phantoms.
+    if cfg.prior_geometry_only:
+        decided &= ~by_brightness
+    prior_share = float(np.mean(consistent[decided])) if decided.any() else 0.5
     if decided.any():
         # Log-odds of a phantom behind this pane, from the share of its decided points
         # (kept off 0 and 1: a few points must not make it certain).
-        p = min(max(share, cfg.prior_clip), 1.0 - cfg.prior_clip)
+        p = min(max(prior_share, cfg.prior_clip), 1.0 - cfg.prior_clip)
         prior = float(np.log(p / (1.0 - p)))
     else:
         prior = _type_sign(kind)
@@ -322,12 +496,16 @@ def decide_behind(
     # transmits (the share of real points among those decided behind it; ~0 for a mirror).
     pulse_weight = np.where(pulse_cue < 0, 1.0 - share, 1.0) * cfg.weight_pulse
     geometry_weight = np.where(geometry > 0, cfg.weight_lands, cfg.weight_real)
-    score = (
-        geometry_weight * geometry
-        + pulse_weight * pulse_cue
-        + cfg.weight_intensity * intensity_cue
-        + cfg.weight_prior * prior
+    evidence = (
+        geometry_weight * geometry + pulse_weight * pulse_cue + cfg.weight_intensity * intensity_cue
     ).astype(np.float64)
+    if glass_test:
+        # Behind glass the prior decides only the points without evidence: a pane that lets
+        # most through still shows the phantoms that land on the room (a glass front, 3DRef:
+        # a fifth of the points behind it).
+        score = np.where(evidence != 0, evidence, cfg.weight_prior * prior)
+    else:
+        score = evidence + cfg.weight_prior * prior
     phantom = score > 0
     if prior == 0.0:
         phantom |= (score == 0) & (kind is ObjectType.MIRROR)

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import Config
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.behind import BehindDecision, SightLines, decide_behind, lands_on_room
-from reflectfilter.prefilter.checks import IcpTarget, analyze_object_type
+from reflectfilter.prefilter.checks import IcpTarget, _room_sight, analyze_object_type
 from reflectfilter.prefilter.extent import (
     Keep,
     LazyKeep,
@@ -223,6 +223,8 @@ class PerPointRule:
             cfg.behind,
             cfg.sensor,
             kind,
+            _room_sight(scan, self.target),
+            cfg.checks,
         )
 
     def further_panes(
