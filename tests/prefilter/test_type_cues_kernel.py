@@ -52,3 +52,13 @@ def test_kernel_decides_every_segment_as_the_numpy_form() -> None:
             crosses_seen_surface(start[:500], end[:500], sight, c, sensor),
             crosses_seen_surface_reference(start[:500], end[:500], sight, c, sensor),
         )
+
+
+def test_a_room_without_returns_shows_nothing_in_any_direction() -> None:
+    from reflectfilter.prefilter.type_cues import RoomSight
+
+    room = RoomSight.of(np.zeros((0, 3)), np.zeros(0, np.float32), np.zeros(3))
+    rng, index, nbr = room.look(np.array([[1.0, 0, 0], [0, 2.0, 0]]), 0.01, 3)
+    assert rng.tolist() == [1.0, 2.0]
+    assert (index == 0).all()  # len(ranges): no return
+    assert np.isnan(nbr).all()

@@ -89,7 +89,9 @@ class RoomSight:
         there are fewer)."""
         rng, index, _ = self._ask(points, radius, k)
         hit = index < self.ranges.size
-        nbr: FloatArray = np.where(hit, self.ranges[np.where(hit, index, 0)], np.nan)
+        # A room with no return yet (every point of a scan claimed) has no range to read.
+        padded = np.append(self.ranges, np.nan)
+        nbr: FloatArray = padded[np.where(hit, index, self.ranges.size)]
         return rng, index, nbr
 
     def look_first(
