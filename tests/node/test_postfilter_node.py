@@ -10,6 +10,7 @@ their stamps and the same poses as a pose file (the 3DRef layout).
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -20,38 +21,11 @@ import pytest
 from reflectfilter.config import Config
 from reflectfilter.io.ros import cloud_arrays, encode_cloud
 from reflectfilter.node.convert import cloud_view, stamp_ns
-from reflectfilter.scan import ScanTuple
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from ros_messages import as_sent, to_msg
 
 TIMEOUT = 300.0  # s: a loaded 2-core machine; never a figure the test asserts
-
-
-def _sent(scan: ScanTuple) -> ScanTuple:
-    """The scan a PointCloud2 of float32 positions and intensities carries."""
-    return ScanTuple(
-        scan.xyz.astype(np.float32).astype(np.float64),
-        scan.intensity.astype(np.float32),
-        scan.echo,
-        scan.beam,
-        dict(scan.fields),
-    )
-
-
-def _msg(parts: Any, stamp: int, frame: str) -> Any:
-    import rospy
-    from sensor_msgs.msg import PointCloud2, PointField
-    from std_msgs.msg import Header
-
-    return PointCloud2(
-        header=Header(stamp=rospy.Time(stamp // 10**9, stamp % 10**9), frame_id=frame),
-        height=parts.height,
-        width=parts.width,
-        fields=[PointField(f.name, f.offset, f.datatype, f.count) for f in parts.fields],
-        is_bigendian=False,
-        point_step=parts.point_step,
-        row_step=parts.row_step,
-        data=parts.data.tobytes(),
-        is_dense=False,
-    )
 
 
 def _tf(stamp: int, translation: Any, wxyz: Any) -> Any:
@@ -117,7 +91,7 @@ def test_final_scans_equal_the_file_based_postfilter_and_the_map_is_latched(
     cfg_file.write_text(cfg.to_yaml(), encoding="utf-8")
     stamps = [(1_700_000_100 + i) * 10**9 + 250_000_000 for i in range(len(sims))]
     names = [f"{t // 10**9}.{(t % 10**9) // 1000:06d}" for t in stamps]
-    scans = [_sent(s.scan.in_sensor_frame()) for s in sims]
+    scans = [as_sent(s.scan.in_sensor_frame()) for s in sims]
     poses = [s.scan.viewpoint for s in sims]
 
     # The file-based run: scans named by their stamps, poses in a pose file.
@@ -160,7 +134,7 @@ def test_final_scans_equal_the_file_based_postfilter_and_the_map_is_latched(
         )
         for i, (scan, pose, stamp) in enumerate(zip(scans, poses, stamps, strict=True)):
             tf_pub.publish(_tf(stamp, pose.translation, pose.rotation))
-            pub.publish(_msg(encode_cloud(scan), stamp, "laser"))
+            pub.publish(to_msg(encode_cloud(scan), stamp, "laser"))
             _wait(lambda i=i: len(labelled.items) > i, f"the labelled scan {i}", node)
         # The input stops: after ~end_after the sequence is over and every scan is final.
         _wait(lambda: len(final.items) == len(scans), "the final scans", node)

@@ -8,6 +8,7 @@ to, i.e. the file-based run on the same scan.
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -23,6 +24,9 @@ from reflectfilter.node.convert import cloud_view, stamp_ns
 from reflectfilter.prefilter.pipeline import PreFilter
 from reflectfilter.scan import ScanTuple
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from ros_messages import as_sent, to_msg
+
 TIMEOUT = 180.0  # s: a loaded 2-core machine; never a figure the test asserts
 
 
@@ -36,37 +40,6 @@ def sim_scans() -> list[ScanTuple]:
         simulate(load_scene(name), seed=0).scan.in_sensor_frame()
         for name in ("paper-mirror", "paper-glass")
     ]
-
-
-def as_sent(scan: ScanTuple) -> ScanTuple:
-    """The scan a PointCloud2 of float32 positions and intensities carries."""
-    return ScanTuple(
-        scan.xyz.astype(np.float32).astype(np.float64),
-        scan.intensity.astype(np.float32),
-        scan.echo,
-        scan.beam,
-        dict(scan.fields),
-        scan.viewpoint,
-        dict(scan.aliases),
-    )
-
-
-def to_msg(parts: CloudData, stamp: int, frame: str) -> Any:
-    import rospy
-    from sensor_msgs.msg import PointCloud2, PointField
-    from std_msgs.msg import Header
-
-    return PointCloud2(
-        header=Header(stamp=rospy.Time(stamp // 10**9, stamp % 10**9), frame_id=frame),
-        height=parts.height,
-        width=parts.width,
-        fields=[PointField(f.name, f.offset, f.datatype, f.count) for f in parts.fields],
-        is_bigendian=False,
-        point_step=parts.point_step,
-        row_step=parts.row_step,
-        data=parts.data.tobytes(),
-        is_dense=False,
-    )
 
 
 def _header(msg: Any) -> Any:
