@@ -65,6 +65,73 @@ def _earlier(d2: float, rank: int, idx: int, bd: float, br: int, bi: int) -> boo
 
 
 @nb.njit(cache=True)
+def cell_gaps(x: float, y: float, z: float, inv: float) -> NDArray[np.float64]:
+    """Lower bounds of the distance from (x, y, z) to the cells below (column 0) and above
+    (column 2) along each axis, cells of 1 / ``inv``: to the query cell's faces, less a hair
+    for the rounding of the floor that placed the points (cells are a hair wider than the
+    radius, see CELL_SLACK)."""
+    cell = 1.0 / inv
+    hair = 1e-9 * (abs(x) + abs(y) + abs(z) + cell)
+    gap = np.empty((3, 3))
+    for a in range(3):
+        v = x if a == 0 else (y if a == 1 else z)
+        f = np.floor(v * inv)
+        gap[a, 0] = max(v - f * cell - hair, 0.0)
+        gap[a, 1] = 0.0
+        gap[a, 2] = max((f + 1.0) * cell - v - hair, 0.0)
+    return gap
+
+
+@nb.njit(cache=True)
+def take_cell(
+    x: float,
+    y: float,
+    z: float,
+    r2: float,
+    o: int,
+    b: int | np.int64,
+    gap: NDArray[np.float64],
+    ref_sorted: NDArray[np.float64],
+    r_start: NDArray[np.int64],
+    r_index: NDArray[np.int64],
+    best: tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]],
+    m: int,
+) -> int:
+    """Put the references of cell ``b`` (offset ``o`` of ``NEIGHBOUR_OFFSETS`` from the
+    query's) closer than √r2 into the ``m`` nearest so far, ``best`` = (squared distances,
+    cell ranks, indices; sorted, at most k), with the ties of :func:`_earlier`; the new ``m``."""
+    best_d, best_r, best_i = best
+    k = best_d.shape[0]
+    if m == k:
+        gx = gap[0, NEIGHBOUR_OFFSETS[o, 0] + 1]
+        gy = gap[1, NEIGHBOUR_OFFSETS[o, 1] + 1]
+        gz = gap[2, NEIGHBOUR_OFFSETS[o, 2] + 1]
+        if gx * gx + gy * gy + gz * gz > best_d[k - 1]:
+            return m  # every point there is farther than the k-th found
+    rx, ry, rz = ref_sorted[0], ref_sorted[1], ref_sorted[2]
+    for j in range(r_start[b], r_start[b + 1]):
+        ex = rx[j] - x
+        ey = ry[j] - y
+        ez = rz[j] - z
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 >= r2:
+            continue
+        idx = r_index[j]
+        if m == k and not _earlier(d2, o, idx, best_d[k - 1], best_r[k - 1], best_i[k - 1]):
+            continue
+        s = m if m < k else k - 1
+        while s > 0 and _earlier(d2, o, idx, best_d[s - 1], best_r[s - 1], best_i[s - 1]):
+            best_d[s] = best_d[s - 1]
+            best_r[s] = best_r[s - 1]
+            best_i[s] = best_i[s - 1]
+            s -= 1
+        best_d[s], best_r[s], best_i[s] = d2, o, idx
+        if m < k:
+            m += 1
+    return m
+
+
+@nb.njit(cache=True)
 def _query_cell(
     query: NDArray[np.float64],
     radius: float,
@@ -81,10 +148,9 @@ def _query_cell(
     field = np.int64((1 << BITS) - 1)
     k = dist.shape[1]
     r2 = radius * radius
-    rx, ry, rz = ref_sorted[0], ref_sorted[1], ref_sorted[2]
     best_d = np.empty(k, np.float64)
-    best_r = np.empty(k, np.int64)
     best_i = np.empty(k, np.int64)
+    best = (best_d, np.empty(k, np.int64), best_i)
     nid = np.empty(27, np.int64)
     key = cell_key[c]
     cx, cy, cz = key >> 42, (key >> 21) & field, key & field
@@ -96,52 +162,15 @@ def _query_cell(
             | ((cy + NEIGHBOUR_OFFSETS[o, 1]) << 21)
             | (cz + NEIGHBOUR_OFFSETS[o, 2]),
         )
-    cell = 1.0 / inv
     for t in range(q_start[c], q_start[c + 1]):
         i = q_order[t]
         x, y, z = query[i, 0], query[i, 1], query[i, 2]
-        # Lower bounds of the distance to the cells below and above along each axis: to
-        # the query cell's faces, less a hair for the rounding of the floor that placed
-        # the points (cells are a hair wider than the radius, see CELL_SLACK).
-        hair = 1e-9 * (abs(x) + abs(y) + abs(z) + cell)
-        gap = np.empty((3, 3))
-        for a in range(3):
-            v = x if a == 0 else (y if a == 1 else z)
-            f = np.floor(v * inv)
-            gap[a, 0] = max(v - f * cell - hair, 0.0)
-            gap[a, 1] = 0.0
-            gap[a, 2] = max((f + 1.0) * cell - v - hair, 0.0)
+        gap = cell_gaps(x, y, z, inv)
         m = 0
         for u in range(27):
             o = visit[u]
-            b = nid[o]
-            if b < 0:
-                continue
-            if m == k:
-                gx = gap[0, NEIGHBOUR_OFFSETS[o, 0] + 1]
-                gy = gap[1, NEIGHBOUR_OFFSETS[o, 1] + 1]
-                gz = gap[2, NEIGHBOUR_OFFSETS[o, 2] + 1]
-                if gx * gx + gy * gy + gz * gz > best_d[k - 1]:
-                    continue  # every point there is farther than the k-th found
-            for j in range(r_start[b], r_start[b + 1]):
-                ex = rx[j] - x
-                ey = ry[j] - y
-                ez = rz[j] - z
-                d2 = ex * ex + ey * ey + ez * ez
-                if d2 >= r2:
-                    continue
-                idx = r_index[j]
-                if m == k and not _earlier(d2, o, idx, best_d[k - 1], best_r[k - 1], best_i[k - 1]):
-                    continue
-                s = m if m < k else k - 1
-                while s > 0 and _earlier(d2, o, idx, best_d[s - 1], best_r[s - 1], best_i[s - 1]):
-                    best_d[s] = best_d[s - 1]
-                    best_r[s] = best_r[s - 1]
-                    best_i[s] = best_i[s - 1]
-                    s -= 1
-                best_d[s], best_r[s], best_i[s] = d2, o, idx
-                if m < k:
-                    m += 1
+            if nid[o] >= 0:
+                m = take_cell(x, y, z, r2, o, nid[o], gap, ref_sorted, r_start, r_index, best, m)
         for s in range(k):
             if s < m:
                 dist[i, s] = np.sqrt(best_d[s])

@@ -15,8 +15,9 @@ from reflectfilter.spatial.cells import BITS, CELL_SLACK, NEIGHBOUR_OFFSETS, bui
 from reflectfilter.spatial.nearest import (
     _VISIT,
     PARALLEL_QUERIES,
-    _earlier,
+    cell_gaps,
     nearest_within_reference,
+    take_cell,
 )
 
 FloatArray = NDArray[np.float64]
@@ -76,20 +77,11 @@ def _knn_one(
     """The ``len(best_d)`` nearest references closer than the radius to one query, in the
     order and with the ties of :func:`reflectfilter.spatial.nearest.nearest_within`; how
     many were found."""
-    k = best_d.shape[0]
-    cell = 1.0 / inv
     cx = np.int64(np.floor(x * inv)) - base[0]
     cy = np.int64(np.floor(y * inv)) - base[1]
     cz = np.int64(np.floor(z * inv)) - base[2]
-    hair = 1e-9 * (abs(x) + abs(y) + abs(z) + cell)
-    gap = np.empty((3, 3))
-    for a in range(3):
-        v = x if a == 0 else (y if a == 1 else z)
-        f = np.floor(v * inv)
-        gap[a, 0] = max(v - f * cell - hair, 0.0)
-        gap[a, 1] = 0.0
-        gap[a, 2] = max((f + 1.0) * cell - v - hair, 0.0)
-    rx, ry, rz = ref_sorted[0], ref_sorted[1], ref_sorted[2]
+    gap = cell_gaps(x, y, z, inv)
+    best = (best_d, best_r, best_i)
     m = 0
     for u in range(27):
         o = visit[u]
@@ -100,33 +92,8 @@ def _knn_one(
             | ((cy + NEIGHBOUR_OFFSETS[o, 1]) << 21)
             | (cz + NEIGHBOUR_OFFSETS[o, 2]),
         )
-        if b < 0:
-            continue
-        if m == k:
-            gx = gap[0, NEIGHBOUR_OFFSETS[o, 0] + 1]
-            gy = gap[1, NEIGHBOUR_OFFSETS[o, 1] + 1]
-            gz = gap[2, NEIGHBOUR_OFFSETS[o, 2] + 1]
-            if gx * gx + gy * gy + gz * gz > best_d[k - 1]:
-                continue  # every point there is farther than the k-th found
-        for j in range(r_start[b], r_start[b + 1]):
-            ex = rx[j] - x
-            ey = ry[j] - y
-            ez = rz[j] - z
-            d2 = ex * ex + ey * ey + ez * ez
-            if d2 >= r2:
-                continue
-            idx = r_index[j]
-            if m == k and not _earlier(d2, o, idx, best_d[k - 1], best_r[k - 1], best_i[k - 1]):
-                continue
-            s = m if m < k else k - 1
-            while s > 0 and _earlier(d2, o, idx, best_d[s - 1], best_r[s - 1], best_i[s - 1]):
-                best_d[s] = best_d[s - 1]
-                best_r[s] = best_r[s - 1]
-                best_i[s] = best_i[s - 1]
-                s -= 1
-            best_d[s], best_r[s], best_i[s] = d2, o, idx
-            if m < k:
-                m += 1
+        if b >= 0:
+            m = take_cell(x, y, z, r2, o, b, gap, ref_sorted, r_start, r_index, best, m)
     return m
 
 
