@@ -21,6 +21,16 @@ from reflectfilter.spatial.nearest import (
 )
 
 FloatArray = NDArray[np.float64]
+#: A built direction grid: hash table, cell ids, sorted directions (3, n), start per cell,
+#: direction index per sorted entry, and the lowest cell of its box.
+DirectionCells = tuple[
+    NDArray[np.int64],
+    NDArray[np.int64],
+    FloatArray,
+    NDArray[np.int64],
+    NDArray[np.int64],
+    NDArray[np.int64],
+]
 
 
 @nb.njit(cache=True)
@@ -107,14 +117,7 @@ def _inside(x: float, y: float, z: float) -> bool:
 def _look(
     query: FloatArray,
     ranges: FloatArray,
-    grid: tuple[
-        NDArray[np.int64],
-        NDArray[np.int64],
-        FloatArray,
-        NDArray[np.int64],
-        NDArray[np.int64],
-        NDArray[np.int64],
-    ],
+    grid: DirectionCells,
     r2: float,
     inv: float,
     visit: NDArray[np.int64],
@@ -270,14 +273,7 @@ def _sample_depth(
     i: int,
     f: float,
     ranges: FloatArray,
-    grid: tuple[
-        NDArray[np.int64],
-        NDArray[np.int64],
-        FloatArray,
-        NDArray[np.int64],
-        NDArray[np.int64],
-        NDArray[np.int64],
-    ],
+    grid: DirectionCells,
     r2: float,
     inv: float,
     visit: NDArray[np.int64],
@@ -315,14 +311,7 @@ def _crossings(
     origin: FloatArray,
     fractions: FloatArray,
     ranges: FloatArray,
-    grid: tuple[
-        NDArray[np.int64],
-        NDArray[np.int64],
-        FloatArray,
-        NDArray[np.int64],
-        NDArray[np.int64],
-        NDArray[np.int64],
-    ],
+    grid: DirectionCells,
     r2: float,
     inv: float,
     visit: NDArray[np.int64],
