@@ -26,6 +26,7 @@ from rich.table import Table
 
 from reflectfilter import Config, PreFilter, ScanTuple
 from reflectfilter.eval.families import family_list, split_seeds
+from reflectfilter.io import read_scan, write_scan
 from reflectfilter.profiles import apply_profile, profile_for_scan
 from reflectfilter.sim.families import draw
 
@@ -106,8 +107,6 @@ def run(
         out["scans"].extend({"family": fam, **r} for r in rows)
     frames = sorted((shared / "3dref").glob("*.ply")) if shared is not None else []
     if frames:
-        from reflectfilter.io import read_scan
-
         rows = []
         for i, path in enumerate(frames):
             scan = read_scan(path)
@@ -161,8 +160,6 @@ def table(doc: dict[str, Any]) -> Table:
 def mixed_folder(root: Path, scans: list[tuple[str, ScanTuple]], n: int) -> Path:
     """``n`` of the scans as binary PCD, taken in turn across the families (each family's
     scans are consecutive in ``scans``, so a stride walks across them)."""
-    from reflectfilter.io import write_scan
-
     folder = root / "mix"
     folder.mkdir(parents=True, exist_ok=True)
     stride = max(1, len(scans) // n)
@@ -181,8 +178,6 @@ def cli_figures(scans: list[tuple[str, ScanTuple]], n: int, jobs: int) -> dict[s
     hokuyo = [s for name, s in scans if name == "hokuyo-utm30lx-ew"] or [scans[0][1]]
     folder = mixed_folder(root, scans, n)
     one = root / "one.pcd"
-    from reflectfilter.io import write_scan
-
     write_scan(one, hokuyo[0])
     run_cli(["filter", str(one), "-o", str(root / "warm.pcd")])  # fills the JIT cache
     walls = [run_cli(["filter", str(one), "-o", str(root / f"one{i}.pcd")])[0] for i in range(3)]
