@@ -295,7 +295,7 @@ class IcpTarget:
         q = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
         if upper is None:
             return self._tree_distance(q)
-        d = self.grid.nearest_distance(q)
+        d = self.grid.nearest_distance(q, upper)
         # The grid sees as far as its reach; a bound beyond it asks the tree.
         far = np.isinf(d) & (np.broadcast_to(upper, d.shape) > self.grid.reach)
         if far.any():

@@ -104,9 +104,11 @@ def _nearest_one(
     offsets: NDArray[np.int64],
     bounds: NDArray[np.float64],
     r2: float,
+    guess: np.int64,
 ) -> tuple[np.int64, float]:
     """The sorted position of the reference nearest to (x, y, z) closer than √r2, and its
-    squared distance; (-1, inf) if none.
+    squared distance; (-1, inf) if none. ``guess`` (a sorted position, or -1) starts the
+    search as the best so far: the answer is the same, found sooner when it is near.
 
     Cells are visited by their least possible distance; a cell whose box lies farther than
     the best so far is skipped, and the search stops once no cell left can hold a nearer
@@ -115,7 +117,14 @@ def _nearest_one(
     table, ids, ref_sorted, r_start, c_table, c_ids = grid
     best_j = np.int64(-1)
     best_d2 = np.inf
-    if not _occupied_near(x, y, z, c_table, c_ids, coarse_inv, base[3:]):
+    if guess >= 0:
+        ex = ref_sorted[0, guess] - x
+        ey = ref_sorted[1, guess] - y
+        ez = ref_sorted[2, guess] - z
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 < r2:
+            best_j, best_d2 = guess, d2
+    if best_j < 0 and not _occupied_near(x, y, z, c_table, c_ids, coarse_inv, base[3:]):
         return best_j, best_d2
     cx, cy, cz = _cell_of(x, inv, base[0]), _cell_of(y, inv, base[1]), _cell_of(z, inv, base[2])
     # The query's place in its cell, in cells: the gap to a neighbour's box per axis.
@@ -163,7 +172,7 @@ def _nearest_all(
     base: NDArray[np.int64],
     offsets: NDArray[np.int64],
     bounds: NDArray[np.float64],
-    r2: float,
+    r2: FloatArray,
 ) -> FloatArray:
     out = np.full(query.shape[0], np.inf)
     for i in nb.prange(query.shape[0]):
@@ -178,7 +187,8 @@ def _nearest_all(
             base,
             offsets,
             bounds,
-            r2,
+            r2[i],
+            np.int64(-1),
         )
         out[i] = np.sqrt(d2)
     return out
@@ -211,7 +221,9 @@ def _icp(
     converged = False
     done = 0
     m = 0
-    match = np.empty(n, np.int64)
+    # Each point's match of the previous iteration starts its search: after a small step
+    # the nearest point is mostly the same or beside it, and the cells farther are skipped.
+    match = np.full(n, -1, np.int64)
     moved = np.empty((n, 3))
     for _ in range(iterations):
         done += 1
@@ -237,6 +249,7 @@ def _icp(
                 offsets,
                 bounds,
                 r2,
+                match[i],
             )
             match[i] = j
         m = 0
@@ -336,13 +349,27 @@ class ReachGrid:
         d, _ = cKDTree(self.points).query(query, distance_upper_bound=self.reach)
         return np.asarray(d, dtype=np.float64)
 
-    def nearest_distance(self, query: FloatArray) -> FloatArray:
-        """The distance from each query to the nearest point, ``inf`` beyond the reach."""
+    def nearest_distance(
+        self, query: FloatArray, upper: float | FloatArray | None = None
+    ) -> FloatArray:
+        """The distance from each query to the nearest point, ``inf`` beyond the reach, or
+        beyond ``upper`` (one bound, or one per query) where that is nearer.
+
+        A bound lets a query that lands nowhere stop at the cells within it: most points
+        reflected behind glass land nowhere, and the reach (the registration's) is several
+        times the landing tolerances asked.
+        """
         q = np.ascontiguousarray(query, dtype=np.float64).reshape(-1, 3)
         if self.n_points == 0 or q.shape[0] == 0:
             return np.full(q.shape[0], np.inf)
         if not self.fits:
-            return self._tree_distance(q)
+            d = self._tree_distance(q)
+            if upper is not None:
+                d[d > np.broadcast_to(upper, d.shape)] = np.inf
+            return d
+        reach = np.full(q.shape[0], self.reach)
+        if upper is not None:
+            reach = np.minimum(reach, np.broadcast_to(np.asarray(upper, np.float64), reach.shape))
         out: FloatArray = _nearest_all(
             q,
             self._grid,
@@ -352,7 +379,7 @@ class ReachGrid:
             self.base,
             OFFSETS,
             OFFSET_BOUNDS,
-            self.reach**2,
+            np.ascontiguousarray(reach * reach),
         )
         return out
 
