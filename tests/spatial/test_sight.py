@@ -53,6 +53,28 @@ def test_look_equals_the_kdtree_reference_and_empty_grids() -> None:
         DirectionGrid(dirs, 0.0)
 
 
+def test_summary_reduces_what_the_kdtree_finds() -> None:
+    # Least, greatest and nearest-in-range of the neighbours, computed from the reference's
+    # table by hand; integer ranges make ties in range, broken by the nearest-first order.
+    rng = np.random.default_rng(8)
+    dirs = _lattice_directions()
+    ranges = rng.integers(1, 6, dirs.shape[0]).astype(np.float64)
+    query = np.r_[_unit(rng.normal(size=(800, 3))), dirs[::53], [[0.0, 0, 0]]]
+    q_rng = rng.uniform(0, 7, query.shape[0])
+    low, high, src, gap = DirectionGrid(dirs, 0.03).summary(query, q_rng, ranges, 9)
+    index, _ = DirectionGridReference(dirs, 0.03).look(query, ranges, 9)
+    found = index < dirs.shape[0]
+    nbr = np.where(found, ranges[np.minimum(index, dirs.shape[0] - 1)], np.nan)
+    assert np.array_equal(low, np.where(found, nbr, np.inf).min(axis=1))
+    assert np.array_equal(high, np.where(found, nbr, -np.inf).max(axis=1))
+    d = np.abs(np.where(found, nbr, np.inf) - q_rng[:, None])
+    best = np.argmin(d, axis=1)
+    rows = np.arange(query.shape[0])
+    assert np.array_equal(gap, d[rows, best])
+    assert np.array_equal(src, np.where(found.any(axis=1), index[rows, best], -1))
+    assert src[-1] == -1 and np.isinf(gap[-1]) and found.any(axis=1).sum() > 200
+
+
 def test_unit_rays_round_as_numpy_and_drop_points_at_no_distance() -> None:
     rng = np.random.default_rng(7)
     xyz = rng.normal(0, 30, (5000, 3))

@@ -153,6 +153,51 @@ def _look(
             first[i] = low
 
 
+@nb.njit(cache=True, parallel=True)
+def _summary(
+    query: FloatArray,
+    query_ranges: FloatArray,
+    ranges: FloatArray,
+    grid: DirectionCells,
+    r2: float,
+    inv: float,
+    visit: NDArray[np.int64],
+    k: int,
+    out: FloatArray,
+    source: NDArray[np.int64],
+    parallel: bool,
+) -> None:
+    """Per query, of the ``k`` nearest directions within the radius: the least and the
+    greatest range, and the one whose range is nearest the query's (the first of the
+    nearest-first order among equally near ranges) with that gap: ``out`` columns
+    (least, greatest, gap), ``source`` its index; (inf, -inf, inf) and -1 where none."""
+    table, ids, ref_sorted, r_start, r_index, base = grid
+    n = query.shape[0]
+    chunks = 64 if parallel else 1
+    for c in nb.prange(chunks):
+        best_d = np.empty(k, np.float64)
+        best_r = np.empty(k, np.int64)
+        best_i = np.empty(k, np.int64)
+        for i in range(c * n // chunks, (c + 1) * n // chunks):
+            x, y, z = query[i, 0], query[i, 1], query[i, 2]
+            m = 0
+            if _inside(x, y, z):
+                m = _knn_one(
+                    x, y, z, r2, table, ids, ref_sorted, r_start, r_index, inv, base, visit,
+                    best_d, best_r, best_i,
+                )  # fmt: skip
+            low, high, gap, src = np.inf, -np.inf, np.inf, np.int64(-1)
+            for s in range(m):
+                r = ranges[best_i[s]]
+                low = min(low, r)
+                high = max(high, r)
+                g = abs(r - query_ranges[i])
+                if g < gap:
+                    gap, src = g, best_i[s]
+            out[i, 0], out[i, 1], out[i, 2] = low, high, gap
+            source[i] = src
+
+
 class DirectionGrid:
     """Unit directions on cells a hair wider than ``radius``: the ``k`` nearest within it,
     as :func:`reflectfilter.spatial.nearest.nearest_within` finds them (same order, same
@@ -206,6 +251,43 @@ class DirectionGrid:
             q.shape[0] >= PARALLEL_QUERIES,
         )
         return index, first
+
+    def summary(
+        self, query: FloatArray, query_ranges: FloatArray, ranges: FloatArray, k: int
+    ) -> tuple[FloatArray, FloatArray, NDArray[np.int64], FloatArray]:
+        """Per query direction, of the returns :meth:`look` finds: the least and the greatest
+        of their ``ranges`` (inf and -inf where none), the index of the one whose range is
+        nearest to ``query_ranges`` (-1 where none) and that difference (inf where none).
+        What :meth:`look` gives, reduced in one pass instead of an ``(n, k)`` table.
+
+        >>> dirs = np.array([[1.0, 0, 0], [0.0, 1, 0], [0.999, 0.0447, 0]])
+        >>> g = DirectionGrid(dirs / np.linalg.norm(dirs, axis=1)[:, None], 0.1)
+        >>> low, high, src, gap = g.summary(np.array([[1.0, 0, 0]]), np.array([4.8]),
+        ...                                 np.array([5.0, 6, 4]), 3)
+        >>> low.tolist(), high.tolist(), src.tolist(), gap.round(3).tolist()
+        ([4.0], [5.0], [0], [0.2])
+        """
+        q = np.ascontiguousarray(query, dtype=np.float64).reshape(-1, 3)
+        qr = np.ascontiguousarray(query_ranges, dtype=np.float64)
+        rng = np.ascontiguousarray(ranges, dtype=np.float64)
+        if k < 1 or rng.shape[0] != self.n or qr.shape[0] != q.shape[0]:
+            raise ValueError("DirectionGrid.summary: k must be at least 1, one range each")
+        out = np.empty((q.shape[0], 3))
+        source = np.empty(q.shape[0], np.int64)
+        _summary(
+            q,
+            qr,
+            rng,
+            self._grid,
+            self.radius**2,
+            self.inv,
+            _VISIT,
+            k,
+            out,
+            source,
+            q.shape[0] >= PARALLEL_QUERIES,
+        )
+        return out[:, 0], out[:, 1], source, out[:, 2]
 
     def crossings(
         self,
