@@ -4,6 +4,7 @@ from hypothesis import strategies as st
 
 from reflectfilter.spatial.geometry import Plane, Rectangle
 from reflectfilter.spatial.outline import (
+    SPACING_QUERIES,
     _nearest_along,
     convex_hull_2d,
     nearest_along_reference,
@@ -59,7 +60,12 @@ def test_nearest_along_equals_the_kdtree_form(n: int, seed: int, aspect: float, 
     rng = np.random.default_rng(seed)
     uv = rng.normal(size=(n, 2)) * [1.0, aspect]
     kk = min(k, n - 1)
-    np.testing.assert_array_equal(_nearest_along(uv, kk), nearest_along_reference(uv, kk))
+    every = np.arange(n, dtype=np.int64)
+    np.testing.assert_array_equal(_nearest_along(uv, kk, every), nearest_along_reference(uv, kk))
+    some = np.unique(rng.integers(0, n, max(1, n // 3))).astype(np.int64)
+    np.testing.assert_array_equal(
+        _nearest_along(uv, kk, some), nearest_along_reference(uv, kk, some)
+    )
 
 
 def test_sample_spacing_of_a_scan_grid_and_of_duplicates() -> None:
@@ -69,6 +75,19 @@ def test_sample_spacing_of_a_scan_grid_and_of_duplicates() -> None:
     np.testing.assert_allclose(sample_spacing(g), [0.04, 0.015], atol=1e-3)
     dup = np.vstack([g, g])  # each point twice: a neighbour at distance 0 along both axes
     assert sample_spacing(dup).tolist() == [0.0, 0.0]
+
+
+def test_sample_spacing_of_many_points_measures_a_subset_whatever_their_order() -> None:
+    # 12,000 hits of a scan grid, 2 cm by 5 mm, jittered: more than are measured.
+    rng = np.random.default_rng(3)
+    g = np.stack(np.meshgrid(np.arange(200) * 0.02, np.arange(60) * 0.005), -1).reshape(-1, 2)
+    g = g + rng.normal(0, 2e-4, g.shape)
+    assert g.shape[0] > SPACING_QUERIES
+    got = sample_spacing(g)
+    np.testing.assert_allclose(got, [0.02, 0.005], rtol=0.05)
+    every = np.median(nearest_along_reference(g, 8), axis=0)  # measured at every point
+    np.testing.assert_allclose(got, every, rtol=0.01)
+    assert sample_spacing(g[rng.permutation(g.shape[0])]).tolist() == got.tolist()
 
 
 @settings(max_examples=60, deadline=None)

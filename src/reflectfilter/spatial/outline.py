@@ -10,14 +10,29 @@ from reflectfilter.spatial.nearest import keep_nearest
 
 #: Coordinates and other float64 arrays.
 FloatArray = NDArray[np.float64]
+#: Points whose spacing is measured at most: a median over this many is within a fraction of
+#: a per cent of the median over all (a pane's growth measures tens of thousands, many times).
+SPACING_QUERIES = 2048
+
+
+def spacing_queries(uv: FloatArray) -> NDArray[np.int64]:
+    """The points whose spacing is measured: all, or at most :data:`SPACING_QUERIES` evenly
+    taken in the order of their coordinates (so the subset does not depend on the points'
+    order)."""
+    n = uv.shape[0]
+    if n <= SPACING_QUERIES:
+        return np.arange(n, dtype=np.int64)
+    order = np.lexsort((uv[:, 1], uv[:, 0]))
+    return np.ascontiguousarray(order[:: -(-n // SPACING_QUERIES)].astype(np.int64))
 
 
 def sample_spacing(uv: FloatArray, k: int = 8) -> FloatArray:
     """Typical spacing of 2D samples along each axis.
 
     For each point, the nearest of its ``k`` neighbours whose offset lies within 45° of the
-    axis; the median over the points. A scanner samples unevenly (fine along a scan line,
-    coarse between lines), so each axis gets its own spacing.
+    axis; the median over the points (over :func:`spacing_queries` of them). A scanner
+    samples unevenly (fine along a scan line, coarse between lines), so each axis gets its
+    own spacing.
 
     >>> g = np.stack(np.meshgrid(np.arange(10) * 0.05, np.arange(20) * 0.01), -1).reshape(-1, 2)
     >>> sample_spacing(g).round(3).tolist()
@@ -30,7 +45,7 @@ def sample_spacing(uv: FloatArray, k: int = 8) -> FloatArray:
     if not np.isfinite(p).all():
         nearest = nearest_along_reference(p, min(k, n - 1))
     else:
-        nearest = _nearest_along(p, min(k, n - 1))
+        nearest = _nearest_along(p, min(k, n - 1), spacing_queries(p))
     out = np.zeros(2)
     for axis in range(2):
         d = nearest[:, axis]
@@ -39,14 +54,18 @@ def sample_spacing(uv: FloatArray, k: int = 8) -> FloatArray:
     return out
 
 
-def nearest_along_reference(uv: FloatArray, k: int) -> FloatArray:
-    """Per point and axis, the distance to the nearest of its ``k`` nearest neighbours whose
-    offset lies within 45° of the axis (inf if none), from scipy's k-d tree."""
+def nearest_along_reference(
+    uv: FloatArray, k: int, ask: NDArray[np.int64] | None = None
+) -> FloatArray:
+    """Per point (of those indexed by ``ask``, default all) and axis, the distance to the
+    nearest of its ``k`` nearest neighbours whose offset lies within 45° of the axis (inf if
+    none), from scipy's k-d tree."""
     from scipy.spatial import cKDTree
 
-    dist, idx = cKDTree(uv).query(uv, k=k + 1)
-    offset = np.abs(uv[idx[:, 1:]] - uv[:, None, :])  # (n, k, 2)
-    out = np.empty((uv.shape[0], 2))
+    query = uv if ask is None else uv[ask]
+    dist, idx = cKDTree(uv).query(query, k=k + 1)
+    offset = np.abs(uv[idx[:, 1:]] - query[:, None, :])  # (m, k, 2)
+    out = np.empty((query.shape[0], 2))
     for axis in range(2):
         along = offset[..., axis] >= offset[..., 1 - axis]
         out[:, axis] = np.where(along, dist[:, 1:], np.inf).min(axis=1)
@@ -54,7 +73,7 @@ def nearest_along_reference(uv: FloatArray, k: int) -> FloatArray:
 
 
 @nb.njit(cache=True)
-def _nearest_along(uv: FloatArray, k: int) -> FloatArray:
+def _nearest_along(uv: FloatArray, k: int, ask: NDArray[np.int64]) -> FloatArray:
     """:func:`nearest_along_reference` on a grid of about two points a cell: the rings of
     cells around a point are searched until no nearer neighbour can lie further out."""
     n = uv.shape[0]
@@ -82,10 +101,11 @@ def _nearest_along(uv: FloatArray, k: int) -> FloatArray:
         c = cy[i] * nx + cx[i]
         order[fill[c]] = i
         fill[c] += 1
-    out = np.full((n, 2), np.inf)
+    out = np.full((ask.shape[0], 2), np.inf)
     best_d = np.empty(k)
     best_j = np.empty(k, np.int64)
-    for i in range(n):
+    for row in range(ask.shape[0]):
+        i = ask[row]
         m = 0
         x, y = uv[i, 0], uv[i, 1]
         ring = 0
@@ -119,10 +139,10 @@ def _nearest_along(uv: FloatArray, k: int) -> FloatArray:
             ax = abs(uv[j, 0] - x)
             ay = abs(uv[j, 1] - y)
             d = np.sqrt(best_d[s])
-            if ax >= ay and d < out[i, 0]:
-                out[i, 0] = d
-            if ay >= ax and d < out[i, 1]:
-                out[i, 1] = d
+            if ax >= ay and d < out[row, 0]:
+                out[row, 0] = d
+            if ay >= ax and d < out[row, 1]:
+                out[row, 1] = d
     return out
 
 
