@@ -240,6 +240,7 @@ class IcpTarget:
         # The questions asked of the room are bounded ("is a valid point this close?"): the
         # grid answers them without a k-d tree's long walk for points far from the room.
         self.grid = ReachGrid(self.points, reach)
+        self._wide: dict[float, ReachGrid] = {}
 
     @functools.cached_property
     def cloud(self) -> Any:
@@ -296,11 +297,29 @@ class IcpTarget:
         if upper is None:
             return self._tree_distance(q)
         d = self.grid.nearest_distance(q, upper)
-        # The grid sees as far as its reach; a bound beyond it asks the tree.
-        far = np.isinf(d) & (np.broadcast_to(upper, d.shape) > self.grid.reach)
-        if far.any():
-            d[far] = self._tree_distance(q[far])
+        # The grid sees as far as its reach; a bound beyond it asks a wider grid, or the
+        # tree beyond that (a k-d tree walks long for points far from every target point).
+        bound = np.broadcast_to(np.asarray(upper, np.float64), d.shape)
+        far = np.flatnonzero(np.isinf(d) & (bound > self.grid.reach))
+        if far.size:
+            wide = self._wide_grid(float(bound[far].max()))
+            if wide is None:
+                d[far] = self._tree_distance(q[far])
+            else:
+                d[far] = wide.nearest_distance(q[far], bound[far])
         return d
+
+    def _wide_grid(self, reach: float) -> ReachGrid | None:
+        """A grid of the target points that reaches ``reach``: reaches twice, four or eight
+        times the registration's, each built once; None beyond."""
+        for factor in (2.0, 4.0, 8.0):
+            wide = factor * self.grid.reach
+            if reach <= wide:
+                if factor not in self._wide:
+                    self._wide[factor] = ReachGrid(self.points, wide)
+                grid = self._wide[factor]
+                return grid if grid.fits else None
+        return None
 
     def _tree_distance(self, q: FloatArray) -> FloatArray:
         _, sq = self.tree.batch_nearest_neighbor_search(q)
