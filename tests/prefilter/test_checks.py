@@ -140,6 +140,8 @@ def test_room_distances_are_exact_up_to_any_bound_beyond_the_reach() -> None:
     got = target.nearest_distance(query, 7.0)
     np.testing.assert_allclose(got[:-1], depth[:-1], atol=1e-9)
     assert got[-1] > 7.0  # beyond the bound: inf, or farther
-    per_point = target.nearest_distance(query, depth - 0.01)
-    assert np.isinf(per_point).all()  # each just short of its wall
+    # Each bound just short of its wall: nothing is within it (the tree's exact answer, or
+    # inf, where a bound lies past the widest grid).
+    assert (target.nearest_distance(query, depth - 0.01) > depth - 0.01).all()
+    assert np.isinf(target.nearest_distance(query[:5], depth[:5] - 0.01)).all()
     np.testing.assert_allclose(target.nearest_distance(query), depth, atol=1e-9)
