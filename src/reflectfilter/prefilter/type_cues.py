@@ -94,6 +94,18 @@ class RoomSight:
         nbr: FloatArray = padded[np.where(hit, index, self.ranges.size)]
         return rng, index, nbr
 
+    def summary(
+        self, points: FloatArray, radius: float, k: int
+    ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int64], FloatArray]:
+        """Per point: its range; of the returns :meth:`look` finds, the least and the
+        greatest range (inf and -inf where none), the index of the one nearest in range to
+        the point (-1 where none) and that difference (inf where none)."""
+        rays = points - self.origin
+        rng = np.linalg.norm(rays, axis=1)
+        dirs = rays / np.maximum(rng, 1e-12)[:, None]
+        low, high, src, gap = self.grid(radius).summary(dirs, rng, self.ranges, k)
+        return rng, low, high, src, gap
+
     def look_first(
         self, points: FloatArray, radius: float, k: int
     ) -> tuple[FloatArray, FloatArray]:
@@ -131,14 +143,13 @@ def reflect_and_look(
     """
     q = plane.reflect(behind)
     step = sensor.beam_step
-    rng, idx, nbr = sight.look(q, cfg.sight_spacings * step, cfg.sight_neighbours)
+    rng, nearest, farthest, src, gap = sight.summary(
+        q, cfg.sight_spacings * step, cfg.sight_neighbours
+    )
     tol = np.maximum(cfg.land_distance, cfg.land_spacings * rng * step)
     bound = cfg.miss_factor * tol
     landing = nearest_distance(q, bound)
     lands = landing <= tol
-    found = np.isfinite(nbr)
-    nearest = np.where(found, nbr, np.inf).min(axis=1)
-    farthest = np.where(found, nbr, -np.inf).max(axis=1)
     seen = np.isfinite(nearest)
     free = seen & (rng < nearest - tol)
     hidden = seen & (rng > farthest + bound) & ~(landing <= bound)
@@ -149,11 +160,7 @@ def reflect_and_look(
     if h.size:
         c = plane.ray_crossings(sight.origin, behind[h])
         hidden[h] = crosses_seen_surface(c, q[h], sight, cfg, sensor)
-    gap = np.abs(np.where(found, nbr, np.inf) - rng[:, None])
-    best = np.argmin(gap, axis=1)
-    rows = np.arange(q.shape[0])
-    near = gap[rows, best] <= tol
-    source = np.where(near, idx[rows, best], -1).astype(np.int64)
+    source = np.where(gap <= tol, src, -1).astype(np.int64)
     return ReflectedPoints(q, rng, tol, lands, free, hidden, source)
 
 
