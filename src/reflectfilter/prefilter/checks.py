@@ -310,9 +310,10 @@ class IcpTarget:
         return d
 
     def _wide_grid(self, reach: float) -> ReachGrid | None:
-        """A grid of the target points that reaches ``reach``: reaches twice, four or eight
-        times the registration's, each built once; None beyond."""
-        for factor in (2.0, 4.0, 8.0):
+        """A grid of the target points that reaches ``reach``: four or eight times the
+        registration's reach (the far landing tolerances of a scan mostly fit the first, so
+        it is built once per scan), each built once; None beyond."""
+        for factor in (4.0, 8.0):
             wide = factor * self.grid.reach
             if reach <= wide:
                 if factor not in self._wide:
