@@ -36,6 +36,24 @@ def test_nearest_within_reach_equals_a_kd_tree(seed: int, reach: float, spread: 
     assert np.allclose(got[finite], want[finite], rtol=0, atol=1e-12)
 
 
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), reach=st.floats(0.1, 2.0))
+def test_nearest_within_a_bound_per_query_equals_a_kd_tree(seed: int, reach: float) -> None:
+    # Each query asks only up to its own bound (below or above the reach): nearer than the
+    # lesser of the two is exact, anything else inf, as the plain form says.
+    rng = np.random.default_rng(seed)
+    ref = rng.uniform(-3, 3, (500, 3))
+    query = rng.uniform(-4, 4, (400, 3))
+    upper = rng.uniform(0.0, 2 * reach, 400)
+    got = ReachGrid(ref, reach).nearest_distance(query, upper)
+    want, _ = cKDTree(ref).query(query)
+    inside = want < np.minimum(upper, reach)
+    assert np.array_equal(np.isfinite(got), inside)
+    assert np.allclose(got[inside], want[inside], rtol=0, atol=1e-12)
+    plain = ReachGridReference(ref, reach).nearest_distance(query, upper)
+    assert np.array_equal(np.isfinite(plain), inside)
+
+
 def test_far_and_non_finite_queries_find_nothing() -> None:
     grid = ReachGrid(np.array([[0.0, 0, 0], [0.2, 0, 0]]), 0.5)
     query = np.array([[1e9, 0, 0], [np.nan, 0, 0], [0.0, -1e12, 0], [0.3, 0, 0]])

@@ -73,6 +73,9 @@ def test_summary_reduces_what_the_kdtree_finds() -> None:
     assert np.array_equal(gap, d[rows, best])
     assert np.array_equal(src, np.where(found.any(axis=1), index[rows, best], -1))
     assert src[-1] == -1 and np.isinf(gap[-1]) and found.any(axis=1).sum() > 200
+    plain = DirectionGridReference(dirs, 0.03).summary(query, q_rng, ranges, 9)
+    for got, want in zip((low, high, src, gap), plain, strict=True):
+        assert np.array_equal(got, want)
 
 
 def test_unit_rays_round_as_numpy_and_drop_points_at_no_distance() -> None:

@@ -449,9 +449,14 @@ class ReachGridReference:
             i[np.flatnonzero(finite)[ok]] = jf[ok]
         return d, i
 
-    def nearest_distance(self, query: FloatArray) -> FloatArray:
+    def nearest_distance(
+        self, query: FloatArray, upper: float | FloatArray | None = None
+    ) -> FloatArray:
         q = np.ascontiguousarray(query, dtype=np.float64).reshape(-1, 3)
-        return self._nearest(q, self.reach)[0]
+        d = self._nearest(q, self.reach)[0]
+        if upper is not None:
+            d[d >= np.broadcast_to(np.asarray(upper, np.float64), d.shape)] = np.inf
+        return d
 
     def register(
         self,

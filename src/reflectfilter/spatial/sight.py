@@ -346,6 +346,21 @@ class DirectionGridReference:
         low: FloatArray = first.min(axis=1) if k else np.full(index.shape[0], np.inf)
         return index, low
 
+    def summary(
+        self, query: FloatArray, query_ranges: FloatArray, ranges: FloatArray, k: int
+    ) -> tuple[FloatArray, FloatArray, NDArray[np.int64], FloatArray]:
+        index, _ = self.look(query, ranges, k)
+        n = self.directions.shape[0]
+        found = index < n
+        nbr = np.where(found, np.asarray(ranges)[np.minimum(index, max(n - 1, 0))], np.nan)
+        low = np.where(found, nbr, np.inf).min(axis=1)
+        high = np.where(found, nbr, -np.inf).max(axis=1)
+        gap = np.abs(np.where(found, nbr, np.inf) - np.asarray(query_ranges)[:, None])
+        best = np.argmin(gap, axis=1)
+        rows = np.arange(index.shape[0])
+        src = np.where(found.any(axis=1), index[rows, best], -1).astype(np.int64)
+        return low, high, src, gap[rows, best]
+
 
 @nb.njit(cache=True)
 def _sample_depth(
