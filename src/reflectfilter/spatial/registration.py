@@ -434,6 +434,7 @@ class ReachGridReference:
         self.points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
         self.reach = float(reach)
         self.n_points = int(self.points.shape[0])
+        self.fits = True  #: a tree has no key range to outgrow
         self._tree = cKDTree(self.points) if self.n_points else None
 
     def _nearest(self, query: FloatArray, radius: float) -> tuple[FloatArray, NDArray[np.intp]]:
