@@ -82,6 +82,7 @@ from reflectfilter.prefilter.checks import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight, reflect_and_look
 from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.spatial.nearest import nearest_within
+from reflectfilter.spatial.sight import DirectionGrid
 
 #: Evidence values: for a phantom, none, for a real surface.
 PHANTOM, NONE, REAL = 1, 0, -1
@@ -250,6 +251,9 @@ class SightLines:
         self._intensity: FloatArray = rays[2]
         self.origin = origin
         self.step = sensor.beam_step
+        #: The directions on a grid per search radius, built on first use: every plane of
+        #: the scan asks the same returns.
+        self._grids: dict[float, DirectionGrid] = {}
 
     def look(
         self, points: FloatArray, spacings: float, k: int
@@ -262,9 +266,12 @@ class SightLines:
         if not (self.directions.shape[0] and n):
             return rng, np.full((n, k), np.nan), np.full((n, k), np.nan)
         dirs = rays / np.maximum(rng, 1e-12)[:, None]
-        # Chord of a small angle ≈ the angle. Only the directions near the queries are
-        # searched (a grid built per call): queries are few, returns many.
-        _, idx = nearest_within(dirs, self.directions, spacings * self.step, k)
+        # Chord of a small angle ≈ the angle.
+        radius = spacings * self.step
+        grid = self._grids.get(radius)
+        if grid is None:
+            grid = self._grids[radius] = DirectionGrid(self.directions, radius)
+        idx, _ = grid.look(dirs, self._ranges[:-1], k)
         return rng, self._ranges[idx], self._intensity[idx]
 
 

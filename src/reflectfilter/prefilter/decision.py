@@ -98,6 +98,55 @@ def as_dim_as_pane(
     return out
 
 
+#: Points behind a candidate pane that its pre-screen decides at most (with 512 decided, a
+#: share below 0.41 rejects it).
+SCREEN_POINTS = 512
+#: The chance a pane of phantom share one half or more is rejected by the pre-screen.
+SCREEN_RISK = 1e-4
+
+
+def share_margin(n: int, risk: float = SCREEN_RISK) -> float:
+    """How far below the true share that of ``n`` points drawn without replacement lies with
+    a chance of at most ``risk``: sqrt(ln(1/risk) / 2n) (Hoeffding's bound, which holds for
+    drawing without replacement too). Infinite without points.
+
+    >>> round(share_margin(512), 4), share_margin(0)
+    (0.0948, inf)
+    """
+    if n <= 0:
+        return float("inf")
+    return float(np.sqrt(np.log(1.0 / risk) / (2.0 * n)))
+
+
+def screen_sample(xyz: FloatArray, intensity: NDArray[np.float32], n: int) -> NDArray[np.intp]:
+    """The indices (ascending) of up to ``n`` of the points, as good as drawn at random and
+    the same whatever the points' order: those whose coordinates hash lowest (ties, the
+    same coordinates, by intensity).
+
+    >>> xyz = np.random.default_rng(0).normal(size=(100, 3))
+    >>> i = np.ones(100, np.float32)
+    >>> a = xyz[screen_sample(xyz, i, 10)]
+    >>> b = xyz[::-1][screen_sample(xyz[::-1], i, 10)]
+    >>> len(a), sorted(map(tuple, a)) == sorted(map(tuple, b))
+    (10, True)
+    """
+    m = xyz.shape[0]
+    if m <= n:
+        return np.arange(m)
+    bits = np.ascontiguousarray(xyz, np.float64).view(np.uint64)
+    h = bits[:, 0] * np.uint64(0x9E3779B97F4A7C15)
+    h ^= bits[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)
+    h ^= bits[:, 2] * np.uint64(0x165667B19E3779F9)
+    # SplitMix64's finaliser: every input bit reaches every output bit.
+    h ^= h >> np.uint64(30)
+    h *= np.uint64(0xBF58476D1CE4E5B9)
+    h ^= h >> np.uint64(27)
+    h *= np.uint64(0x94D049BB133111EB)
+    h ^= h >> np.uint64(31)
+    out: NDArray[np.intp] = np.sort(np.lexsort((intensity, h))[:n])
+    return out
+
+
 def behind_rule(cands: Candidates, target: IcpTarget, cfg: Config) -> BehindRule:
     """The rule the configuration chooses."""
     if cfg.behind.per_point:
@@ -276,10 +325,13 @@ class PerPointRule:
                 own = split.surface[np.isin(pulse[split.surface], pulse[deep])]
                 if own.size < cfg.checks.min_points:
                     continue
+                screen = _Screen(self, rect, split.behind)
+                if screen.real_as(ObjectType.GLASS) and screen.real_as(ObjectType.MIRROR):
+                    continue
                 checks = analyze_object_type(
                     scan, rect, split.surface, split.behind_measured, self.target, cfg
                 )
-                if checks.type is ObjectType.UNRESOLVED:
+                if checks.type is ObjectType.UNRESOLVED or screen.real_as(checks.type):
                     continue
                 surface = self.pane_surface(split.surface, split.behind, checks.type)
                 decision = self.decision(rect, split.behind, checks.type)
@@ -305,3 +357,37 @@ class PerPointRule:
                 queue.extend([pane, parent])  # the parent's plane may hold more panes
                 break
         return out
+
+
+class _Screen:
+    """Whether the points behind a candidate pane are so clearly real that it cannot be a
+    pane of a front, told from a sample before its type checks and its full decision.
+
+    A candidate is no pane when fewer than half of the points decided behind it are
+    phantoms (see :meth:`PerPointRule.further_panes`). Each point's evidence is its own
+    (where its reflection lands, what the sensor saw in its direction, its brightness), so
+    the share over :func:`screen_sample`'s points estimates the share over all. Per type
+    (asked before the type is known, and after), the candidate is dropped when the share of
+    the sample lies below one half by more than :func:`share_margin`: a pane of share one
+    half or more is dropped with a chance below ``SCREEN_RISK``. A candidate with no more
+    points behind it than the sample is never dropped here (its full decision is cheap).
+    """
+
+    def __init__(self, rule: PerPointRule, rect: Rectangle, behind: NDArray[np.intp]) -> None:
+        self.rule, self.rect = rule, rect
+        self.sample: NDArray[np.intp] | None = None
+        if behind.size > SCREEN_POINTS:
+            scan = rule.cands.scan
+            pick = screen_sample(scan.xyz[behind], scan.intensity[behind], SCREEN_POINTS)
+            self.sample = behind[pick]
+        self._real: dict[ObjectType, bool] = {}
+
+    def real_as(self, kind: ObjectType) -> bool:
+        """Whether the sample says: no pane, were the candidate of this type."""
+        if self.sample is None:
+            return False
+        if kind not in self._real:
+            d = self.rule.decision(self.rect, self.sample, kind)
+            n_decided = int(np.count_nonzero(d.geometry))
+            self._real[kind] = d.phantom_share < 0.5 - share_margin(n_decided)
+        return self._real[kind]
