@@ -436,7 +436,7 @@ def decide_behind(
             np.zeros(0, np.bool_), np.zeros(0), np.zeros(0), empty_i, empty_i, empty_i, 0.5
         )
     q = plane.reflect(xyz)
-    rng, nbr_r, nbr_i = sight.look(q, cfg.sight_spacings, cfg.sight_neighbours)
+    rng = np.linalg.norm(q - sight.origin, axis=1)  # as ``sight.look`` measures it
     tol = landing_tolerance(rng, cfg, sensor)
     # Only distances up to the near-miss bound are read below.
     bound = cfg.miss_factor * tol
@@ -450,7 +450,13 @@ def decide_behind(
         geometry, lands, by_brightness = _glass_geometry(
             plane, xyz, intensity, target, room, cfg, checks, sensor
         )
+        # The returns in a reflected point's direction are read only by the intensity cue,
+        # which only a landing point can have: most points behind glass do not land.
+        ask = np.flatnonzero(lands)
+        _, nbr_r, nbr_i = sight.look(q[ask], cfg.sight_spacings, cfg.sight_neighbours)
     else:
+        ask = np.arange(n)
+        _, nbr_r, nbr_i = sight.look(q, cfg.sight_spacings, cfg.sight_neighbours)
         found = np.isfinite(nbr_r)
         nearest = np.where(found, nbr_r, np.inf).min(axis=1)
         farthest = np.where(found, nbr_r, -np.inf).max(axis=1)
@@ -470,17 +476,18 @@ def decide_behind(
 
     intensity_cue = np.zeros(n, np.int8)
     limit = brighter_limit(kind, cfg, sensor)
-    if limit is not None:
+    if limit is not None and ask.size:
         # The source: the return in the reflected point's direction nearest to it in range.
-        gap = np.abs(np.nan_to_num(nbr_r, nan=np.inf) - rng[:, None])
+        rows = np.arange(ask.size)
+        gap = np.abs(np.nan_to_num(nbr_r, nan=np.inf) - rng[ask, None])
         best = np.argmin(gap, axis=1)
-        src_gap = gap[np.arange(n), best]
-        src_i = nbr_i[np.arange(n), best]
-        known = lands & (src_gap <= tol) & np.isfinite(src_i)
-        own = range_free(intensity, np.linalg.norm(xyz - origin, axis=1), sensor)
-        source = range_free(src_i, nbr_r[np.arange(n), best], sensor)
+        src_gap = gap[rows, best]
+        src_i = nbr_i[rows, best]
+        known = lands[ask] & (src_gap <= tol[ask]) & np.isfinite(src_i)
+        own = range_free(intensity[ask], np.linalg.norm(xyz[ask] - origin, axis=1), sensor)
+        source = range_free(src_i, nbr_r[rows, best], sensor)
         brighter = known & (own > limit * np.nan_to_num(source, nan=np.inf))
-        intensity_cue[brighter] = REAL
+        intensity_cue[ask[brighter]] = REAL
 
     decided = geometry != NONE
     # The share counts a landing too bright for a reflection as real: behind glass whose
