@@ -1,0 +1,182 @@
+"""Further panes' pre-screen and the per-scan sharing of the decision behind a plane, against
+answers computed by hand or by brute force."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+import pytest
+
+from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
+from reflectfilter.labels import ObjectType
+from reflectfilter.prefilter.behind import REAL, BehindDecision, SightLines, decide_behind
+from reflectfilter.prefilter.checks import IcpTarget
+from reflectfilter.prefilter.decision import (
+    SCREEN_POINTS,
+    _Screen,
+    screen_sample,
+    share_margin,
+)
+from reflectfilter.prefilter.type_cues import RoomSight
+from reflectfilter.spatial.geometry import Plane
+
+RNG = np.random.default_rng(7)
+
+
+def test_share_margin_is_hoeffdings_bound() -> None:
+    # sqrt(ln(1 / 1e-4) / (2 · 512)) = sqrt(9.2103 / 1024) = 0.09484
+    assert share_margin(512) == pytest.approx(0.09484, abs=1e-5)
+    # sqrt(ln(100) / 200) = sqrt(4.6052 / 200) = 0.15174
+    assert share_margin(100, risk=0.01) == pytest.approx(0.15174, abs=1e-5)
+    assert share_margin(0) == float("inf")
+
+
+def test_share_margin_bounds_the_chance_of_a_low_sample() -> None:
+    """Drawn without replacement from 2000 points, half of them phantoms, 100 at a time: a
+    share below 0.5 − margin must come up in at most ``risk`` of the draws."""
+    population = np.arange(2000) < 1000
+    risk = 0.05
+    low = 0
+    draws = 4000
+    for _ in range(draws):
+        share = population[RNG.choice(2000, 100, replace=False)].mean()
+        low += share < 0.5 - share_margin(100, risk)
+    assert low / draws <= risk
+
+
+def test_screen_sample_is_bounded_and_free_of_the_points_order() -> None:
+    xyz = RNG.normal(size=(5000, 3)) * 3.0
+    intensity = RNG.uniform(0, 100, 5000).astype(np.float32)
+    pick = screen_sample(xyz, intensity, 512)
+    assert pick.size == 512 and np.unique(pick).size == 512
+    assert (np.diff(pick) > 0).all()
+    order = RNG.permutation(5000)
+    again = order[screen_sample(xyz[order], intensity[order], 512)]
+    assert sorted(again.tolist()) == pick.tolist()
+    # Fewer points than the sample: all of them.
+    assert screen_sample(xyz[:100], intensity[:100], 512).tolist() == list(range(100))
+
+
+def test_screen_sample_draws_evenly() -> None:
+    """A quarter of the points on one side: about a quarter of the sample (the binomial
+    standard error at 512 is 0.019; 0.06 is three of it)."""
+    xyz = RNG.uniform(0.0, 4.0, size=(40000, 3))
+    pick = screen_sample(xyz, np.ones(40000, np.float32), 512)
+    assert abs(float(np.mean(xyz[pick, 0] < 1.0)) - 0.25) < 0.06
+    # A regular grid (bits that differ little between points) too.
+    g = np.arange(40) * 0.05
+    grid = np.array(np.meshgrid(g, g, g)).reshape(3, -1).T
+    pick = screen_sample(grid, np.ones(len(grid), np.float32), 512)
+    assert abs(float(np.mean(grid[pick, 2] < 0.5)) - 0.25) < 0.06
+
+
+def _fake_rule(xyz: np.ndarray, phantom: np.ndarray, decided: np.ndarray) -> Any:
+    """A rule whose decision of any points is the given truth per point (phantom or not,
+    decided or not), as the real one decides each point on its own evidence."""
+
+    def decision(rect: object, behind: np.ndarray, kind: ObjectType) -> BehindDecision:
+        geometry = np.where(decided[behind], np.where(phantom[behind], 1, -1), 0).astype(np.int8)
+        dec = geometry != 0
+        share = float(np.mean(geometry[dec] > 0)) if dec.any() else 0.5
+        z = np.zeros(behind.size)
+        zi = np.zeros(behind.size, np.int8)
+        return BehindDecision(geometry > 0, z, z, geometry, zi, zi, share)
+
+    scan = SimpleNamespace(xyz=xyz, intensity=np.ones(len(xyz), np.float32))
+    return SimpleNamespace(cands=SimpleNamespace(scan=scan), decision=decision)
+
+
+@pytest.mark.parametrize(
+    ("share", "dropped"),
+    [(0.0, True), (0.2, True), (0.3, True), (0.45, False), (0.5, False), (0.9, False)],
+)
+def test_screen_drops_only_candidates_clearly_below_one_half(share: float, dropped: bool) -> None:
+    """4000 points behind, all decided, a given share of phantoms (which ones drawn at
+    random): the margin at 512 decided points is 0.095, so 0.3 is dropped and 0.45 is not."""
+    n = 4000
+    xyz = RNG.normal(size=(n, 3))
+    phantom = np.zeros(n, np.bool_)
+    phantom[RNG.choice(n, int(share * n), replace=False)] = True
+    screen = _Screen(_fake_rule(xyz, phantom, np.ones(n, np.bool_)), object(), np.arange(n))
+    assert screen.real_as(ObjectType.GLASS) is dropped
+    assert screen.real_as(ObjectType.MIRROR) is dropped
+
+
+def test_screen_keeps_candidates_with_few_points_or_little_evidence() -> None:
+    n = 4000
+    xyz = RNG.normal(size=(n, 3))
+    real = np.zeros(n, np.bool_)
+    # No more points than the sample: decided in full, never screened.
+    small = _Screen(_fake_rule(xyz, real, np.ones(n, np.bool_)), object(), np.arange(SCREEN_POINTS))
+    assert not small.real_as(ObjectType.GLASS)
+    # All real, but only ~1 % decided (5 of the sample): the margin (0.48) is too wide.
+    decided = np.zeros(n, np.bool_)
+    decided[RNG.choice(n, 40, replace=False)] = True
+    sparse = _Screen(_fake_rule(xyz, real, decided), object(), np.arange(n))
+    assert not sparse.real_as(ObjectType.GLASS)
+
+
+def test_sight_lines_look_against_brute_force() -> None:
+    """The returns in a direction, from the grid shared by every call: as the k nearest
+    directions within the radius found by comparing every pair."""
+    origin = np.array([0.5, -0.2, 0.1])
+    xyz = origin + RNG.normal(size=(3000, 3)) * RNG.uniform(1.0, 8.0, size=(3000, 1))
+    intensity = RNG.uniform(1, 50, 3000).astype(np.float32)
+    sensor = SensorProfile()
+    sight = SightLines(xyz, intensity, origin, sensor)
+    queries = origin + RNG.normal(size=(200, 3)) * 4.0
+    spacings, k = 40.0, 5
+    radius = spacings * sensor.beam_step
+    rays = xyz - origin
+    dirs = rays / np.linalg.norm(rays, axis=1)[:, None]
+    for _ in range(2):  # the second call reuses the grid
+        rng, ranges, bright = sight.look(queries, spacings, k)
+        for i, q in enumerate(queries):
+            d = (q - origin) / np.linalg.norm(q - origin)
+            chord = np.linalg.norm(dirs - d, axis=1)
+            near = np.argsort(chord, kind="stable")[:k]
+            near = near[chord[near] < radius]
+            assert rng[i] == pytest.approx(np.linalg.norm(q - origin))
+            want_r = np.linalg.norm(rays[near], axis=1)
+            np.testing.assert_allclose(ranges[i, : near.size], want_r)
+            np.testing.assert_allclose(bright[i, : near.size], intensity[near])
+            assert np.isnan(ranges[i, near.size :]).all()
+
+
+def test_behind_glass_the_intensity_cue_falls_on_the_landing_points() -> None:
+    """Glass x = 5, a wall x = 2 (raw amplitude 100 at 2 m) in front: points at x = 8 land on
+    it, those at z = 3 land nowhere. Of the landing ones, the one as bright as (1 − R)² of its
+    source (range taken out) is real by its brightness, the one as dim as R² is not; the
+    points that land nowhere carry no brightness cue, whatever their brightness."""
+    plane = Plane(np.array([-1.0, 0.0, 0.0]), 5.0)
+    g = np.arange(-1.0, 1.0 + 1e-9, 0.02)
+    yy, zz = np.meshgrid(g, g)
+    room = np.c_[np.full(yy.size, 2.0), yy.ravel(), zz.ravel()]
+    room_i = np.full(len(room), 100.0, np.float32)
+    sensor = SensorProfile()
+    white_at_2 = 5270 / 4 + 2020
+    white_at_8 = 5270 / 64 + 2020
+    same = 100 / white_at_2 * white_at_8
+    r = 0.3
+    behind = np.array([[8.0, 0.0, 3.0], [8.0, 0.3, 0.0], [8.0, 0.0, 0.0], [8.0, 0.2, 3.0]])
+    intensity = np.array([same, (1 - r) ** 2 * same, r**2 * same, same], np.float32)
+    origin = np.zeros(3)
+    d = decide_behind(
+        plane,
+        origin,
+        behind,
+        intensity,
+        np.arange(4),
+        IcpTarget(room, 0.01),
+        SightLines(room, room_i, origin, sensor),
+        BehindConfig(),
+        sensor,
+        ObjectType.GLASS,
+        RoomSight.of(room, room_i, origin),
+        CheckConfig(),
+    )
+    assert d.geometry.tolist()[1:3] == [1, 1]
+    assert d.intensity.tolist() == [0, REAL, 0, 0]
+    assert d.phantom.tolist()[1:3] == [False, True]
