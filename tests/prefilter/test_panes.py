@@ -11,7 +11,13 @@ import pytest
 
 from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
 from reflectfilter.labels import ObjectType
-from reflectfilter.prefilter.behind import REAL, BehindDecision, SightLines, decide_behind
+from reflectfilter.prefilter.behind import (
+    REAL,
+    BehindDecision,
+    SightLines,
+    _Landings,
+    decide_behind,
+)
 from reflectfilter.prefilter.checks import IcpTarget
 from reflectfilter.prefilter.decision import (
     SCREEN_POINTS,
@@ -180,3 +186,28 @@ def test_behind_glass_the_intensity_cue_falls_on_the_landing_points() -> None:
     assert d.geometry.tolist()[1:3] == [1, 1]
     assert d.intensity.tolist() == [0, REAL, 0, 0]
     assert d.phantom.tolist()[1:3] == [False, True]
+
+
+def test_landings_asked_once_answer_the_same_points_again() -> None:
+    """Room points at x = 0 and x = 1 on the axis: the distances from x = 0.3 and x = 5 are
+    0.3 and 4 (exact up to the bound 0.5: the far one only beyond it)."""
+    room = np.array([[0.0, 0, 0], [1.0, 0, 0]])
+    target = IcpTarget(room, 0.001)
+    q = np.array([[0.3, 0, 0], [5.0, 0, 0]])
+    landings = _Landings(q, target)
+    first = landings.ask(np.full(2, 0.5))
+    assert first[0] == pytest.approx(0.3) and first[1] > 0.5
+    calls: list[int] = []
+    ask = target.nearest_distance
+
+    def counted(points: np.ndarray, upper: Any = None) -> np.ndarray:
+        calls.append(len(points))
+        return ask(points, upper)
+
+    target.nearest_distance = counted  # type: ignore[method-assign]
+    again = landings.nearest(q.copy(), np.full(2, 0.4))
+    assert again[0] == pytest.approx(0.3) and again[1] > 0.4 and calls == []
+    # A farther bound, or other points: asked of the room.
+    assert landings.nearest(q, np.full(2, 5.0))[1] == pytest.approx(4.0)
+    assert landings.nearest(q[::-1].copy(), np.full(2, 0.4))[1] == pytest.approx(0.3)
+    assert calls == [2, 2]
