@@ -16,6 +16,7 @@ from reflectfilter.prefilter.behind import (
     BehindDecision,
     SightLines,
     _Landings,
+    continues_surface,
     decide_behind,
 )
 from reflectfilter.prefilter.checks import IcpTarget
@@ -211,3 +212,34 @@ def test_landings_asked_once_answer_the_same_points_again() -> None:
     assert landings.nearest(q, np.full(2, 5.0))[1] == pytest.approx(4.0)
     assert landings.nearest(q[::-1].copy(), np.full(2, 0.4))[1] == pytest.approx(0.3)
     assert calls == [2, 2]
+
+
+def test_continuing_surface_asks_the_room_only_where_the_fit_does_not_settle_it() -> None:
+    """Glass x = 5; in front, a side wall y = 1.5 and a floor z = -1 (both perpendicular to
+    it) and a wall x = 2 parallel to it. (7, 1.5, 0.2) continues the side wall (a plane fits
+    at its reflection); (7, 1.5, -1) lies on the edge where no plane fits, but the room goes
+    on from its reflection straight to the plane; (8, 0.1, 0.5) mirrors onto the parallel
+    wall, 2 · 3 m off any continuation. The room is asked about the samples towards the
+    plane of the last two only (4 each)."""
+    plane = Plane(np.array([-1.0, 0.0, 0.0]), 5.0)
+    g = np.arange(-1.0, 1.0 + 1e-9, 0.02)
+    yy, zz = np.meshgrid(g, g)
+    ahead = np.c_[np.full(yy.size, 2.0), yy.ravel(), zz.ravel()]
+    xx, zz = np.meshgrid(np.arange(0.0, 4.9 + 1e-9, 0.02), g)
+    side = np.c_[xx.ravel(), np.full(xx.size, 1.5), zz.ravel()]
+    xx, yy = np.meshgrid(np.arange(0.0, 4.9, 0.02), np.arange(-1.0, 1.5 + 1e-9, 0.02))
+    floor = np.c_[xx.ravel(), yy.ravel(), np.full(xx.size, -1.0)]
+    room = np.vstack([ahead, side, floor])
+    pts = np.array([[7.0, 1.5, 0.2], [7.0, 1.5, -1.0], [8.0, 0.1, 0.5]])
+    target = IcpTarget(room, 0.01)
+    asked: list[int] = []
+
+    def nearest(points: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        asked.append(len(points))
+        return target.nearest_distance(points, upper)
+
+    cfg = BehindConfig()
+    q = plane.reflect(pts)
+    got = continues_surface(plane, pts, q, np.full(3, 0.1), room, cfg, nearest=nearest)
+    assert got.tolist() == [True, True, False]
+    assert asked == [2 * cfg.continue_samples]

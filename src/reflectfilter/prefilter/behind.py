@@ -184,14 +184,16 @@ def continues_surface(
     off = 2.0 * depth * np.abs(m @ plane.normal)
     slack = 2.0 * depth * np.sin(np.deg2rad(cfg.continue_angle_deg))
     out: NDArray[np.bool_] = planar & (off <= np.maximum(tol, slack))
-    if nearest is not None and q.shape[0]:
+    # The room asked only where the fitted surface does not already say so.
+    ask = np.flatnonzero(~out)
+    if nearest is not None and ask.size:
         k = cfg.continue_samples
         f = np.arange(1, k + 1) / (k + 1)
-        h = plane.signed_distance(q)  # in front of the plane: towards it is −normal
-        x = q[:, None, :] - (f[None, :] * h[:, None])[:, :, None] * plane.normal
-        t = np.repeat(tol, k)
+        h = plane.signed_distance(q[ask])  # in front of the plane: towards it is −normal
+        x = q[ask, None, :] - (f[None, :] * h[:, None])[:, :, None] * plane.normal
+        t = np.repeat(tol[ask], k)
         on_room = (nearest(x.reshape(-1, 3), t) <= t).reshape(-1, k)
-        out |= on_room.mean(axis=1) >= 0.5
+        out[ask] = on_room.mean(axis=1) >= 0.5
     return out
 
 
