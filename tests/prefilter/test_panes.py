@@ -18,6 +18,7 @@ from reflectfilter.prefilter.behind import (
     _Landings,
     continues_surface,
     decide_behind,
+    surface_normals,
 )
 from reflectfilter.prefilter.checks import IcpTarget
 from reflectfilter.prefilter.decision import (
@@ -243,3 +244,27 @@ def test_continuing_surface_asks_the_room_only_where_the_fit_does_not_settle_it(
     got = continues_surface(plane, pts, q, np.full(3, 0.1), room, cfg, nearest=nearest)
     assert got.tolist() == [True, True, False]
     assert asked == [2 * cfg.continue_samples]
+
+
+def test_surface_normals_with_mixed_radii_against_brute_force() -> None:
+    """A floor z = 0 and a wall x = 2; queries near and far with radii from 0.1 to 1.5 m
+    (asked in bands): each normal as fitted to its own nearest room points within its own
+    radius, found by comparing every pair."""
+    g = np.arange(0.0, 4.0, 0.05)
+    xx, yy = np.meshgrid(g, g)
+    floor = np.c_[xx.ravel(), yy.ravel(), np.zeros(xx.size)]
+    zz, yy = np.meshgrid(np.arange(0.05, 1.0, 0.05), g)
+    wall = np.c_[np.full(zz.size, 2.0), yy.ravel(), zz.ravel()]
+    room = np.vstack([floor, wall]) + RNG.normal(scale=0.003, size=(len(floor) + len(wall), 3))
+    q = np.c_[RNG.uniform(0.2, 3.8, 60), RNG.uniform(0.2, 3.8, 60), np.zeros(60)]
+    radius = np.geomspace(0.1, 1.5, 60)
+    min_points = 6
+    normal, planar = surface_normals(q, radius, room, min_points)
+    for i in range(60):
+        d = np.linalg.norm(room - q[i], axis=1)
+        near = np.argsort(d, kind="stable")[: 4 * min_points]
+        near = near[d[near] <= radius[i]]
+        pts = room[near] - room[near].mean(axis=0)
+        w, v = np.linalg.eigh(pts.T @ pts)
+        assert planar[i] == (near.size >= min_points and w[0] < 0.2 * w[1])
+        assert abs(normal[i] @ v[:, 0]) == pytest.approx(1.0, abs=1e-6)

@@ -126,7 +126,16 @@ def surface_normals(
     n = q.shape[0]
     if n == 0 or room.shape[0] == 0:
         return np.zeros((n, 3)), np.zeros(n, np.bool_)
-    dist, idx = nearest_within(q, room, float(radius.max()), 4 * min_points)
+    k = 4 * min_points
+    dist = np.empty((n, k))
+    idx = np.empty((n, k), np.int64)
+    # The search's cells are as wide as its radius: the queries asked in bands of radii
+    # within a factor of two, so that a few far points (wide tolerances) do not widen the
+    # cells of all. The k nearest within a wider radius, cut to a point's own, are its own.
+    band = np.floor(np.log2(radius / radius.min())).astype(np.int64)
+    for b in np.unique(band):
+        sel = np.flatnonzero(band == b)
+        dist[sel], idx[sel] = nearest_within(q[sel], room, float(radius[sel].max()), k)
     near = dist <= radius[:, None]
     count = near.sum(axis=1)
     pts = room[np.where(near, idx, 0)]
