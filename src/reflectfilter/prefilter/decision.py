@@ -326,7 +326,8 @@ class PerPointRule:
                 if own.size < cfg.checks.min_points:
                     continue
                 screen = _Screen(self, rect, split.behind)
-                if screen.real_as(ObjectType.GLASS) and screen.real_as(ObjectType.MIRROR):
+                # The cheaper sample first: a mirror's decision has no type test to run.
+                if screen.real_as(ObjectType.MIRROR) and screen.real_as(ObjectType.GLASS):
                     continue
                 checks = analyze_object_type(
                     scan, rect, split.surface, split.behind_measured, self.target, cfg
