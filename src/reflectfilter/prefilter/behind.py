@@ -79,9 +79,10 @@ from numpy.typing import NDArray
 from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.checks import IcpTarget
+from reflectfilter.prefilter.continuation import continues_surface, surface_normals
 from reflectfilter.prefilter.type_cues import RoomSight, reflect_and_look
 from reflectfilter.spatial.geometry import FloatArray, Plane
-from reflectfilter.spatial.nearest import nearest_within
+from reflectfilter.spatial.sight import DirectionGrid
 
 #: Evidence values: for a phantom, none, for a real surface.
 PHANTOM, NONE, REAL = 1, 0, -1
@@ -113,84 +114,6 @@ def lands_on_room(
     q = plane.reflect(xyz)
     tol = landing_tolerance(np.linalg.norm(q - origin, axis=1), cfg, sensor)
     out: NDArray[np.bool_] = target.nearest_distance(q, tol) <= tol
-    return out
-
-
-def surface_normals(
-    q: FloatArray, radius: FloatArray, room: FloatArray, min_points: int
-) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """The unit normal of the ``room`` surface at each point ``q``, fitted (least squares) to
-    the room points within ``radius`` of it, and whether they span a plane (at least
-    ``min_points``, not a line of samples)."""
-    n = q.shape[0]
-    if n == 0 or room.shape[0] == 0:
-        return np.zeros((n, 3)), np.zeros(n, np.bool_)
-    dist, idx = nearest_within(q, room, float(radius.max()), 4 * min_points)
-    near = dist <= radius[:, None]
-    count = near.sum(axis=1)
-    pts = room[np.where(near, idx, 0)]
-    w = near[:, :, None].astype(np.float64)
-    centre = (pts * w).sum(axis=1) / np.maximum(count, 1)[:, None]
-    d = (pts - centre[:, None, :]) * w
-    evals, evecs = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
-    # A plane: the smallest spread well below the other two (not a line of samples).
-    planar: NDArray[np.bool_] = (count >= min_points) & (evals[:, 0] < 0.2 * evals[:, 1])
-    normal: FloatArray = evecs[:, :, 0]
-    return normal, planar
-
-
-def continues_surface(
-    plane: Plane,
-    xyz: FloatArray,
-    q: FloatArray,
-    tol: FloatArray,
-    room: FloatArray,
-    cfg: BehindConfig,
-    normals: tuple[FloatArray, NDArray[np.bool_]] | None = None,
-    nearest: Callable[[FloatArray, FloatArray], FloatArray] | None = None,
-) -> NDArray[np.bool_]:
-    """Whether each point ``xyz`` behind ``plane`` lies on the room's surface at its
-    reflection ``q``, continued through the plane.
-
-    The surface's normal ``m`` is fitted (least squares) to the ``room`` points within
-    ``continue_tolerances`` × ``tol`` of ``q``. The point lies ``2 h |m · n|`` off that
-    surface's plane, ``h`` its depth behind the pane and ``n`` the pane's normal: it continues
-    the surface when that is within ``tol``, or ``m`` lies within ``continue_angle_deg`` of
-    the pane's plane. False where fewer than ``continue_min_points`` points are near or they
-    do not span a plane (a line of samples). ``normals``: :func:`surface_normals` at ``q``,
-    if known. With ``nearest(points, upper)`` (the distance to the nearest room point) the
-    room is also asked whether it goes on from ``q`` straight towards the plane: where at
-    least half of ``continue_samples`` places evenly between them lie within ``tol`` of a room
-    point, the point continues it too. That holds where no plane fits or the fit takes in
-    another surface: an edge or corner of the room (a corridor's edges run through the pane
-    as its walls do). Fails where the room is not sampled between ``q`` and the pane
-    (hidden from the sensor, sampled sparser than ``tol``).
-
-    >>> plane = Plane(np.array([-1.0, 0, 0]), 5.0)  # x = 5
-    >>> g = np.arange(0.0, 1.0, 0.05)
-    >>> side = np.array([[x, 1.0, z] for x in g + 2.5 for z in g])  # a wall y = 1
-    >>> back = np.array([[4.0, y, z] for y in g for z in g])  # a wall x = 4
-    >>> pts = np.array([[7.0, 1.0, 0.5], [6.0, 0.5, 0.5]])  # reflected: on y = 1, on x = 4
-    >>> q = plane.reflect(pts)
-    >>> continues_surface(plane, pts, q, np.full(2, 0.1), np.vstack([side, back]),
-    ...                   BehindConfig()).tolist()
-    [True, False]
-    """
-    if normals is None:
-        normals = surface_normals(q, cfg.continue_tolerances * tol, room, cfg.continue_min_points)
-    m, planar = normals
-    depth = np.abs(plane.signed_distance(xyz))
-    off = 2.0 * depth * np.abs(m @ plane.normal)
-    slack = 2.0 * depth * np.sin(np.deg2rad(cfg.continue_angle_deg))
-    out: NDArray[np.bool_] = planar & (off <= np.maximum(tol, slack))
-    if nearest is not None and q.shape[0]:
-        k = cfg.continue_samples
-        f = np.arange(1, k + 1) / (k + 1)
-        h = plane.signed_distance(q)  # in front of the plane: towards it is −normal
-        x = q[:, None, :] - (f[None, :] * h[:, None])[:, :, None] * plane.normal
-        t = np.repeat(tol, k)
-        on_room = (nearest(x.reshape(-1, 3), t) <= t).reshape(-1, k)
-        out |= on_room.mean(axis=1) >= 0.5
     return out
 
 
@@ -250,6 +173,9 @@ class SightLines:
         self._intensity: FloatArray = rays[2]
         self.origin = origin
         self.step = sensor.beam_step
+        #: The directions on a grid per search radius, built on first use: every plane of
+        #: the scan asks the same returns.
+        self._grids: dict[float, DirectionGrid] = {}
 
     def look(
         self, points: FloatArray, spacings: float, k: int
@@ -262,9 +188,12 @@ class SightLines:
         if not (self.directions.shape[0] and n):
             return rng, np.full((n, k), np.nan), np.full((n, k), np.nan)
         dirs = rays / np.maximum(rng, 1e-12)[:, None]
-        # Chord of a small angle ≈ the angle. Only the directions near the queries are
-        # searched (a grid built per call): queries are few, returns many.
-        _, idx = nearest_within(dirs, self.directions, spacings * self.step, k)
+        # Chord of a small angle ≈ the angle.
+        radius = spacings * self.step
+        grid = self._grids.get(radius)
+        if grid is None:
+            grid = self._grids[radius] = DirectionGrid(self.directions, radius)
+        idx, _ = grid.look(dirs, self._ranges[:-1], k)
         return rng, self._ranges[idx], self._intensity[idx]
 
 
@@ -357,10 +286,13 @@ def _glass_geometry(
     cfg: BehindConfig,
     checks: CheckConfig,
     sensor: SensorProfile,
+    nearest: Callable[[FloatArray, FloatArray], FloatArray] | None = None,
 ) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_]]:
     """The geometric evidence behind glass (see the module text), which points land, and
-    which landings count only by their brightness (on a continuing surface)."""
-    r = reflect_and_look(plane, xyz, room, target.nearest_distance, checks, sensor)
+    which landings count only by their brightness (on a continuing surface). ``nearest``:
+    the distance to the room, if not ``target.nearest_distance``."""
+    ask = target.nearest_distance if nearest is None else nearest
+    r = reflect_and_look(plane, xyz, room, ask, checks, sensor)
     geometry = np.zeros(xyz.shape[0], np.int8)
     geometry[r.lands] = PHANTOM
     by_brightness = np.zeros(xyz.shape[0], np.bool_)
@@ -399,6 +331,40 @@ def _glass_geometry(
     return geometry, r.lands, by_brightness & ~contradicted
 
 
+class _Landings:
+    """The distances from the reflected points ``q`` to the room, asked of the room once: a
+    later question about the same points up to no farther a bound is answered from the
+    first (distances exact up to a bound, as :meth:`IcpTarget.nearest_distance` gives them;
+    beyond it only known to lie beyond)."""
+
+    def __init__(self, q: FloatArray, target: IcpTarget) -> None:
+        self.q, self.target = q, target
+        self.distance: FloatArray | None = None
+        self.bound: FloatArray | None = None
+
+    def ask(self, bound: FloatArray) -> FloatArray:
+        """The distances, exact up to ``bound`` (one a point)."""
+        n = self.q.shape[0]
+        self.bound = np.broadcast_to(np.asarray(bound, np.float64), (n,))
+        d = self.target.nearest_distance(self.q, self.bound) if self.target.n_points else None
+        self.distance = np.full(n, np.inf) if d is None else d
+        return self.distance
+
+    def nearest(self, points: FloatArray, upper: FloatArray) -> FloatArray:
+        """As ``target.nearest_distance(points, upper)``; from the first answer where these
+        are its points and no bound exceeds its own."""
+        distance, bound = self.distance, self.bound
+        if (
+            distance is not None
+            and bound is not None
+            and points.shape == self.q.shape
+            and bool(np.all(np.broadcast_to(upper, bound.shape) <= bound))
+            and np.array_equal(points, self.q)
+        ):
+            return distance.copy()
+        return self.target.nearest_distance(points, upper)
+
+
 def decide_behind(
     plane: Plane,
     origin: FloatArray,
@@ -429,21 +395,35 @@ def decide_behind(
             np.zeros(0, np.bool_), np.zeros(0), np.zeros(0), empty_i, empty_i, empty_i, 0.5
         )
     q = plane.reflect(xyz)
-    rng, nbr_r, nbr_i = sight.look(q, cfg.sight_spacings, cfg.sight_neighbours)
+    rng = np.linalg.norm(q - sight.origin, axis=1)  # as ``sight.look`` measures it
     tol = landing_tolerance(rng, cfg, sensor)
     # Only distances up to the near-miss bound are read below.
     bound = cfg.miss_factor * tol
-    landing = target.nearest_distance(q, bound) if target.n_points else np.full(n, np.inf)
+    glass_test = kind is ObjectType.GLASS and room is not None and checks is not None
+    landings = _Landings(q, target)
+    if glass_test:
+        assert room is not None and checks is not None
+        # The type test asks the same reflected points up to its own bound: one question.
+        own = checks.miss_factor * np.maximum(
+            checks.land_distance, checks.land_spacings * rng * sensor.beam_step
+        )
+        bound = np.maximum(bound, own)
+    landing = landings.ask(bound)
     lands = landing <= tol
     geometry = np.zeros(n, np.int8)
     by_brightness = np.zeros(n, np.bool_)
-    glass_test = kind is ObjectType.GLASS and room is not None and checks is not None
     if glass_test:
         assert room is not None and checks is not None
         geometry, lands, by_brightness = _glass_geometry(
-            plane, xyz, intensity, target, room, cfg, checks, sensor
+            plane, xyz, intensity, target, room, cfg, checks, sensor, landings.nearest
         )
+        # The returns in a reflected point's direction are read only by the intensity cue,
+        # which only a landing point can have: most points behind glass do not land.
+        ask = np.flatnonzero(lands)
+        _, nbr_r, nbr_i = sight.look(q[ask], cfg.sight_spacings, cfg.sight_neighbours)
     else:
+        ask = np.arange(n)
+        _, nbr_r, nbr_i = sight.look(q, cfg.sight_spacings, cfg.sight_neighbours)
         found = np.isfinite(nbr_r)
         nearest = np.where(found, nbr_r, np.inf).min(axis=1)
         farthest = np.where(found, nbr_r, -np.inf).max(axis=1)
@@ -463,17 +443,18 @@ def decide_behind(
 
     intensity_cue = np.zeros(n, np.int8)
     limit = brighter_limit(kind, cfg, sensor)
-    if limit is not None:
+    if limit is not None and ask.size:
         # The source: the return in the reflected point's direction nearest to it in range.
-        gap = np.abs(np.nan_to_num(nbr_r, nan=np.inf) - rng[:, None])
+        rows = np.arange(ask.size)
+        gap = np.abs(np.nan_to_num(nbr_r, nan=np.inf) - rng[ask, None])
         best = np.argmin(gap, axis=1)
-        src_gap = gap[np.arange(n), best]
-        src_i = nbr_i[np.arange(n), best]
-        known = lands & (src_gap <= tol) & np.isfinite(src_i)
-        own = range_free(intensity, np.linalg.norm(xyz - origin, axis=1), sensor)
-        source = range_free(src_i, nbr_r[np.arange(n), best], sensor)
+        src_gap = gap[rows, best]
+        src_i = nbr_i[rows, best]
+        known = lands[ask] & (src_gap <= tol[ask]) & np.isfinite(src_i)
+        own = range_free(intensity[ask], np.linalg.norm(xyz[ask] - origin, axis=1), sensor)
+        source = range_free(src_i, nbr_r[rows, best], sensor)
         brighter = known & (own > limit * np.nan_to_num(source, nan=np.inf))
-        intensity_cue[brighter] = REAL
+        intensity_cue[ask[brighter]] = REAL
 
     decided = geometry != NONE
     # The share counts a landing too bright for a reflection as real: behind glass whose
