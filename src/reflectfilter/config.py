@@ -178,6 +178,11 @@ class CheckConfig(_Section):
     :mod:`reflectfilter.prefilter.checks`)."""
 
     intensity_factor_threshold: float = Field(0.55, gt=0)
+    #: The weighted vote reads a raw sensor's mean intensity factor by what the object's own
+    #: echo is (``checks.surface_echo_reading``): above this, mirror; below, glass.
+    #: ``false``: Eq. 2's reading in the weighted vote too.
+    echo_reading: bool = True
+    echo_factor_threshold: float = Field(1.0, gt=0)
     icp_max_translation: float = Field(0.6, gt=0)
     #: Read but unused in the authors' code; here it is applied (radians → degrees: 10°).
     icp_max_rotation_deg: float = Field(10.0, gt=0, le=180)
@@ -200,6 +205,12 @@ class CheckConfig(_Section):
     refine_plane: bool = True
     refine_max_angle_deg: float = Field(5.0, ge=0)
     refine_max_offset: float = Field(0.1, ge=0)
+    #: Where the fitted plane leaves the reflection geometry test undecided or voting glass,
+    #: it is run again on the plane the reflected points measure (registered onto the room,
+    #: ``checks.registered_plane``) if that lies within this angle of the fitted plane: the
+    #: dev split's small mirrors are fitted up to 7° off from their echoes.
+    cue_registered_plane: bool = True
+    cue_plane_max_angle_deg: float = Field(8.0, ge=0, le=45)
     #: Then once more, point-to-plane, with the phantoms whose reflection lands on the room.
     refine_on_surfaces: bool = True
     #: Voxel size of the ICP target (the valid points), for speed.

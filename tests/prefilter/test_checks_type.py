@@ -22,7 +22,10 @@ from reflectfilter.prefilter.checks import (
     CheckResult,
     IcpTarget,
     check_weights,
+    mean_intensity_factor,
     reflection_checks,
+    registered_plane,
+    surface_echo_reading,
     vote,
 )
 from reflectfilter.prefilter.type_cues import RoomSight, reflect_and_look, reflection_geometry
@@ -216,3 +219,75 @@ def test_hidden_counts_only_where_the_ray_from_the_plane_crosses_a_seen_surface(
     r = reflect_and_look(plane, plane.reflect(sources), sight, target.nearest_distance, cfg, sensor)
     assert r.hidden.tolist() == [True, False]
     assert not r.lands.any() and not r.free.any()
+
+
+def _tilted_mirror(deg: float) -> tuple[analytic.AnalyticScan, Plane, Plane, IcpTarget]:
+    """The mirror scene, its true plane, that plane turned by ``deg`` about the mirror's
+    horizontal axis (as a plane fitted to a small mirror's few echoes comes out), and the
+    room as the target."""
+    scene = analytic.mirror_scene()
+    r = scene.rect
+    true = Plane(r.normal, -float(r.normal @ r.centre)).facing(scene.scan.origin)
+    a = np.deg2rad(deg)
+    n = np.cos(a) * r.normal + np.sin(a) * r.v
+    tilted = Plane(n, -float(n @ r.centre)).facing(scene.scan.origin)
+    room = scene.label == Label.VALID
+    return scene, true, tilted, IcpTarget(scene.scan.xyz, 0.05, room, 0.5)
+
+
+def test_the_reflected_points_measure_a_tilted_mirror_plane() -> None:
+    """Reflected across a plane 6° off, the phantoms are turned by 12° about the mirror:
+    at 1 m or more behind it, 0.2 m or more off the walls they image. Registered onto the
+    room's walls, they measure the true plane."""
+    scene, true, tilted, target = _tilted_mirror(6.0)
+    behind = scene.scan.xyz[scene.label == Label.MIRRORED]
+    depth = -true.signed_distance(behind)
+    assert np.median(depth) > 1.0  # far enough for the tilt to show
+    c = CheckConfig()
+    measured = registered_plane(tilted, scene.rect.centre, behind, target, c)
+    assert measured is not None
+    assert measured.angle_to(true) < 0.5
+    assert abs(float(measured.signed_distance(scene.rect.centre[None, :])[0])) < 0.02
+    # Beyond the limit of a fitted plane's error it is not taken.
+    narrow = c.model_copy(update={"cue_plane_max_angle_deg": 4.0})
+    assert registered_plane(tilted, scene.rect.centre, behind, target, narrow) is None
+
+
+def test_the_geometry_test_of_a_tilted_mirror_plane_votes_mirror() -> None:
+    """On the plane 6° off, over a fifth of the reflected points land where the sensor saw free
+    space or behind a wall: glass. On the plane they measure, none."""
+    scene, _, tilted, target = _tilted_mirror(6.0)
+    corners = scene.rect.centre + np.array(
+        [
+            s * scene.rect.half_u * scene.rect.u + t * scene.rect.half_v * scene.rect.v
+            for s, t in ((-1, -1), (1, -1), (1, 1), (-1, 1))
+        ]
+    )
+    rect = Rectangle.from_points(tilted, corners)
+    behind = np.flatnonzero(scene.label == Label.MIRRORED)
+    off = Config().updated(checks={"cue_registered_plane": False})
+    geo_fitted, _ = reflection_checks(scene.scan, rect, behind, target, off)
+    geo, _ = reflection_checks(scene.scan, rect, behind, target, Config())
+    assert geo_fitted.vote is Vote.GLASS and geo_fitted.value is not None and geo_fitted.value > 0.2
+    assert geo.vote is Vote.MIRROR and geo.value is not None and geo.value < 0.05
+
+
+def test_the_surface_echo_reading_of_the_intensity_factor() -> None:
+    """Hand-computed: a mirror's dust echoes at 20 and its phantoms at 80 give f = 4 (a
+    mirror, the opposite of Eq. 2's reading); a pane's specular echo at 400 and what it
+    transmits at 40 give f = 0.1 (glass); a calibrated sensor keeps Eq. 2's reading."""
+    c = CheckConfig()
+    raw, calibrated = SensorProfile(), SensorProfile(intensity_calibrated=True)
+    dust = mean_intensity_factor(np.full(20, 20.0, np.float32), np.full(20, 80.0, np.float32), c)
+    assert dust.value == 4.0 and dust.vote is Vote.GLASS  # Eq. 2: glass above 0.55
+    mirror = surface_echo_reading(dust, c, raw)
+    assert mirror.vote is Vote.MIRROR and np.isclose(mirror.margin, np.log(4.0))
+    spec = mean_intensity_factor(np.full(20, 400.0, np.float32), np.full(20, 40.0, np.float32), c)
+    pane = surface_echo_reading(spec, c, raw)
+    assert pane.vote is Vote.GLASS and np.isclose(pane.margin, np.log(10.0))
+    assert surface_echo_reading(dust, c, calibrated) == dust
+    # The paper's majority vote reads Eq. 2 on every sensor.
+    scene = analytic.mirror_scene()
+    paper = Config().updated(checks={"vote": "majority"})
+    res = PreFilter(paper).process(scene.scan)
+    assert res.objects and res.objects[0].checks.mean_intensity_factor.vote is Vote.GLASS

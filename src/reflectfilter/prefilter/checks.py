@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.config import CheckConfig, Config, VoteMode
+from reflectfilter.config import CheckConfig, Config, SensorProfile, VoteMode
 from reflectfilter.labels import ObjectType, Vote
 from reflectfilter.prefilter.type_cues import (
     RoomSight,
@@ -182,6 +182,29 @@ def mean_intensity_factor(
     thr = cfg.intensity_factor_threshold
     margin = float(abs(np.log(max(f, 1e-12) / thr)))
     return CheckResult(f, Vote.GLASS if f > thr else Vote.MIRROR, margin)
+
+
+def surface_echo_reading(mif: CheckResult, cfg: CheckConfig, sensor: SensorProfile) -> CheckResult:
+    """The mean intensity factor read by what the object's own echo is (the weighted vote).
+
+    A pane's own echo is its specular reflection, returned only near normal incidence and
+    then as strong as any echo of the scan, while what it transmits comes back with
+    (1 − R)² of a normal surface: f well below 1 (dev split, raw sensor: every pane
+    0.03–0.31). A mirror's echo away from its specular spot is the dust on it, faint and
+    diffuse, while its phantoms carry R² ≥ 0.64 of a normal surface: f well above 1
+    (dev split: most mirrors 2–7). So f above ``echo_factor_threshold`` (1: as bright
+    behind as on the plane) votes mirror, below it glass, the opposite of Eq. 2's reading
+    (whose own values, 1.78 for the mirror, vote so too). Fails where a mirror's echoes are
+    its specular spot (the sensor right before it), for a dusty pane, and for a calibrated
+    reflectivity, whose glass echo is spread over a wide lobe: there neither reading
+    separates them (dev split: panes 0.7–8.8, mirrors 0.4–5.8) and Eq. 2's is kept, which
+    votes glass on nearly every object: a prior towards glass, as its fitted weight says.
+    """
+    if mif.value is None or sensor.intensity_calibrated:
+        return mif
+    f, thr = mif.value, cfg.echo_factor_threshold
+    margin = float(abs(np.log(max(f, 1e-12) / thr)))
+    return CheckResult(f, Vote.MIRROR if f > thr else Vote.GLASS, margin)
 
 
 def intensity_variation(behind: NDArray[np.float32], cfg: CheckConfig) -> CheckResult:
@@ -450,6 +473,8 @@ def analyze_object_type(
     """Algorithm 3: the checks of the points on the object and behind it, and their vote."""
     c = cfg.checks
     mif = mean_intensity_factor(scan.intensity[on_idx], scan.intensity[behind_idx], c)
+    if c.vote is VoteMode.WEIGHTED and c.echo_reading:
+        mif = surface_echo_reading(mif, c, cfg.sensor)
     trans = transformation_check(rect.plane, scan.xyz[behind_idx], target, c)
     var = intensity_variation(scan.intensity[behind_idx], c)
     geo, bright = reflection_checks(scan, rect, behind_idx, target, cfg)
@@ -465,6 +490,46 @@ def _room_sight(scan: ScanTuple, target: IcpTarget) -> RoomSight:
         sight = RoomSight.of(scan.xyz[sel], scan.intensity[sel], scan.origin)
         target.sight = (id(scan), sight)
     return target.sight[1]
+
+
+def registered_plane(
+    plane: Plane, centre: FloatArray, behind: FloatArray, target: IcpTarget, c: CheckConfig
+) -> Plane | None:
+    """The mirror plane that the points behind ``plane`` measure, or None.
+
+    Their reflections are registered onto the room's surfaces point-to-plane, and the
+    reflection nearest to T ∘ (reflection across ``plane``) is taken: only its plane is
+    kept, so a registration that slides along a wall changes nothing that is tested after.
+    Kept within ``cue_plane_max_angle_deg`` and ``refine_max_offset`` (at ``centre``) of
+    ``plane``, the error of a plane fitted to a small mirror's echoes. A mirror's image,
+    reflected across the measured plane, lands on the room; the real points behind glass
+    are no image of anything, and a plane a few degrees off cannot make the far ones land
+    where the sensor saw free space. Fails where the room is too bare to hold the
+    registration (a single wall: it may tilt about the wall's normal) and for glass in a
+    corridor whose only contradicted points lie near the pane.
+    """
+    if behind.shape[0] < c.icp_min_points:
+        return None
+    image = plane.reflect(behind)
+    # Near correspondences first (the inlier distance's reach, as the plane refinement
+    # of a mirror), then the registration's own: either may fail to settle on a room's
+    # corner, where the other does.
+    for reach in (2 * c.icp_inlier_distance, c.icp_max_correspondence):
+        t = target.register_on_surfaces(image, reach, c.icp_max_iterations)
+        if t is None:
+            continue
+        m = t @ plane.reflection_matrix()
+        normal = Plane.from_reflection(m).normal
+        # The offset from the midpoints of the points and their images, not from the
+        # transform's translation: a small turn about the normal (a slide), taken about
+        # the frame's origin metres away, would shift that.
+        moved = behind @ m[:3, :3].T + m[:3, 3]
+        d = -float(np.mean((behind + moved) @ normal)) / 2
+        measured = Plane(normal, d).facing(centre + plane.normal)
+        offset = abs(float(measured.signed_distance(centre[None, :])[0]))
+        if measured.angle_to(plane) <= c.cue_plane_max_angle_deg and offset <= c.refine_max_offset:
+            return measured
+    return None
 
 
 def reflection_checks(
@@ -483,6 +548,20 @@ def reflection_checks(
     xyz = scan.xyz[idx]
     r = reflect_and_look(rect.plane, xyz, sight, target.nearest_distance, c, cfg.sensor)
     g = reflection_geometry(r)
+    if c.cue_registered_plane and (
+        g.decided < c.cue_min_points or g.contradicted > c.contradicted_threshold
+    ):
+        # The plane fitted to a small mirror's few echoes tilts by degrees, and its image
+        # then misses the room. The plane the reflected points measure, registered onto
+        # the room's surfaces, is tested too (see :func:`registered_plane`).
+        plane = registered_plane(rect.plane, rect.centre, xyz, target, c)
+        if plane is not None:
+            r2 = reflect_and_look(plane, xyz, sight, target.nearest_distance, c, cfg.sensor)
+            g2 = reflection_geometry(r2)
+            if g2.decided >= c.cue_min_points and (
+                g.decided < c.cue_min_points or g2.contradicted < g.contradicted
+            ):
+                r, g = r2, g2
     if g.decided < c.cue_min_points:
         geo: CheckResult = GeometryResult(None, Vote.ABSTAIN, 0.0, g.lands, g.decided, g.n)
     else:
