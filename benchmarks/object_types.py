@@ -5,8 +5,10 @@ every object the pre-filter finds: the true type of the object it lies on (``-``
 each check's value, vote and margin, the vote's score and the type decided. A true object
 that is observable but not found is listed too (type ``none``), so that a scene whose type is
 wrong because nothing was found is told from one whose vote went wrong. At the end, per family
-and sensor: the scenes typed right, typed wrong, with nothing found; and per check how often
-its vote agreed with the truth on the objects that lie on a true one.
+and sensor: the scenes typed right, typed wrong (and of those, the ones whose mistyped objects
+are mostly not the reflector: less than half of what lies behind them is its), with nothing
+found; and per check how often its vote agreed with the truth on the objects that lie on a
+true one.
 
 Simulated scans can be kept in ``--cache`` (pickles, one per scene) so that a second run
 only filters. ``--json`` writes every row.
@@ -21,6 +23,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rich.console import Console
 from rich.table import Table
 
@@ -75,6 +78,11 @@ def scene_rows(
             matched[k] = True
         on_any = [t for t in every if plane_matches(t, d)]
         truth = true_objs[on[0]]["type"] if on else (on_any[0]["type"] if on_any else "-")
+        # How much of what lies behind it the true object made (phantoms, points seen
+        # through it): a found object on the reflector's plane may be mostly the wall
+        # around it or an opening beside it.
+        ids = sim.truth.object_id[obj.behind]
+        own = float(np.mean(ids == true_objs[on[0]]["id"])) if on and ids.size else None
         checks = obj.checks
         row: dict[str, Any] = {
             "family": family,
@@ -85,6 +93,7 @@ def scene_rows(
             "type": obj.type.value,
             "n_surface": int(obj.surface.size),
             "n_behind": int(obj.behind.size),
+            "behind_own": own,
             "size": [round(float(obj.rectangle.width), 2), round(float(obj.rectangle.height), 2)],
             "score": vote_score(checks.results(), cfg.checks.vote, check_weights(cfg.checks)),
         }
@@ -166,12 +175,21 @@ def summary(rows: list[dict[str, Any]]) -> Table:
     for r in rows:
         scenes[(r["family"], r["sensor"])].setdefault(r["seed"], []).append(r)
     t = Table(title="Type per family and sensor (observable true objects)", title_justify="left")
-    for col in ("family", "sensor", "scenes", "right", "wrong type", "none found"):
+    for col in (
+        "family",
+        "sensor",
+        "scenes",
+        "right",
+        "wrong type",
+        "of which not it",
+        "none found",
+    ):
         t.add_column(col)
     for name in CHECK_NAMES:
         t.add_column(f"{name[:14]} agrees")
     for (fam, sensor), by_seed in sorted(scenes.items()):
-        right = wrong = none = 0
+        right = wrong = other = 0
+        none = 0
         agree: dict[str, list[int]] = {n: [0, 0] for n in CHECK_NAMES}
         for objs in by_seed.values():
             obs = [o for o in objs if o["observable"]]
@@ -184,13 +202,17 @@ def summary(rows: list[dict[str, Any]]) -> Table:
                 right += 1
             else:
                 wrong += 1
+                # Mistyped objects of which less than half of what lies behind is the true
+                # object's: a wall or an opening taken for the reflector, not a wrong vote.
+                bad = [o for o in found if o["type"] != o["truth"]]
+                other += all((o.get("behind_own") or 0.0) < 0.5 for o in bad)
             for o in found:
                 for n in CHECK_NAMES:
                     v = o[n]["vote"]
                     if v != "abstain":
                         agree[n][0] += v == o["truth"]
                         agree[n][1] += 1
-        cells = [fam, sensor, str(len(by_seed)), str(right), str(wrong), str(none)]
+        cells = [fam, sensor, str(len(by_seed)), str(right), str(wrong), str(other), str(none)]
         cells += [f"{a}/{n}" for a, n in agree.values()]
         t.add_row(*cells)
     return t

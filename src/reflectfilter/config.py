@@ -258,16 +258,19 @@ class CheckConfig(_Section):
     #: and the direct view: on the dev split the test told nothing on the Hokuyo (it said
     #: "not dim" behind 9 of 9 mirrors and 9 of 9 panes). So it abstains on a raw sensor.
     brightness_raw: bool = False
-    #: The weight of each check in the weighted vote. Fitted on the dev split, 20 scenes of
-    #: every family together (a grid over 0–4 per weight, each family counting alike): the
-    #: geometry and brightness tests carry the vote; the paper's point-to-point ICP check
-    #: adds nothing there (it slides along walls behind a mirror and registers the phantoms
-    #: of tinted glass), so it weighs 0 but is still run and reported (and measures a
-    #: mirror's plane). The majority vote counts the paper's three checks only.
+    #: The weight of each check in the weighted vote. Fitted on the dev split, 50 scenes of
+    #: every family with a reflector together (a grid over 0–4 per weight, the share of
+    #: scenes typed right, each family counting alike; `benchmarks.object_types --json`
+    #: rows): the geometry and brightness tests carry the vote; the paper's point-to-point
+    #: ICP check adds nothing there (it slides along walls behind a mirror and registers the
+    #: phantoms of tinted glass), so it weighs 0 but is still run and reported (and measures
+    #: a mirror's plane). The intensity variation votes glass on most objects of either type
+    #: (a Hokuyo) or the opposite of the truth (a calibrated sensor): half a vote. The
+    #: majority vote counts the paper's three checks only.
     intensity_factor_weight: float = Field(0.5, ge=0)
-    variation_weight: float = Field(1.0, ge=0)
-    geometry_weight: float = Field(2.5, ge=0)
-    brightness_weight: float = Field(4.0, ge=0)
+    variation_weight: float = Field(0.5, ge=0)
+    geometry_weight: float = Field(2.0, ge=0)
+    brightness_weight: float = Field(3.0, ge=0)
 
 
 class PostFilterConfig(_Section):

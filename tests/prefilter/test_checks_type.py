@@ -247,7 +247,6 @@ def test_the_reflected_points_measure_a_tilted_mirror_plane() -> None:
     measured = registered_plane(tilted, scene.rect.centre, behind, target, c)
     assert measured is not None
     assert measured.angle_to(true) < 0.5
-    assert abs(float(measured.signed_distance(scene.rect.centre[None, :])[0])) < 0.02
     # Beyond the limit of a fitted plane's error it is not taken.
     narrow = c.model_copy(update={"cue_plane_max_angle_deg": 4.0})
     assert registered_plane(tilted, scene.rect.centre, behind, target, narrow) is None

@@ -498,18 +498,20 @@ def registered_plane(
     """The mirror plane that the points behind ``plane`` measure, or None.
 
     Their reflections are registered onto the room's surfaces point-to-plane, and the
-    reflection nearest to T ∘ (reflection across ``plane``) is taken: only its plane is
-    kept, so a registration that slides along a wall changes nothing that is tested after.
-    Kept within ``cue_plane_max_angle_deg`` and ``refine_max_offset`` (at ``centre``) of
-    ``plane``, the error of a plane fitted to a small mirror's echoes. A mirror's image,
-    reflected across the measured plane, lands on the room; the real points behind glass
-    are no image of anything, and a plane a few degrees off cannot make the far ones land
-    where the sensor saw free space. Fails where the room is too bare to hold the
-    registration (a single wall: it may tilt about the wall's normal) and for glass in a
-    corridor whose only contradicted points lie near the pane.
+    normal of the reflection nearest to T ∘ (reflection across ``plane``) is taken, the
+    plane through ``centre`` (the echoes' centre): a registration that slides along a wall
+    changes nothing that is tested after, as only a turn of the plane is kept. Kept within
+    ``cue_plane_max_angle_deg`` of ``plane``, the error of a plane fitted to a small
+    mirror's echoes. A mirror's image, reflected across the measured plane, lands on the
+    room; the real points behind glass are no image of anything, and a plane turned by a
+    few degrees cannot make the far ones land where the sensor saw free space. Fails where
+    the room is too bare to hold the registration (a single wall), for a small pane whose
+    few real points behind it lie near it (a turn moves them little), and for a tinted
+    pane, whose phantoms are an image too.
     """
     if behind.shape[0] < c.icp_min_points:
         return None
+    behind = behind[:: -(-behind.shape[0] // c.icp_max_points)]
     image = plane.reflect(behind)
     # Near correspondences first (the inlier distance's reach, as the plane refinement
     # of a mirror), then the registration's own: either may fail to settle on a room's
@@ -518,16 +520,12 @@ def registered_plane(
         t = target.register_on_surfaces(image, reach, c.icp_max_iterations)
         if t is None:
             continue
-        m = t @ plane.reflection_matrix()
-        normal = Plane.from_reflection(m).normal
-        # The offset from the midpoints of the points and their images, not from the
-        # transform's translation: a small turn about the normal (a slide), taken about
-        # the frame's origin metres away, would shift that.
-        moved = behind @ m[:3, :3].T + m[:3, 3]
-        d = -float(np.mean((behind + moved) @ normal)) / 2
-        measured = Plane(normal, d).facing(centre + plane.normal)
-        offset = abs(float(measured.signed_distance(centre[None, :])[0]))
-        if measured.angle_to(plane) <= c.cue_plane_max_angle_deg and offset <= c.refine_max_offset:
+        # Only the normal is taken: the echoes fix where the plane passes (their centre,
+        # to a fraction of their noise) far better than how it is turned, and an offset
+        # would let the image of a tinted pane's phantoms slide onto the room.
+        normal = Plane.from_reflection(t @ plane.reflection_matrix()).normal
+        measured = Plane(normal, -float(normal @ centre)).facing(centre + plane.normal)
+        if measured.angle_to(plane) <= c.cue_plane_max_angle_deg:
             return measured
     return None
 
