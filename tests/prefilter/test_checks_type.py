@@ -24,11 +24,15 @@ from reflectfilter.prefilter.checks import (
     check_weights,
     mean_intensity_factor,
     reflection_checks,
-    registered_plane,
     surface_echo_reading,
     vote,
 )
-from reflectfilter.prefilter.type_cues import RoomSight, reflect_and_look, reflection_geometry
+from reflectfilter.prefilter.type_cues import (
+    RoomSight,
+    reflect_and_look,
+    reflection_geometry,
+    registered_plane,
+)
 from reflectfilter.spatial.geometry import Plane, Rectangle
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -244,12 +248,15 @@ def test_the_reflected_points_measure_a_tilted_mirror_plane() -> None:
     depth = -true.signed_distance(behind)
     assert np.median(depth) > 1.0  # far enough for the tilt to show
     c = CheckConfig()
-    measured = registered_plane(tilted, scene.rect.centre, behind, target, c)
+    measured = registered_plane(tilted, scene.rect.centre, behind, target.register_on_surfaces, c)
     assert measured is not None
     assert measured.angle_to(true) < 0.5
     # Beyond the limit of a fitted plane's error it is not taken.
     narrow = c.model_copy(update={"cue_plane_max_angle_deg": 4.0})
-    assert registered_plane(tilted, scene.rect.centre, behind, target, narrow) is None
+    assert (
+        registered_plane(tilted, scene.rect.centre, behind, target.register_on_surfaces, narrow)
+        is None
+    )
 
 
 def test_the_geometry_test_of_a_tilted_mirror_plane_votes_mirror() -> None:

@@ -23,9 +23,9 @@ from reflectfilter.config import CheckConfig, Config, SensorProfile, VoteMode
 from reflectfilter.labels import ObjectType, Vote
 from reflectfilter.prefilter.type_cues import (
     RoomSight,
-    reflect_and_look,
+    echo_vote,
     reflection_brightness,
-    reflection_geometry,
+    tested_geometry,
 )
 from reflectfilter.scan import ScanTuple
 from reflectfilter.spatial.cells import in_box
@@ -185,26 +185,11 @@ def mean_intensity_factor(
 
 
 def surface_echo_reading(mif: CheckResult, cfg: CheckConfig, sensor: SensorProfile) -> CheckResult:
-    """The mean intensity factor read by what the object's own echo is (the weighted vote).
-
-    A pane's own echo is its specular reflection, returned only near normal incidence and
-    then as strong as any echo of the scan, while what it transmits comes back with
-    (1 − R)² of a normal surface: f well below 1 (dev split, raw sensor: every pane
-    0.03–0.31). A mirror's echo away from its specular spot is the dust on it, faint and
-    diffuse, while its phantoms carry R² ≥ 0.64 of a normal surface: f well above 1
-    (dev split: most mirrors 2–7). So f above ``echo_factor_threshold`` (1: as bright
-    behind as on the plane) votes mirror, below it glass, the opposite of Eq. 2's reading
-    (whose own values, 1.78 for the mirror, vote so too). Fails where a mirror's echoes are
-    its specular spot (the sensor right before it), for a dusty pane, and for a calibrated
-    reflectivity, whose glass echo is spread over a wide lobe: there neither reading
-    separates them (dev split: panes 0.7–8.8, mirrors 0.4–5.8) and Eq. 2's is kept, which
-    votes glass on nearly every object: a prior towards glass, as its fitted weight says.
-    """
+    """The mean intensity factor read by what the object's own echo is (the weighted vote;
+    :func:`type_cues.echo_vote`); Eq. 2's reading kept on a calibrated sensor."""
     if mif.value is None or sensor.intensity_calibrated:
         return mif
-    f, thr = mif.value, cfg.echo_factor_threshold
-    margin = float(abs(np.log(max(f, 1e-12) / thr)))
-    return CheckResult(f, Vote.MIRROR if f > thr else Vote.GLASS, margin)
+    return CheckResult(mif.value, *echo_vote(mif.value, cfg))
 
 
 def intensity_variation(behind: NDArray[np.float32], cfg: CheckConfig) -> CheckResult:
@@ -492,44 +477,6 @@ def _room_sight(scan: ScanTuple, target: IcpTarget) -> RoomSight:
     return target.sight[1]
 
 
-def registered_plane(
-    plane: Plane, centre: FloatArray, behind: FloatArray, target: IcpTarget, c: CheckConfig
-) -> Plane | None:
-    """The mirror plane that the points behind ``plane`` measure, or None.
-
-    Their reflections are registered onto the room's surfaces point-to-plane, and the
-    normal of the reflection nearest to T ∘ (reflection across ``plane``) is taken, the
-    plane through ``centre`` (the echoes' centre): a registration that slides along a wall
-    changes nothing that is tested after, as only a turn of the plane is kept. Kept within
-    ``cue_plane_max_angle_deg`` of ``plane``, the error of a plane fitted to a small
-    mirror's echoes. A mirror's image, reflected across the measured plane, lands on the
-    room; the real points behind glass are no image of anything, and a plane turned by a
-    few degrees cannot make the far ones land where the sensor saw free space. Fails where
-    the room is too bare to hold the registration (a single wall), for a small pane whose
-    few real points behind it lie near it (a turn moves them little), and for a tinted
-    pane, whose phantoms are an image too.
-    """
-    if behind.shape[0] < c.icp_min_points:
-        return None
-    behind = behind[:: -(-behind.shape[0] // c.icp_max_points)]
-    image = plane.reflect(behind)
-    # Near correspondences first (the inlier distance's reach, as the plane refinement
-    # of a mirror), then the registration's own: either may fail to settle on a room's
-    # corner, where the other does.
-    for reach in (2 * c.icp_inlier_distance, c.icp_max_correspondence):
-        t = target.register_on_surfaces(image, reach, c.icp_max_iterations)
-        if t is None:
-            continue
-        # Only the normal is taken: the echoes fix where the plane passes (their centre,
-        # to a fraction of their noise) far better than how it is turned, and an offset
-        # would let the image of a tinted pane's phantoms slide onto the room.
-        normal = Plane.from_reflection(t @ plane.reflection_matrix()).normal
-        measured = Plane(normal, -float(normal @ centre)).facing(centre + plane.normal)
-        if measured.angle_to(plane) <= c.cue_plane_max_angle_deg:
-            return measured
-    return None
-
-
 def reflection_checks(
     scan: ScanTuple,
     rect: Rectangle,
@@ -544,36 +491,17 @@ def reflection_checks(
     idx = behind_idx[:: -(-behind_idx.size // c.cue_max_points)]
     sight = _room_sight(scan, target)
     xyz = scan.xyz[idx]
-    r = reflect_and_look(rect.plane, xyz, sight, target.nearest_distance, c, cfg.sensor)
-    g = reflection_geometry(r)
-    if c.cue_registered_plane and (
-        g.decided < c.cue_min_points or g.contradicted > c.contradicted_threshold
-    ):
-        # The plane fitted to a small mirror's few echoes tilts by degrees, and its image
-        # then misses the room. The plane the reflected points measure, registered onto
-        # the room's surfaces, is tested too (see :func:`registered_plane`).
-        plane = registered_plane(rect.plane, rect.centre, xyz, target, c)
-        if plane is not None:
-            r2 = reflect_and_look(plane, xyz, sight, target.nearest_distance, c, cfg.sensor)
-            g2 = reflection_geometry(r2)
-            if g2.decided >= c.cue_min_points and (
-                g.decided < c.cue_min_points or g2.contradicted < g.contradicted
-            ):
-                r, g = r2, g2
+    r, g = tested_geometry(
+        rect, xyz, sight, target.nearest_distance, target.register_on_surfaces, c, cfg.sensor
+    )
     if g.decided < c.cue_min_points:
         geo: CheckResult = GeometryResult(None, Vote.ABSTAIN, 0.0, g.lands, g.decided, g.n)
     else:
         thr = c.contradicted_threshold
         is_glass = g.contradicted > thr
-        span = (1.0 - thr) if is_glass else thr
-        geo = GeometryResult(
-            g.contradicted,
-            Vote.GLASS if is_glass else Vote.MIRROR,
-            abs(g.contradicted - thr) / span,
-            g.lands,
-            g.decided,
-            g.n,
-        )
+        margin = abs(g.contradicted - thr) / ((1.0 - thr) if is_glass else thr)
+        says = Vote.GLASS if is_glass else Vote.MIRROR
+        geo = GeometryResult(g.contradicted, says, margin, g.lands, g.decided, g.n)
     if not (cfg.sensor.intensity_calibrated or c.brightness_raw):
         return geo, _abstain()
     own_rng = np.linalg.norm(xyz - scan.origin, axis=1)

@@ -41,8 +41,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig, SensorProfile
-from reflectfilter.spatial.geometry import FloatArray, Plane
+from reflectfilter.labels import Vote
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.sight import DirectionGrid, unit_rays
+
+#: A point-to-plane registration onto the room: ``(points, max_distance, iterations)`` → the
+#: 4×4 T (room ← points), or None if it did not converge.
+Register = Callable[[FloatArray, float, int], "FloatArray | None"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -232,6 +237,91 @@ def reflection_geometry(r: ReflectedPoints) -> GeometryFigures:
         float(contra.sum() / n_dec) if n_dec else 0.0,
         n_dec,
     )
+
+
+def registered_plane(
+    plane: Plane, centre: FloatArray, behind: FloatArray, register: Register, c: CheckConfig
+) -> Plane | None:
+    """The mirror plane that the points behind ``plane`` measure, or None.
+
+    Their reflections are registered onto the room's surfaces point-to-plane
+    (``register(points, max_distance, iterations)``: T, or None if it did not converge), and the
+    normal of the reflection nearest to T ∘ (reflection across ``plane``) is taken, the
+    plane through ``centre`` (the echoes' centre): a registration that slides along a wall
+    changes nothing that is tested after, as only a turn of the plane is kept. Kept within
+    ``cue_plane_max_angle_deg`` of ``plane``, the error of a plane fitted to a small
+    mirror's echoes. A mirror's image, reflected across the measured plane, lands on the
+    room; the real points behind glass are no image of anything, and a plane turned by a
+    few degrees cannot make the far ones land where the sensor saw free space. Fails where
+    the room is too bare to hold the registration (a single wall), for a small pane whose
+    few real points behind it lie near it (a turn moves them little), and for a tinted
+    pane, whose phantoms are an image too.
+    """
+    if behind.shape[0] < c.icp_min_points:
+        return None
+    behind = behind[:: -(-behind.shape[0] // c.icp_max_points)]
+    image = plane.reflect(behind)
+    # Near correspondences first (the inlier distance's reach, as the plane refinement
+    # of a mirror), then the registration's own: either may fail to settle on a room's
+    # corner, where the other does.
+    for reach in (2 * c.icp_inlier_distance, c.icp_max_correspondence):
+        t = register(image, reach, c.icp_max_iterations)
+        if t is None:
+            continue
+        # Only the normal is taken: the echoes fix where the plane passes (their centre,
+        # to a fraction of their noise) far better than how it is turned, and an offset
+        # would let the image of a tinted pane's phantoms slide onto the room.
+        normal = Plane.from_reflection(t @ plane.reflection_matrix()).normal
+        measured = Plane(normal, -float(normal @ centre)).facing(centre + plane.normal)
+        if measured.angle_to(plane) <= c.cue_plane_max_angle_deg:
+            return measured
+    return None
+
+
+def tested_geometry(
+    rect: Rectangle,
+    behind: FloatArray,
+    sight: RoomSight,
+    nearest_distance: Callable[[FloatArray, FloatArray], FloatArray],
+    register: Register,
+    cfg: CheckConfig,
+    sensor: SensorProfile,
+) -> tuple[ReflectedPoints, GeometryFigures]:
+    """:func:`reflection_geometry` on the fitted plane, or on the plane the reflected points
+    measure (:func:`registered_plane`) where that contradicts less and the fitted one leaves
+    the test undecided or voting glass: a small mirror's few echoes tilt the fitted plane by
+    degrees, and its image then misses the room."""
+    r = reflect_and_look(rect.plane, behind, sight, nearest_distance, cfg, sensor)
+    g = reflection_geometry(r)
+    enough = g.decided >= cfg.cue_min_points
+    if not cfg.cue_registered_plane or (enough and g.contradicted <= cfg.contradicted_threshold):
+        return r, g
+    plane = registered_plane(rect.plane, rect.centre, behind, register, cfg)
+    if plane is None:
+        return r, g
+    r2 = reflect_and_look(plane, behind, sight, nearest_distance, cfg, sensor)
+    g2 = reflection_geometry(r2)
+    if g2.decided >= cfg.cue_min_points and (not enough or g2.contradicted < g.contradicted):
+        return r2, g2
+    return r, g
+
+
+def echo_vote(f: float, cfg: CheckConfig) -> tuple[Vote, float]:
+    """The vote and margin of a raw sensor's mean intensity factor ``f`` read by what the
+    object's own echo is.
+
+    A pane's echo is specular, as strong as any of the scan, and what it transmits returns
+    (1 − R)² of a normal surface: f ≪ 1 (dev split, raw sensor: every pane 0.03–0.31). A
+    mirror's echo is the dust on it, faint, and its phantoms carry R² ≥ 0.64 of a normal
+    surface: f ≫ 1 (most mirrors 2–7). So f above ``echo_factor_threshold`` (1) votes
+    mirror, the opposite of Eq. 2's reading (the paper's own mirror: 1.78). Fails for a
+    mirror seen at its specular spot, a dusty pane, and a calibrated reflectivity (a glass
+    echo spread over a wide lobe; dev split: panes 0.7–8.8, mirrors 0.4–5.8): there Eq. 2's
+    reading is kept, which votes glass on nearly every object, a prior its weight sets.
+    """
+    thr = cfg.echo_factor_threshold
+    margin = float(abs(np.log(max(f, 1e-12) / thr)))
+    return (Vote.MIRROR if f > thr else Vote.GLASS), margin
 
 
 def range_free(
