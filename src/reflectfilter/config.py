@@ -211,6 +211,10 @@ class CheckConfig(_Section):
     #: dev split's small mirrors are fitted up to 7° off from their echoes.
     cue_registered_plane: bool = True
     cue_plane_max_angle_deg: float = Field(8.0, ge=0, le=45)
+    #: ... but not where more than this share is contradicted on the fitted plane: the dev
+    #: split's mirrors fitted up to 7° off showed at most 0.66, while half the glass objects
+    #: lie above 0.7 and would only pay for the registration (on the QT64 front, +50 %).
+    cue_plane_contradicted: float = Field(0.7, gt=0, le=1)
     #: Then once more, point-to-plane, with the phantoms whose reflection lands on the room.
     refine_on_surfaces: bool = True
     #: Voxel size of the ICP target (the valid points), for speed.
