@@ -178,6 +178,11 @@ class CheckConfig(_Section):
     :mod:`reflectfilter.prefilter.checks`)."""
 
     intensity_factor_threshold: float = Field(0.55, gt=0)
+    #: The weighted vote reads a raw sensor's mean intensity factor by what the object's own
+    #: echo is (``checks.surface_echo_reading``): above this, mirror; below, glass.
+    #: ``false``: Eq. 2's reading in the weighted vote too.
+    echo_reading: bool = True
+    echo_factor_threshold: float = Field(1.0, gt=0)
     icp_max_translation: float = Field(0.6, gt=0)
     #: Read but unused in the authors' code; here it is applied (radians → degrees: 10°).
     icp_max_rotation_deg: float = Field(10.0, gt=0, le=180)
@@ -200,6 +205,16 @@ class CheckConfig(_Section):
     refine_plane: bool = True
     refine_max_angle_deg: float = Field(5.0, ge=0)
     refine_max_offset: float = Field(0.1, ge=0)
+    #: Where the fitted plane leaves the reflection geometry test undecided or voting glass,
+    #: it is run again on the plane the reflected points measure (registered onto the room,
+    #: ``checks.registered_plane``) if that lies within this angle of the fitted plane: the
+    #: dev split's small mirrors are fitted up to 7° off from their echoes.
+    cue_registered_plane: bool = True
+    cue_plane_max_angle_deg: float = Field(8.0, ge=0, le=45)
+    #: ... but not where more than this share is contradicted on the fitted plane: the dev
+    #: split's mirrors fitted up to 7° off showed at most 0.66, while half the glass objects
+    #: lie above 0.7 and would only pay for the registration (on the QT64 front, +50 %).
+    cue_plane_contradicted: float = Field(0.7, gt=0, le=1)
     #: Then once more, point-to-plane, with the phantoms whose reflection lands on the room.
     refine_on_surfaces: bool = True
     #: Voxel size of the ICP target (the valid points), for speed.
@@ -247,16 +262,19 @@ class CheckConfig(_Section):
     #: and the direct view: on the dev split the test told nothing on the Hokuyo (it said
     #: "not dim" behind 9 of 9 mirrors and 9 of 9 panes). So it abstains on a raw sensor.
     brightness_raw: bool = False
-    #: The weight of each check in the weighted vote. Fitted on the dev split, 20 scenes of
-    #: every family together (a grid over 0–4 per weight, each family counting alike): the
-    #: geometry and brightness tests carry the vote; the paper's point-to-point ICP check
-    #: adds nothing there (it slides along walls behind a mirror and registers the phantoms
-    #: of tinted glass), so it weighs 0 but is still run and reported (and measures a
-    #: mirror's plane). The majority vote counts the paper's three checks only.
+    #: The weight of each check in the weighted vote. Fitted on the dev split, 50 scenes of
+    #: every family with a reflector together (a grid over 0–4 per weight, the share of
+    #: scenes typed right, each family counting alike; `benchmarks.object_types --json`
+    #: rows): the geometry and brightness tests carry the vote; the paper's point-to-point
+    #: ICP check adds nothing there (it slides along walls behind a mirror and registers the
+    #: phantoms of tinted glass), so it weighs 0 but is still run and reported (and measures
+    #: a mirror's plane). The intensity variation votes glass on most objects of either type
+    #: (a Hokuyo) or the opposite of the truth (a calibrated sensor): half a vote. The
+    #: majority vote counts the paper's three checks only.
     intensity_factor_weight: float = Field(0.5, ge=0)
-    variation_weight: float = Field(1.0, ge=0)
-    geometry_weight: float = Field(2.5, ge=0)
-    brightness_weight: float = Field(4.0, ge=0)
+    variation_weight: float = Field(0.5, ge=0)
+    geometry_weight: float = Field(2.0, ge=0)
+    brightness_weight: float = Field(3.0, ge=0)
 
 
 class PostFilterConfig(_Section):

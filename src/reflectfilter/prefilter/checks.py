@@ -19,13 +19,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.config import CheckConfig, Config, VoteMode
+from reflectfilter.config import CheckConfig, Config, SensorProfile, VoteMode
 from reflectfilter.labels import ObjectType, Vote
 from reflectfilter.prefilter.type_cues import (
     RoomSight,
-    reflect_and_look,
+    echo_vote,
     reflection_brightness,
-    reflection_geometry,
+    tested_geometry,
 )
 from reflectfilter.scan import ScanTuple
 from reflectfilter.spatial.cells import in_box
@@ -182,6 +182,14 @@ def mean_intensity_factor(
     thr = cfg.intensity_factor_threshold
     margin = float(abs(np.log(max(f, 1e-12) / thr)))
     return CheckResult(f, Vote.GLASS if f > thr else Vote.MIRROR, margin)
+
+
+def surface_echo_reading(mif: CheckResult, cfg: CheckConfig, sensor: SensorProfile) -> CheckResult:
+    """The mean intensity factor read by what the object's own echo is (the weighted vote;
+    :func:`type_cues.echo_vote`); Eq. 2's reading kept on a calibrated sensor."""
+    if mif.value is None or sensor.intensity_calibrated:
+        return mif
+    return CheckResult(mif.value, *echo_vote(mif.value, cfg))
 
 
 def intensity_variation(behind: NDArray[np.float32], cfg: CheckConfig) -> CheckResult:
@@ -470,6 +478,8 @@ def analyze_object_type(
     """Algorithm 3: the checks of the points on the object and behind it, and their vote."""
     c = cfg.checks
     mif = mean_intensity_factor(scan.intensity[on_idx], scan.intensity[behind_idx], c)
+    if c.vote is VoteMode.WEIGHTED and c.echo_reading:
+        mif = surface_echo_reading(mif, c, cfg.sensor)
     trans = transformation_check(rect.plane, scan.xyz[behind_idx], target, c)
     var = intensity_variation(scan.intensity[behind_idx], c)
     geo, bright = reflection_checks(scan, rect, behind_idx, target, cfg)
@@ -501,22 +511,17 @@ def reflection_checks(
     idx = behind_idx[:: -(-behind_idx.size // c.cue_max_points)]
     sight = _room_sight(scan, target)
     xyz = scan.xyz[idx]
-    r = reflect_and_look(rect.plane, xyz, sight, target.nearest_distance, c, cfg.sensor)
-    g = reflection_geometry(r)
+    r, g = tested_geometry(
+        rect, xyz, sight, target.nearest_distance, target.register_on_surfaces, c, cfg.sensor
+    )
     if g.decided < c.cue_min_points:
         geo: CheckResult = GeometryResult(None, Vote.ABSTAIN, 0.0, g.lands, g.decided, g.n)
     else:
         thr = c.contradicted_threshold
         is_glass = g.contradicted > thr
-        span = (1.0 - thr) if is_glass else thr
-        geo = GeometryResult(
-            g.contradicted,
-            Vote.GLASS if is_glass else Vote.MIRROR,
-            abs(g.contradicted - thr) / span,
-            g.lands,
-            g.decided,
-            g.n,
-        )
+        margin = abs(g.contradicted - thr) / ((1.0 - thr) if is_glass else thr)
+        says = Vote.GLASS if is_glass else Vote.MIRROR
+        geo = GeometryResult(g.contradicted, says, margin, g.lands, g.decided, g.n)
     if not (cfg.sensor.intensity_calibrated or c.brightness_raw):
         return geo, _abstain()
     own_rng = np.linalg.norm(xyz - scan.origin, axis=1)
