@@ -24,7 +24,7 @@ from reflectfilter.prefilter.behind import (
     lands_on_room,
     pulse_evidence,
 )
-from reflectfilter.prefilter.checks import IcpTarget
+from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight
 from reflectfilter.spatial.geometry import Plane
 

@@ -20,13 +20,13 @@ from reflectfilter.config import CheckConfig, SensorProfile, VoteMode
 from reflectfilter.labels import ObjectType, Vote
 from reflectfilter.prefilter.checks import (
     CheckResult,
-    IcpTarget,
     check_weights,
     mean_intensity_factor,
     reflection_checks,
     surface_echo_reading,
     vote,
 )
+from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import (
     RoomSight,
     reflect_and_look,

@@ -20,13 +20,13 @@ from reflectfilter.prefilter.behind import (
     decide_behind,
     surface_normals,
 )
-from reflectfilter.prefilter.checks import IcpTarget
 from reflectfilter.prefilter.decision import (
     SCREEN_POINTS,
     _Screen,
     screen_sample,
     share_margin,
 )
+from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight
 from reflectfilter.spatial.geometry import Plane
 

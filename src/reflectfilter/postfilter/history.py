@@ -38,8 +38,8 @@ from reflectfilter.postfilter.detections import (
 from reflectfilter.postfilter.evidence import Evidence, Explainer, scan_evidence
 from reflectfilter.postfilter.fusion import FusedObject, fuse
 from reflectfilter.postfilter.relabel import relabel, room_target
-from reflectfilter.prefilter.checks import IcpTarget
 from reflectfilter.prefilter.pipeline import PreFilter, Result
+from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.scan import ScanTuple
 from reflectfilter.spatial.geometry import FloatArray, Rectangle
 

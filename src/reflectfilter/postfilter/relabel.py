@@ -33,8 +33,8 @@ from reflectfilter.labels import BEHIND_LABEL, SURFACE_LABEL, Label, ObjectType
 from reflectfilter.postfilter.detections import ScanEntry
 from reflectfilter.postfilter.fusion import FusedObject
 from reflectfilter.prefilter.behind import SightLines, decide_behind
-from reflectfilter.prefilter.checks import IcpTarget
 from reflectfilter.prefilter.decision import as_dim_as_pane
+from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.spatial.geometry import FloatArray, on_and_behind
 
 #: Labels that an object gives; undone before the fused objects label the scan again.

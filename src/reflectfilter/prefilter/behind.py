@@ -53,7 +53,7 @@ positive sum is a phantom.
 
 >>> import numpy as np
 >>> from reflectfilter.spatial.geometry import Plane
->>> from reflectfilter.prefilter.checks import IcpTarget
+>>> from reflectfilter.prefilter.room import IcpTarget
 >>> plane = Plane(np.array([-1.0, 0, 0]), 5.0)  # x = 5, the sensor at the origin in front
 >>> wall = np.array([[0.0, y, z] for y in np.arange(-1, 1, 0.05) for z in (-0.05, 0, 0.05)])
 >>> room = np.vstack([wall + [2.0, 0, 0], wall - [1.0, 0, 0]])  # walls at x = 2 and x = -1
@@ -78,8 +78,8 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
 from reflectfilter.labels import ObjectType
-from reflectfilter.prefilter.checks import IcpTarget
 from reflectfilter.prefilter.continuation import continues_surface, surface_normals
+from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight, reflect_and_look
 from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.spatial.sight import DirectionGrid

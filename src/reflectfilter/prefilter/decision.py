@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import Config
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.behind import BehindDecision, SightLines, decide_behind, lands_on_room
-from reflectfilter.prefilter.checks import IcpTarget, _room_sight, analyze_object_type
+from reflectfilter.prefilter.checks import analyze_object_type
 from reflectfilter.prefilter.extent import (
     Keep,
     LazyKeep,
@@ -34,6 +34,7 @@ from reflectfilter.prefilter.extent import (
     joinable_near,
 )
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
+from reflectfilter.prefilter.room import IcpTarget, room_sight
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
 
@@ -272,7 +273,7 @@ class PerPointRule:
             cfg.behind,
             cfg.sensor,
             kind,
-            _room_sight(scan, self.target),
+            room_sight(scan, self.target),
             cfg.checks,
         )
 

@@ -15,8 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import Config, ObjectConfig, SensorProfile
-from reflectfilter.prefilter.checks import IcpTarget, TypeChecks
+from reflectfilter.prefilter.checks import TypeChecks
 from reflectfilter.prefilter.objects import cluster
+from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
 

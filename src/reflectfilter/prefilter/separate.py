@@ -21,10 +21,11 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import Config
 from reflectfilter.labels import ObjectType
-from reflectfilter.prefilter.checks import IcpTarget, TypeChecks, analyze_object_type
+from reflectfilter.prefilter.checks import TypeChecks, analyze_object_type
 from reflectfilter.prefilter.decision import BehindRule, behind_rule
 from reflectfilter.prefilter.extent import refine_mirror_plane, refine_on_surfaces
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, identify_objects
+from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.timing import Timer
 from reflectfilter.spatial.geometry import FloatArray, Rectangle
 
