@@ -67,29 +67,37 @@ class IcpTarget:
 
         return small_gicp.KdTree(self.cloud, num_threads=_threads())
 
+    @functools.cached_property
+    def surfaces(self) -> tuple[Any, Any]:
+        """The room's points with their normals (from 10 neighbours each) and their k-d
+        tree, estimated on first use and shared by every registration on surfaces of the
+        scan (a mirror's plane, each plane the type test measures)."""
+        import small_gicp
+
+        small_gicp.estimate_normals(self.cloud, self.tree, num_neighbors=10, num_threads=_threads())
+        return self.cloud, self.tree
+
     def register_on_surfaces(
         self, source: FloatArray, max_distance: float, iterations: int
     ) -> FloatArray | None:
         """T (target ← source) by point-to-plane ICP, or None if it did not converge.
 
         Point-to-plane fits a set onto the room's walls and floor far more tightly than
-        point-to-point onto their samples. Only the target points around the source take
-        part (their normals from 10 neighbours): the rest could never be a correspondence.
+        point-to-point onto their samples. A correspondence lies within ``max_distance`` of
+        the moving source, and the 10 neighbours of its normal a few voxels from it, so the
+        room's normals, estimated once, are those a box about the source would give.
         """
         import small_gicp
 
         if source.shape[0] < 3 or self.n_points < 10:
             return None
-        points = self.points
         reach = 2 * max_distance
-        near = in_box(points, source.min(axis=0) - reach, source.max(axis=0) + reach)
+        near = in_box(self.points, source.min(axis=0) - reach, source.max(axis=0) + reach)
         if near.size < 10:
             return None
-        local = small_gicp.PointCloud(np.ascontiguousarray(points[near]))
-        tree = small_gicp.KdTree(local)
-        small_gicp.estimate_normals(local, tree, num_neighbors=10, num_threads=_threads())
+        cloud, tree = self.surfaces
         result = small_gicp.align(
-            local,
+            cloud,
             small_gicp.PointCloud(np.ascontiguousarray(source, dtype=np.float64)),
             tree,
             registration_type="PLANE_ICP",
