@@ -9,7 +9,8 @@ cloud received equals ``PreFilter(config).process`` of its scan as published (fl
 positions; the 3DRef frames also against their PLY values). A drop is a published cloud
 whose labelled cloud never arrived here. Per stream it also prints where a scan's time went
 in the node (its ``/diagnostics`` over every scan: reception, queue wait, decoding, filter,
-encoding, publishing, and all but the filter), and the conversions of a 3DRef frame timed
+hand-off to the publishing thread, encoding, publishing; all but the filter, and of that
+all but the wait), and the conversions of a 3DRef frame timed
 alone in this process. Needs ROS 1 (README: "Live node (ROS 1)").
 """
 
@@ -174,6 +175,15 @@ class Figures:
                     + ", ".join(f"{n} {m} / {p}" for n, m, p in c.stages)
                     + f"; stamp to published in the node {c.node_latency} ms"
                 )
+                medians = {n: m for n, m, _ in c.stages}
+                with contextlib.suppress(KeyError, ValueError, ZeroDivisionError):
+                    share = float(medians["filter"]) / c.latency_median_ms
+                    lines.append(
+                        f"    the filter's median is {100 * share:.0f} % of the latency median; "
+                        f"overhead (latency minus filter) {medians['overhead']} ms, of which "
+                        f"{medians['own']} ms the node's own work (all but the wait for the "
+                        "filter to be free)"
+                    )
         if len(self.checkpoints) >= 2:
             a, b = self.checkpoints[0].rss_kb, self.checkpoints[-1].rss_kb
             lines.append(
@@ -284,7 +294,7 @@ class Stream:
             )
             self.figures.stages = tuple(
                 (n, self.status[f"{n} median ms"], self.status[f"{n} p95 ms"])
-                for n in (*STAGES, "overhead")
+                for n in (*STAGES, "overhead", "own")
                 if f"{n} median ms" in self.status
             )
 

@@ -170,3 +170,9 @@ def start_node(roscore: Master) -> Iterator[Any]:
     yield start
     for n in nodes:
         n.stop()
+
+
+@pytest.fixture
+def ros_msgs() -> None:
+    """rospy's message classes, without a master (skip or fail as above when absent)."""
+    _need_ros()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
+from typing import Any
 
 import numpy as np
 import pytest
@@ -93,40 +94,39 @@ def _scan() -> ScanTuple:
     )
 
 
-def test_worker_slow_publisher_drops_oldest_and_driver_never_waits() -> None:
-    """While the worker's publish is held up, the driver's submits return at once; what
-    waited longest is dropped, the newest scan is the next one filtered."""
+def _wait_for(cond: Any, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond() and time.monotonic() < deadline:
+        time.sleep(0.005)
+
+
+def test_worker_slow_filter_drops_oldest_and_driver_never_waits() -> None:
+    """While the filter thread is held up on a scan, the driver's submits return at once;
+    what waited longest is dropped, the newest scan is the next one filtered."""
     release = threading.Event()
     published: list[Filtered] = []
-
-    def publish(done: Filtered) -> None:
-        release.wait(60)
-        published.append(done)
-
-    worker = FilterWorker(Config(), publish, queue_size=2, clock=lambda: 10**12)
+    worker = FilterWorker(Config(), published.append, queue_size=2, clock=lambda: 10**12)
     scan = _scan()
     decoded: list[int] = []
 
     def pending(k: int) -> Pending:
         def decode() -> tuple[ScanTuple, None]:
             decoded.append(k)
+            if k == 0:
+                release.wait(60)
             return scan, None
 
         return Pending("/points", k, f"frame{k}", decode)
 
     worker.start()
     worker.submit(pending(0))
-    deadline = time.monotonic() + 60
-    while not decoded and time.monotonic() < deadline:  # scan 0 is in hand, publish waits
-        time.sleep(0.01)
+    _wait_for(lambda: bool(decoded))  # scan 0 is in hand
     t0 = time.monotonic()
     for k in range(1, 21):
         worker.submit(pending(k))
     assert time.monotonic() - t0 < 5.0  # 20 submits, none waited for the filter
     release.set()
-    deadline = time.monotonic() + 60
-    while len(published) < 3 and time.monotonic() < deadline:
-        time.sleep(0.01)
+    _wait_for(lambda: len(published) >= 3)
     worker.stop()
     st = worker.status()
     assert [p.pending.stamp_ns for p in published] == [0, 19, 20]
@@ -137,6 +137,128 @@ def test_worker_slow_publisher_drops_oldest_and_driver_never_waits() -> None:
     # Latency is the clock at publish minus the stamp.
     assert st.latency_max_ms == pytest.approx((10**12 - 0) / 1e6)
     assert published[1].labelled.fields["label"].shape == (len(scan),)
+    assert [p.pending.frame_id for p in published] == ["frame0", "frame19", "frame20"]
+
+
+def test_filter_goes_on_while_a_scan_is_published_and_the_order_is_kept() -> None:
+    """The publishing of a scan runs in its own thread: the filter thread takes the next
+    scan while the previous one is still being published, every filtered scan is
+    published, in the order received; the filter thread waits only when ``out_size``
+    filtered scans are behind the publisher (none is dropped there)."""
+    release = threading.Event()
+    published: list[int] = []
+    in_publish: list[int] = []
+
+    def publish(done: Filtered) -> None:
+        in_publish.append(done.pending.stamp_ns)
+        release.wait(60)
+        published.append(done.pending.stamp_ns)
+
+    worker = FilterWorker(Config(), publish, queue_size=1, out_size=2)
+    scan = _scan()
+    decoded: list[int] = []
+
+    def pending(k: int) -> Pending:
+        def decode() -> tuple[ScanTuple, None]:
+            decoded.append(k)
+            return scan, None
+
+        return Pending("/points", k, "laser", decode)
+
+    worker.start()
+    worker.submit(pending(1))
+    _wait_for(lambda: in_publish == [1])  # scan 1 is held in its publish
+    for k in (2, 3, 4):
+        worker.submit(pending(k))
+        _wait_for(lambda k=k: k in decoded)  # taken by the filter thread, not dropped
+    # Scans 2 and 3 wait to be published, scan 4 is filtered and waits for room.
+    assert decoded == [1, 2, 3, 4] and published == [] and in_publish == [1]
+    worker.submit(pending(5))  # waits in the input queue: the filter thread is held
+    worker.submit(pending(6))  # drops 5
+    release.set()
+    _wait_for(lambda: len(published) == 5)
+    worker.stop()
+    st = worker.status()
+    assert published == [1, 2, 3, 4, 6]
+    assert decoded == [1, 2, 3, 4, 6]
+    assert (st.received, st.dropped, st.published, st.errors, st.queued) == (6, 1, 5, 0, 0)
+
+
+def test_by_default_one_filtered_scan_waits_for_the_publisher() -> None:
+    release = threading.Event()
+    published: list[int] = []
+    in_publish: list[int] = []
+
+    def publish(done: Filtered) -> None:
+        in_publish.append(done.pending.stamp_ns)
+        release.wait(60)
+        published.append(done.pending.stamp_ns)
+
+    worker = FilterWorker(Config(), publish, queue_size=1)
+    decoded: list[int] = []
+
+    def pending(k: int) -> Pending:
+        def decode() -> tuple[ScanTuple, None]:
+            decoded.append(k)
+            return _scan(), None
+
+        return Pending("/points", k, "laser", decode)
+
+    worker.start()
+    worker.submit(pending(1))
+    _wait_for(lambda: in_publish == [1])
+    for k in (2, 3):
+        worker.submit(pending(k))
+        _wait_for(lambda k=k: k in decoded)
+    worker.submit(pending(4))  # 2 waits to be published, 3 for room: 4 stays queued
+    worker.submit(pending(5))  # and is dropped for 5
+    release.set()
+    _wait_for(lambda: len(published) == 4)
+    worker.stop()
+    assert published == [1, 2, 3, 5] and decoded == [1, 2, 3, 5]
+    assert worker.queue.drops == 1
+
+
+def test_stop_publishes_the_scan_in_hand_then_ends_both_threads() -> None:
+    published: list[int] = []
+    started = threading.Event()
+    release = threading.Event()
+
+    def decode() -> tuple[ScanTuple, None]:
+        started.set()
+        release.wait(60)
+        return _scan(), None
+
+    worker = FilterWorker(Config(), lambda d: published.append(d.pending.stamp_ns))
+    worker.start()
+    worker.submit(Pending("/points", 7, "laser", decode))
+    assert started.wait(60)
+    stopper = threading.Thread(target=worker.stop, kwargs={"timeout": 60.0})
+    stopper.start()
+    release.set()
+    stopper.join(120)
+    assert published == [7]
+    assert not worker._thread.is_alive() and not worker._sender.is_alive()
+
+
+def test_a_failed_publish_is_counted_and_the_next_scan_goes_out() -> None:
+    errors: list[str] = []
+    published: list[int] = []
+
+    def publish(done: Filtered) -> None:
+        if done.pending.stamp_ns == 1:
+            raise OSError("socket closed")
+        published.append(done.pending.stamp_ns)
+
+    worker = FilterWorker(Config(), publish, on_error=lambda p, m: errors.append(m))
+    worker.start()
+    for k in (1, 2):
+        worker.submit(Pending("/points", k, "laser", lambda: (_scan(), None)))
+        _wait_for(lambda k=k: worker.status().published + worker.errors >= k)
+    worker.stop()
+    st = worker.status()
+    assert published == [2] and errors == ["socket closed"]
+    assert (st.published, st.errors) == (1, 1)
 
 
 def test_worker_counts_a_bad_scan_and_goes_on() -> None:
@@ -154,3 +276,36 @@ def test_worker_counts_a_bad_scan_and_goes_on() -> None:
     assert errors == ["garbled cloud"] and st.last_error == "garbled cloud"
     assert st.level == 1 and st.message == "1 scans failed: garbled cloud"
     assert [p.pending.stamp_ns for p in published] == [2]
+
+
+def test_the_next_filter_run_waits_for_the_previous_labelled_cloud(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Scan 2 is queued while scan 1 is filtered; its filter run starts only once scan 1's
+    publish has said that its labelled cloud is out (``sent``), not while it is built."""
+    import reflectfilter.node.worker as worker_module
+
+    monkeypatch.setattr(worker_module, "YIELD_S", 60.0)
+    events: list[str] = []
+
+    def publish(done: Filtered) -> None:
+        time.sleep(0.2)  # building and sending the labelled cloud
+        events.append(f"sent {done.pending.stamp_ns}")
+        done.sent.set()
+        events.append(f"published {done.pending.stamp_ns}")
+
+    worker = FilterWorker(Config(), publish, queue_size=2)
+    process = worker.stream.process
+
+    def filtered(scan: ScanTuple) -> Any:
+        events.append("filter")
+        return process(scan)
+
+    monkeypatch.setattr(worker.stream, "process", filtered)
+    for k in (1, 2):
+        worker.submit(Pending("/points", k, "laser", lambda: (_scan(), None)))
+    worker.start()
+    _wait_for(lambda: len(events) == 6)
+    worker.stop()
+    second = events.index("filter", 1)
+    assert events[0] == "filter" and events.index("sent 1") < second < events.index("sent 2")

@@ -20,6 +20,7 @@ rclpy carries an ``array`` and ``sec``/``nanosec``; both become a :class:`CloudV
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from reflectfilter.errors import ScanFormatError
 from reflectfilter.io.bag.info import POINTCLOUD2, TopicSummary
 from reflectfilter.io.markers import object_markers
 from reflectfilter.io.ros import (
@@ -46,6 +48,7 @@ from reflectfilter.scan import ScanTuple
 __all__ = [
     "CloudView",
     "MarkerSpec",
+    "WireHeader",
     "cloud_scan",
     "cloud_view",
     "dual_scan",
@@ -55,6 +58,8 @@ __all__ = [
     "stamp_ns",
     "topic_summaries",
     "valid_cloud",
+    "wire_cloud",
+    "wire_cloud_parts",
 ]
 
 _NS = 1_000_000_000
@@ -102,6 +107,80 @@ def cloud_view(msg: Any) -> CloudView:
         int(msg.row_step),
         buf,
     )
+
+
+@dataclass(frozen=True, slots=True)
+class WireHeader:
+    """A std_msgs/Header read from the wire (the ``seq`` and ``stamp_ns`` the node uses)."""
+
+    seq: int
+    stamp_ns: int
+    frame_id: str
+
+
+_U32, _FIELD_TAIL, _U8 = struct.Struct("<I"), struct.Struct("<IBI"), struct.Struct("<B")
+_HEAD, _SIZE = struct.Struct("<3I"), struct.Struct("<2I")
+_STEPS = struct.Struct("<B2I")
+
+
+def wire_cloud(buff: bytes) -> tuple[WireHeader, CloudView]:
+    """A ROS 1 sensor_msgs/PointCloud2 as serialized (what rospy hands an ``AnyMsg``
+    subscriber): its header and a :class:`CloudView` whose points are a view of ``buff``.
+
+    Reading the bytes here spares rospy's own decoding and its copy of the points.
+    """
+    try:
+        seq, secs, nsecs = _HEAD.unpack_from(buff, 0)
+        (n,) = _U32.unpack_from(buff, 12)
+        at = 16 + n
+        frame_id = bytes(buff[16:at]).decode("utf-8", "replace")
+        height, width = _SIZE.unpack_from(buff, at)
+        (nfields,) = _U32.unpack_from(buff, at + 8)
+        at += 12
+        fields = []
+        for _ in range(nfields):  # a handful of fields, not points
+            (n,) = _U32.unpack_from(buff, at)
+            name = bytes(buff[at + 4 : at + 4 + n]).decode("utf-8", "replace")
+            offset, datatype, count = _FIELD_TAIL.unpack_from(buff, at + 4 + n)
+            fields.append(CloudField(name, offset, datatype, count))
+            at += 4 + n + _FIELD_TAIL.size
+        bigendian, point_step, row_step = _STEPS.unpack_from(buff, at)
+        (size,) = _U32.unpack_from(buff, at + _STEPS.size)
+        at += _STEPS.size + 4
+    except struct.error:
+        raise ScanFormatError(
+            f"PointCloud2 message of {len(buff)} bytes is cut short in its header or fields"
+        ) from None
+    if at + size > len(buff):
+        raise ScanFormatError(
+            f"PointCloud2 message of {len(buff)} bytes is cut short: its points need "
+            f"{size} bytes from byte {at}"
+        )
+    data = np.frombuffer(buff, np.uint8, count=size, offset=at)
+    header = WireHeader(seq, secs * _NS + nsecs, frame_id)
+    return header, CloudView(height, width, fields, bool(bigendian), point_step, row_step, data)
+
+
+def _wire_string(text: str) -> bytes:
+    raw = text.encode("utf-8")
+    return _U32.pack(len(raw)) + raw
+
+
+def wire_cloud_parts(seq: int, stamp_ns: int, frame_id: str, cloud: CloudData) -> list[Any]:
+    """A cloud serialized as a ROS 1 sensor_msgs/PointCloud2 (little endian), as buffers to
+    write one after the other: the header and fields, the points (a view, not a copy), the
+    last byte. Publishing these spares building the message object and its copy of points."""
+    data = np.ascontiguousarray(cloud.data).reshape(-1).view(np.uint8)
+    head = [
+        _HEAD.pack(seq & 0xFFFFFFFF, stamp_ns // _NS, stamp_ns % _NS),
+        _wire_string(frame_id),
+        _SIZE.pack(cloud.height, cloud.width),
+        _U32.pack(len(cloud.fields)),
+    ]
+    for f in cloud.fields:
+        head += [_wire_string(f.name), _FIELD_TAIL.pack(f.offset, f.datatype, f.count)]
+    head += [_STEPS.pack(0, cloud.point_step, cloud.row_step), _U32.pack(data.size)]
+    return [b"".join(head), data.data, _U8.pack(int(cloud.is_dense))]
 
 
 def _layout(msg: Any) -> tuple[int, int] | None:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from types import ModuleType
 from typing import Any
@@ -15,9 +16,11 @@ __all__ = [
     "DEBIAN_PACKAGES",
     "RosMissingError",
     "cloud_msg",
+    "diagnostics_msg",
     "header_msg",
     "markers_msg",
     "ros_modules",
+    "wire_msg",
 ]
 
 _NS = 1_000_000_000
@@ -87,6 +90,52 @@ def cloud_msg(ros: dict[str, ModuleType], header: Any, cloud: CloudData) -> Any:
         data=cloud.data.tobytes(),
         is_dense=cloud.is_dense,
     )
+
+
+@functools.cache
+def _wire_class(any_msg: type) -> type:
+    """rospy's AnyMsg (which rospy publishes on a topic of any type, as its bytes) written
+    from several buffers, so that the points are not joined into one first."""
+
+    class WireMsg(any_msg):  # type: ignore[misc]
+        __slots__ = ("_parts",)
+
+        def __init__(self, parts: Sequence[Any]) -> None:
+            super().__init__()
+            self._parts = parts
+
+        def serialize(self, buff: Any) -> None:
+            for part in self._parts:
+                buff.write(part)
+
+    return WireMsg
+
+
+def wire_msg(ros: dict[str, ModuleType], parts: Sequence[Any]) -> Any:
+    """A message, already serialized as ``parts`` (see
+    :func:`reflectfilter.node.convert.wire_cloud_parts`), for any rospy publisher."""
+    return _wire_class(ros["rospy"].AnyMsg)(parts)
+
+
+def diagnostics_msg(
+    ros: dict[str, ModuleType],
+    header: Any,
+    name: str,
+    level: int,
+    message: str,
+    hardware_id: str,
+    values: Sequence[tuple[str, str]],
+) -> Any:
+    """A DiagnosticArray of one status."""
+    diag = ros["diagnostic_msgs.msg"]
+    status = diag.DiagnosticStatus(
+        level=level,
+        name=name,
+        message=message,
+        hardware_id=hardware_id,
+        values=[diag.KeyValue(k, v) for k, v in values],
+    )
+    return diag.DiagnosticArray(header=header, status=[status])
 
 
 def markers_msg(ros: dict[str, ModuleType], header: Any, specs: Sequence[MarkerSpec]) -> Any:

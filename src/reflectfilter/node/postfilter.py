@@ -219,6 +219,17 @@ class LivePostFilter:
     def held(self) -> int:
         return self._pf.held
 
+    def values(self) -> list[tuple[str, str]]:
+        """Its figures for ``/diagnostics``."""
+        return [
+            ("post-filter scans held", str(self.held)),
+            ("post-filter scans final", str(self.final)),
+            ("post-filter scans dropped", str(self.queue.drops)),
+            ("post-filter failures", str(self.errors)),
+            ("post-filter sequences ended", str(self.sequences)),
+            ("map points", str(self.map.points)),
+        ]
+
     def submit(self, done: Filtered) -> None:
         self.queue.put(done)
 

@@ -17,6 +17,7 @@ project's numpy; the README's "Live node (ROS 1)" section says how.
 
 from __future__ import annotations
 
+import itertools
 import sys
 import threading
 import time
@@ -39,10 +40,9 @@ from reflectfilter.io.multiecho import (
     MultiEchoAssembler,
     TfMount,
 )
-from reflectfilter.io.ros import encode_cloud
+from reflectfilter.io.ros import CloudData, encode_cloud
 from reflectfilter.node.convert import (
     cloud_scan,
-    cloud_view,
     dual_scan,
     labelled_cloud,
     marker_specs,
@@ -50,14 +50,17 @@ from reflectfilter.node.convert import (
     stamp_ns,
     topic_summaries,
     valid_cloud,
+    wire_cloud,
+    wire_cloud_parts,
 )
 from reflectfilter.node.messages import (
     DEBIAN_PACKAGES,
     RosMissingError,
-    cloud_msg,
+    diagnostics_msg,
     header_msg,
     markers_msg,
     ros_modules,
+    wire_msg,
 )
 from reflectfilter.node.params import NodeOptions, node_options
 from reflectfilter.node.postfilter import FinalOut, LivePostFilter, TfPoses
@@ -92,6 +95,15 @@ def _ready(assembled: AssembledScan) -> Callable[[], tuple[ScanTuple, None]]:
     return lambda: (assembled.scan, None)
 
 
+def _failing(exc: ReflectFilterError) -> Callable[[], tuple[ScanTuple, None]]:
+    """A message that could not be read: the filter thread counts it as a failed scan."""
+
+    def decode() -> tuple[ScanTuple, None]:
+        raise exc
+
+    return decode
+
+
 class ReflectFilterNode:
     """The node's subscribers, publishers and worker (after ``rospy.init_node``)."""
 
@@ -121,6 +133,8 @@ class ReflectFilterNode:
         self.pub_valid = pub("~valid", cloud, queue_size=2, tcp_nodelay=True)
         self.pub_objects = pub("~objects", vis.MarkerArray, queue_size=2, tcp_nodelay=True)
         self.pub_diag = pub("/diagnostics", diag.DiagnosticArray, queue_size=2)
+        # The clouds go out already serialized: the header numbers of each topic are ours.
+        self._seqs: dict[int, itertools.count[int]] = {}
         self.post: LivePostFilter | None = None
         self.poses: TfPoses | None = None
         self.fixed, self.map_frame, self._map_version = options.fixed_frame or "", "", 0
@@ -223,13 +237,14 @@ class ReflectFilterNode:
         sub = rospy.Subscriber
         # The callbacks only queue. When rospy's receiving thread falls behind (the filter
         # holds the interpreter) rospy drops beyond its own small queue: counted by _SeqGaps.
+        # Clouds come as their serialized bytes (AnyMsg) and are read here without a copy.
         big = 1 << 26
         if spec.kind == "cloud":
             topic = spec.topics[0]
             self.subscribers.append(
                 sub(
                     topic,
-                    sensor.PointCloud2,
+                    rospy.AnyMsg,
                     self._on_cloud,
                     topic,
                     queue_size=2,
@@ -243,7 +258,7 @@ class ReflectFilterNode:
                 self.subscribers.append(
                     sub(
                         topic,
-                        sensor.PointCloud2,
+                        rospy.AnyMsg,
                         self._on_dual,
                         topic,
                         queue_size=4,
@@ -272,32 +287,27 @@ class ReflectFilterNode:
             )
 
     def _on_cloud(self, msg: Any, topic: str) -> None:
-        self.gaps.see(topic, msg.header)
-        view = cloud_view(msg)  # no copy of the points
-        self.worker.submit(
-            Pending(
-                topic,
-                stamp_ns(msg.header),
-                str(msg.header.frame_id),
-                lambda: cloud_scan(view),
-                source=view,
-            )
-        )
+        try:
+            header, view = wire_cloud(msg._buff)  # the points stay in rospy's bytes
+        except ReflectFilterError as exc:
+            self.worker.submit(Pending(topic, 0, "", _failing(exc)))
+            return
+        self.gaps.see(topic, header)
+        decode = lambda: cloud_scan(view)  # noqa: E731
+        self.worker.submit(Pending(topic, header.stamp_ns, header.frame_id, decode, source=view))
 
     def _on_dual(self, msg: Any, topic: str) -> None:
-        self.gaps.see(topic, msg.header)
-        stamp = stamp_ns(msg.header)
-        pair = self.pairer.add(topic, stamp, msg)
+        try:
+            header, view = wire_cloud(msg._buff)
+        except ReflectFilterError as exc:
+            self.rospy.logwarn_throttle(5.0, f"reflectfilter: {topic}: {exc}")
+            return
+        self.gaps.see(topic, header)
+        pair = self.pairer.add(topic, header.stamp_ns, (header, view))
         if pair is not None:
-            first, second = pair
-            self.worker.submit(
-                Pending(
-                    self.pairer.first,
-                    stamp_ns(first.header),
-                    str(first.header.frame_id),
-                    lambda: (dual_scan(first, second), None),
-                )
-            )
+            (first, one), (_, two) = pair
+            decode = lambda: (dual_scan(one, two), None)  # noqa: E731
+            self.worker.submit(Pending(self.pairer.first, first.stamp_ns, first.frame_id, decode))
 
     def _on_line(self, msg: Any) -> None:
         # AnyMsg: the serialized bytes, decoded by the bag reader's MultiEchoLaserScan walk.
@@ -344,33 +354,40 @@ class ReflectFilterNode:
     def _header(self, stamp: int, frame_id: str) -> Any:
         return header_msg(self.ros, stamp, frame_id)
 
+    def _cloud(self, pub: Any, stamp: int, frame_id: str, cloud: CloudData) -> Any:
+        """``cloud`` serialized for ``pub``, numbered as rospy numbers its messages."""
+        seq = next(self._seqs.setdefault(id(pub), itertools.count()))
+        return wire_msg(self.ros, wire_cloud_parts(seq, stamp, frame_id, cloud))
+
     def _publish(self, done: Filtered) -> None:
         tick = time.perf_counter_ns
-        header = self._header(done.pending.stamp_ns, done.pending.frame_id)
+        stamp, frame = done.pending.stamp_ns, done.pending.frame_id
         source = done.pending.source
         # Objects found in the fixed frame (with the post-filter's poses) are shown there.
-        where = header if done.pose is None else self._header(done.pending.stamp_ns, self.fixed)
+        where = self._header(stamp, frame if done.pose is None else self.fixed)
         # The labelled cloud is built and sent first: it is what the mapping waits for.
         t0 = tick()
-        labelled = cloud_msg(self.ros, header, labelled_cloud(done.labelled, done.layout, source))
+        cloud = labelled_cloud(done.labelled, done.layout, source)
+        labelled = self._cloud(self.pub_labelled, stamp, frame, cloud)
         t1 = tick()
         self.pub_labelled.publish(labelled)
+        done.sent.set()  # the filter thread may go on
         t2 = tick()
-        valid = cloud_msg(self.ros, header, valid_cloud(done.labelled, source))
+        valid = self._cloud(self.pub_valid, stamp, frame, valid_cloud(done.labelled, source))
         markers = markers_msg(self.ros, where, marker_specs(done.result.objects))
         t3 = tick()
         self.pub_valid.publish(valid)
         self.pub_objects.publish(markers)
         encode, send = t1 - t0 + t3 - t2, t2 - t1 + tick() - t3
-        done.times["encode"], done.times["send"] = encode, send
+        done.times["encode"] = done.times.get("encode", 0) + encode
+        done.times["send"] = send
         if self.post is not None:
             self.post.submit(done)
 
     def _publish_final(self, out: FinalOut) -> None:
-        header = self._header(out.pending.stamp_ns, out.pending.frame_id)
-        self.pub_final.publish(
-            cloud_msg(self.ros, header, labelled_cloud(out.labelled, out.layout))
-        )
+        cloud = labelled_cloud(out.labelled, out.layout)
+        pub = self.pub_final
+        pub.publish(self._cloud(pub, out.pending.stamp_ns, out.pending.frame_id, cloud))
         if not self.map_frame:
             self.map_frame = self.fixed or out.pending.frame_id
 
@@ -379,8 +396,9 @@ class ReflectFilterNode:
         if post is None or post.map.version == self._map_version:
             return
         self._map_version = post.map.version
-        header = self._header(post.last_stamp_ns, self.map_frame)
-        self.pub_map.publish(cloud_msg(self.ros, header, encode_cloud(post.map.scan())))
+        cloud = encode_cloud(post.map.scan())
+        pub = self.pub_map
+        pub.publish(self._cloud(pub, post.last_stamp_ns, self.map_frame, cloud))
 
     def _place(self, item: Pending) -> Pose | None:
         """The scan's pose in the fixed frame (None without one)."""
@@ -395,35 +413,16 @@ class ReflectFilterNode:
         )
 
     def _diagnostics(self, _event: Any = None) -> None:
-        diag = self.ros["diagnostic_msgs.msg"]
         status = self.worker.status()
-        values = [diag.KeyValue(k, v) for k, v in status.values()]
-        values.append(diag.KeyValue("messages lost before the node", str(self.gaps.lost)))
+        values = [*status.values(), ("messages lost before the node", str(self.gaps.lost))]
         if self.spec.kind == "dual":
-            values.append(diag.KeyValue("clouds unpaired", str(self.pairer.unpaired)))
+            values.append(("clouds unpaired", str(self.pairer.unpaired)))
         if self.post is not None:
-            post = self.post
-            for key, value in (
-                ("post-filter scans held", post.held),
-                ("post-filter scans final", post.final),
-                ("post-filter scans dropped", post.queue.drops),
-                ("post-filter failures", post.errors),
-                ("post-filter sequences ended", post.sequences),
-                ("map points", post.map.points),
-            ):
-                values.append(diag.KeyValue(key, str(value)))
-        msg = diag.DiagnosticArray(
-            header=self._header(int(self.rospy.get_rostime().to_nsec()), ""),
-            status=[
-                diag.DiagnosticStatus(
-                    level=status.level,
-                    name=f"{self.rospy.get_name()}: pre-filter",
-                    message=status.message,
-                    hardware_id=self.spec.topics[0],
-                    values=values,
-                )
-            ],
-        )
+            values += self.post.values()
+        rospy = self.rospy
+        header = self._header(int(rospy.get_rostime().to_nsec()), "")
+        name, topic = f"{rospy.get_name()}: pre-filter", self.spec.topics[0]
+        msg = diagnostics_msg(self.ros, header, name, status.level, status.message, topic, values)
         self.pub_diag.publish(msg)
 
     def _post_poses(self) -> None:

@@ -2,10 +2,13 @@
 
 The driver's callbacks only :meth:`FilterWorker.submit` a :class:`Pending` scan (its stamp,
 frame and a function that decodes it): they never wait for the filter. One thread takes
-the oldest waiting scan, decodes it, runs the pre-filter and hands the labelled scan to the
-node's ``publish``. What the thread saw is summed up in :meth:`FilterWorker.status` for
-``/diagnostics``: scans per second, latency per scan (stamp to published), drops, and where
-a scan's time went (:data:`STAGES`).
+the oldest waiting scan, decodes it and runs the pre-filter; a second thread builds the
+labelled scan and hands it to the node's ``publish``, in the order filtered, so that the
+filter thread starts on the next scan at once (a two-stage pipeline: when the filter takes
+nearly the sensor's period, the encoding and publishing no longer add to it). What the
+threads saw is summed up in :meth:`FilterWorker.status` for ``/diagnostics``: scans per
+second, latency per scan (stamp to published), drops, and where a scan's time went
+(:data:`STAGES`).
 
 With ``place`` (the post-filter needs every scan in one fixed frame), the scan is moved to
 the pose ``place`` gives before it is filtered, as ``reflectfilter postfilter`` does with
@@ -36,11 +39,16 @@ __all__ = ["STAGES", "FilterWorker", "Filtered", "Pending", "Status", "to_input_
 
 Layout = tuple[int, int] | None
 
+#: The longest the filter thread lets the previous scan's labelled cloud go out first (s).
+YIELD_S = 0.05
+
 #: Where a scan's latency goes, in order: ``receive`` (stamp to the node's callback: the
-#: driver's serialisation, transport, rospy's decoding), ``wait`` (in the queue), ``decode``
+#: driver's serialisation, transport, rospy's decoding), ``wait`` (in the queue, then for the
+#: previous scan's labelled cloud to go out: at most :data:`YIELD_S`), ``decode``
 #: (message → scan), ``pose`` (its tf pose, post-filter only), ``filter`` (the pre-filter),
-#: ``encode`` (labelled and valid clouds, markers), ``send`` (the publishers' calls).
-STAGES = ("receive", "wait", "decode", "pose", "filter", "encode", "send")
+#: ``handoff`` (filtered to the publishing thread taking it), ``encode`` (labelled scan,
+#: labelled and valid clouds, markers), ``send`` (the publishers' calls).
+STAGES = ("receive", "wait", "decode", "pose", "filter", "handoff", "encode", "send")
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,6 +72,8 @@ class Filtered:
     ``labelled`` is in the input frame. With a pose, ``world`` is the scan in the fixed
     frame that was filtered, and ``result`` (labels, corrected positions, objects) is in
     that frame too. ``times`` holds the ns spent per stage; ``publish`` may add its own.
+    ``publish`` sets ``sent`` once the output the mapping waits for is out (else it is set
+    when ``publish`` returns): the filter thread waits for it before its next filter run.
     """
 
     pending: Pending
@@ -74,6 +84,22 @@ class Filtered:
     world: ScanTuple | None = None
     pose: Pose | None = None
     times: dict[str, int] = field(default_factory=dict)
+    sent: threading.Event = field(default_factory=threading.Event)
+
+
+@dataclass(frozen=True, slots=True)
+class _Result:
+    """What the filter thread hands to the publishing thread."""
+
+    pending: Pending
+    scan: ScanTuple
+    result: Result
+    layout: Layout
+    world: ScanTuple | None
+    pose: Pose | None
+    times: dict[str, int]
+    filtered_ns: int  #: the clock when the filter was done
+    sent: threading.Event
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,8 +119,8 @@ class Status:
     last_error: str
     new_drops: int = 0  # since the previous status
     new_errors: int = 0
-    #: per stage of :data:`STAGES` seen, then ``overhead`` (latency minus filter, per scan):
-    #: (median, 95th percentile) ms
+    #: per stage of :data:`STAGES` seen, then ``overhead`` (latency minus filter, per scan)
+    #: and ``own`` (overhead minus wait): (median, 95th percentile) ms
     stages: tuple[tuple[str, float, float], ...] = ()
 
     @property
@@ -137,7 +163,13 @@ def to_input_frame(points: FloatArray, pose: Pose) -> FloatArray:
 
 
 class FilterWorker:
-    """One pre-filter thread behind a :class:`DropOldestQueue` of ``queue_size`` scans.
+    """One pre-filter thread behind a :class:`DropOldestQueue` of ``queue_size`` scans, and
+    one publishing thread behind it that takes the filtered scans in order.
+
+    At most ``out_size`` filtered scans wait for the publishing thread; beyond that the
+    filter thread waits for it (a filtered scan is never dropped; scans are dropped at the
+    input, where none has cost a filter run yet). Publishing takes a few ms against the
+    filter's tens: one waiting scan is enough, and each one more holds a scan's memory.
 
     ``clock`` gives the time the stamps are in (ns; the node's ROS clock). ``on_error`` is
     told about a scan that could not be decoded or filtered (the node logs it and goes on).
@@ -155,6 +187,7 @@ class FilterWorker:
         on_error: Callable[[Pending, str], None] | None = None,
         window: int = 100,
         place: Callable[[Pending], Pose | None] | None = None,
+        out_size: int = 1,
     ) -> None:
         self.stream = StreamFilter(config)
         self.publish = publish
@@ -170,6 +203,13 @@ class FilterWorker:
         self._lock = threading.Lock()
         self._reported = (0, 0)  # drops and errors at the previous status
         self._thread = threading.Thread(target=self._run, name="reflectfilter", daemon=True)
+        self._sender = threading.Thread(
+            target=self._send, name="reflectfilter-publish", daemon=True
+        )
+        self._out: deque[_Result | None] = deque()
+        self._out_size = max(1, out_size)
+        self._out_cond = threading.Condition(threading.Lock())
+        self._previous: threading.Event | None = None  # the last handed-off scan's ``sent``
 
     def warm_up(self) -> None:
         """Run the filter once on a small made-up scan (a wall with echoes behind a pane), so
@@ -200,22 +240,60 @@ class FilterWorker:
         self.queue.put(item)
 
     def start(self) -> None:
+        self._sender.start()
         self._thread.start()
 
     def stop(self, timeout: float = 5.0) -> None:
-        """Finish the scan in hand, drop the queued ones, end the thread."""
+        """Finish and publish the scan in hand, drop the queued ones, end the threads."""
         self.queue.close()
         self._thread.join(timeout)
+        if not self._thread.is_alive():
+            self._sender.join(timeout)
 
     def _run(self) -> None:
+        try:
+            while True:
+                item = self.queue.get(timeout=None)
+                if item is None or self.queue.closed:
+                    return
+                out = self.filter(item)
+                if out is not None:
+                    self._hand_off(out)
+                    self._previous = out.sent
+        finally:
+            self._hand_off(None)  # the publishing thread ends after what it was given
+
+    def _hand_off(self, out: _Result | None) -> None:
+        with self._out_cond:
+            if out is not None:
+                self._out_cond.wait_for(lambda: len(self._out) < self._out_size)
+            self._out.append(out)
+            self._out_cond.notify_all()
+
+    def _send(self) -> None:
         while True:
-            item = self.queue.get(timeout=None)
-            if item is None or self.queue.closed:
+            with self._out_cond:
+                self._out_cond.wait_for(lambda: bool(self._out))
+                out = self._out.popleft()
+                self._out_cond.notify_all()
+            if out is None:
                 return
-            self.handle(item)
+            self.deliver(out)
 
     def handle(self, item: Pending) -> Filtered | None:
-        """Decode, filter and publish one scan (the thread's loop body)."""
+        """Decode, filter and publish one scan in the calling thread (both stages)."""
+        out = self.filter(item)
+        return None if out is None else self.deliver(out)
+
+    def _failed(self, item: Pending, exc: Exception) -> None:
+        with self._lock:
+            self.errors += 1
+            self.last_error = str(exc) or type(exc).__name__
+        if self.on_error is not None:
+            self.on_error(item, self.last_error)
+
+    def filter(self, item: Pending) -> _Result | None:
+        """Decode and filter one scan (the filter thread's loop body); None if it failed."""
         times: dict[str, int] = {}
         clock, tick = self.clock, time.perf_counter_ns
         start = clock()
@@ -232,24 +310,41 @@ class FilterWorker:
             if self.place is not None:
                 t0, t1 = t1, tick()
                 times["pose"] = t1 - t0
+            if self._previous is not None:
+                # The filter's compiled kernels hold the interpreter: the previous scan's
+                # labelled cloud (a ms or two of work) goes out before they start.
+                self._previous.wait(YIELD_S)
+                t0, t1 = t1, tick()
+                times["wait"] = times.get("wait", 0) + t1 - t0
             result = self.stream.process(world if world is not None else scan)
-            t2 = tick()
-            times["filter"] = t2 - t1
-            if pose is None:
-                labelled = result.labelled_scan(scan)
+            times["filter"] = tick() - t1
+        except Exception as exc:  # one bad scan must not end a live node
+            self._failed(item, exc)
+            return None
+        return _Result(item, scan, result, layout, world, pose, times, clock(), threading.Event())
+
+    def deliver(self, out: _Result) -> Filtered | None:
+        """The labelled scan of a filtered one, published (the publishing thread's body)."""
+        item, times = out.pending, out.times
+        times["handoff"] = self.clock() - out.filtered_ns
+        try:
+            t0 = time.perf_counter_ns()
+            if out.pose is None:
+                labelled = out.result.labelled_scan(out.scan)
             else:
-                back = replace(result, corrected=to_input_frame(result.corrected, pose))
-                labelled = back.labelled_scan(scan)
-            done = Filtered(item, labelled, result, layout, scan, world, pose, times)
+                corrected = to_input_frame(out.result.corrected, out.pose)
+                labelled = replace(out.result, corrected=corrected).labelled_scan(out.scan)
+            times["encode"] = time.perf_counter_ns() - t0
+            res = out.result
+            done = Filtered(item, labelled, res, out.layout, out.scan, out.world, out.pose, times)
+            done.sent = out.sent
             self.publish(done)
         except Exception as exc:  # one bad scan must not end a live node
-            with self._lock:
-                self.errors += 1
-                self.last_error = str(exc) or type(exc).__name__
-            if self.on_error is not None:
-                self.on_error(item, self.last_error)
+            self._failed(item, exc)
             return None
-        now = clock()
+        finally:
+            out.sent.set()
+        now = self.clock()
         with self._lock:
             self.published += 1
             self._done.append((now, now - item.stamp_ns, times))
@@ -277,6 +372,10 @@ class FilterWorker:
         over = np.asarray([d[1] - d[2].get("filter", 0) for d in done], np.float64) / 1e6
         if over.size:
             stages.append(("overhead", float(np.median(over)), float(np.percentile(over, 95))))
+            # ... and of that, all but the wait for the filter to be free: what the node's
+            # own work costs, whatever the filter's time against the sensor's period.
+            own = over - np.asarray([d[2].get("wait", 0) for d in done], np.float64) / 1e6
+            stages.append(("own", float(np.median(own)), float(np.percentile(own, 95))))
         filt = next((m for n, m, _ in stages if n == "filter"), 0.0)
         drops = self.queue.drops
         with self._lock:
