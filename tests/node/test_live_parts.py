@@ -113,7 +113,7 @@ def test_worker_times_every_stage_and_gives_the_labelled_scan_in_the_input_frame
     clock = iter(range(10**9, 10**12, 10**6))  # 1 ms per reading
 
     def publish(done: Any) -> None:
-        done.times["encode"] = done.times["send"] = 0
+        done.times["encode"] = done.times["send"] = done.times["after"] = 0
         published.append(done)
 
     worker = FilterWorker(

@@ -291,7 +291,7 @@ def test_the_next_filter_run_waits_for_the_previous_labelled_cloud(
     def publish(done: Filtered) -> None:
         time.sleep(0.2)  # building and sending the labelled cloud
         events.append(f"sent {done.pending.stamp_ns}")
-        done.sent.set()
+        done.mark_sent(0)
         events.append(f"published {done.pending.stamp_ns}")
 
     worker = FilterWorker(Config(), publish, queue_size=2)
@@ -309,3 +309,18 @@ def test_the_next_filter_run_waits_for_the_previous_labelled_cloud(
     worker.stop()
     second = events.index("filter", 1)
     assert events[0] == "filter" and events.index("sent 1") < second < events.index("sent 2")
+
+
+def test_latency_ends_when_the_labelled_cloud_is_out() -> None:
+    """What is published after the labelled cloud (valid cloud, markers) is not latency;
+    a publish that does not say when its labelled cloud went out counts until it returns."""
+
+    def publish(done: Filtered) -> None:
+        if done.pending.topic == "/marked":
+            done.mark_sent(6 * 10**8)
+
+    worker = FilterWorker(Config(), publish, clock=lambda: 10**12, window=1)
+    worker.handle(Pending("/marked", 10**8, "laser", lambda: (_scan(), None)))
+    assert worker.status().latency_max_ms == pytest.approx(500.0)
+    worker.handle(Pending("/unmarked", 10**8, "laser", lambda: (_scan(), None)))
+    assert worker.status().latency_max_ms == pytest.approx((10**12 - 10**8) / 1e6)

@@ -363,26 +363,26 @@ class ReflectFilterNode:
         tick = time.perf_counter_ns
         stamp, frame = done.pending.stamp_ns, done.pending.frame_id
         source = done.pending.source
-        # Objects found in the fixed frame (with the post-filter's poses) are shown there.
-        where = self._header(stamp, frame if done.pose is None else self.fixed)
         # The labelled cloud is built and sent first: it is what the mapping waits for.
         t0 = tick()
         cloud = labelled_cloud(done.labelled, done.layout, source)
         labelled = self._cloud(self.pub_labelled, stamp, frame, cloud)
         t1 = tick()
         self.pub_labelled.publish(labelled)
-        done.sent.set()  # the filter thread may go on
         t2 = tick()
-        valid = self._cloud(self.pub_valid, stamp, frame, valid_cloud(done.labelled, source))
-        markers = markers_msg(self.ros, where, marker_specs(done.result.objects))
-        t3 = tick()
-        self.pub_valid.publish(valid)
-        self.pub_objects.publish(markers)
-        encode, send = t1 - t0 + t3 - t2, t2 - t1 + tick() - t3
-        done.times["encode"] = done.times.get("encode", 0) + encode
-        done.times["send"] = send
+        done.mark_sent(int(self.rospy.get_rostime().to_nsec()))  # the filter thread goes on
+        times = done.times
+        times["encode"] = times.get("encode", 0) + t1 - t0
+        times["send"] = t2 - t1
+        self.pub_valid.publish(
+            self._cloud(self.pub_valid, stamp, frame, valid_cloud(done.labelled, source))
+        )
+        # Objects found in the fixed frame (with the post-filter's poses) are shown there.
+        where = self._header(stamp, frame if done.pose is None else self.fixed)
+        self.pub_objects.publish(markers_msg(self.ros, where, marker_specs(done.result.objects)))
         if self.post is not None:
             self.post.submit(done)
+        times["after"] = tick() - t2
 
     def _publish_final(self, out: FinalOut) -> None:
         cloud = labelled_cloud(out.labelled, out.layout)

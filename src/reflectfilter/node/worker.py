@@ -47,8 +47,9 @@ YIELD_S = 0.05
 #: previous scan's labelled cloud to go out: at most :data:`YIELD_S`), ``decode``
 #: (message → scan), ``pose`` (its tf pose, post-filter only), ``filter`` (the pre-filter),
 #: ``handoff`` (filtered to the publishing thread taking it), ``encode`` (labelled scan,
-#: labelled and valid clouds, markers), ``send`` (the publishers' calls).
-STAGES = ("receive", "wait", "decode", "pose", "filter", "handoff", "encode", "send")
+#: labelled cloud), ``send`` (its publisher's call); then, once it is out and not part of
+#: the latency, ``after`` (the other outputs: valid cloud, markers).
+STAGES = ("receive", "wait", "decode", "pose", "filter", "handoff", "encode", "send", "after")
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,8 +73,9 @@ class Filtered:
     ``labelled`` is in the input frame. With a pose, ``world`` is the scan in the fixed
     frame that was filtered, and ``result`` (labels, corrected positions, objects) is in
     that frame too. ``times`` holds the ns spent per stage; ``publish`` may add its own.
-    ``publish`` sets ``sent`` once the output the mapping waits for is out (else it is set
-    when ``publish`` returns): the filter thread waits for it before its next filter run.
+    ``publish`` calls :meth:`mark_sent` once the output the mapping waits for is out (else
+    that is when ``publish`` returns): the scan's latency ends there, and the filter thread
+    waits for it before its next filter run.
     """
 
     pending: Pending
@@ -85,6 +87,12 @@ class Filtered:
     pose: Pose | None = None
     times: dict[str, int] = field(default_factory=dict)
     sent: threading.Event = field(default_factory=threading.Event)
+    sent_ns: int = 0  #: the clock when :meth:`mark_sent` was called
+
+    def mark_sent(self, now_ns: int) -> None:
+        """The labelled cloud is out (``now_ns`` on the worker's clock)."""
+        self.sent_ns = now_ns
+        self.sent.set()
 
 
 @dataclass(frozen=True, slots=True)
@@ -347,7 +355,7 @@ class FilterWorker:
         now = self.clock()
         with self._lock:
             self.published += 1
-            self._done.append((now, now - item.stamp_ns, times))
+            self._done.append((now, (done.sent_ns or now) - item.stamp_ns, times))
         return done
 
     def status(self) -> Status:
