@@ -9,9 +9,10 @@ cloud received equals ``PreFilter(config).process`` of its scan as published (fl
 positions; the 3DRef frames also against their PLY values). A drop is a published cloud
 whose labelled cloud never arrived here. Per stream it also prints where a scan's time went
 in the node (its ``/diagnostics`` over every scan: reception, queue wait, decoding, filter,
-hand-off to the publishing thread, encoding, publishing; all but the filter, and of that
-all but the wait), and the conversions of a 3DRef frame timed
-alone in this process. Needs ROS 1 (README: "Live node (ROS 1)").
+hand-off to the publishing thread, encoding and publishing the labelled cloud, the other
+outputs after it; all but the filter, and of that all but the wait), and the conversions
+of a 3DRef frame timed alone in this process (rospy's message decoding and encoding against
+the node's own reading and writing of the bytes). Needs ROS 1 (README: "Live node (ROS 1)").
 """
 
 from __future__ import annotations
@@ -493,14 +494,25 @@ def conversion_row(frames: Sequence[Frame], cfg: Config, repeat: int = 10) -> st
 
     import io
 
+    from reflectfilter.node.convert import wire_cloud, wire_cloud_parts
+
+    def wire_write(parts: CloudData) -> None:
+        buff = io.BytesIO()
+        for part in wire_cloud_parts(0, 0, "hesai", parts):
+            buff.write(part)
+
     for f in frames:
         raw = io.BytesIO()
         msg_of(f.parts, f.data).serialize(raw)
+        received = raw.getvalue()
         scan0, _ = cloud_scan(cloud_view(msg_of(f.parts, f.data)))
         result = PreFilter(cfg).process(scan0)
         labelled0 = result.labelled_scan(scan0)
         for _ in range(repeat):
-            msg = timed("rospy decode", lambda raw=raw: PointCloud2().deserialize(raw.getvalue()))
+            # rospy's own message decoding and encoding, as the node did before it read and
+            # wrote the bytes itself (the "wire" figures)
+            msg = timed("rospy decode", lambda r=received: PointCloud2().deserialize(r))
+            timed("wire read", lambda r=received: wire_cloud(r))
             view = cloud_view(msg)
             timed("decode", lambda view=view: cloud_scan(view))
             lab = timed(
@@ -513,6 +525,7 @@ def conversion_row(frames: Sequence[Frame], cfg: Config, repeat: int = 10) -> st
             )
             out = msg_of(lab, lab.data.tobytes())
             timed("rospy encode", lambda out=out: out.serialize(io.BytesIO()))
+            timed("wire write", lambda lab=lab: wire_write(lab))
     return "3DRef frame conversions in one thread, no transport, median ms: " + ", ".join(
         f"{k} {np.median(v):.2f}" for k, v in times.items()
     )
