@@ -1,8 +1,9 @@
 """The ROS 1 node: ``reflectfilter node`` (or ``python -m reflectfilter.node.ros1``).
 
 Subscribes to the lidar driver's scans, pre-filters them one at a time in a worker thread
-behind a drop-oldest queue (the driver's callbacks never wait), and publishes per scan, with
-the input's stamp and frame: ``~labelled`` (every point with ``label`` and ``rx ry rz``),
+behind a drop-oldest queue (the driver's callbacks never wait), and publishes from a second
+thread (clouds read and written as their serialized bytes), per scan, with the input's
+stamp and frame: ``~labelled`` (every point with ``label`` and ``rx ry rz``),
 ``~valid`` (what a map keeps) and ``~objects`` (MarkerArray); ``/diagnostics`` carries
 scans/s, latency per scan and drops. Inputs, as the bag reader's, guessed from the graph
 when ``~topics`` is not set: a PointCloud2 with an echo field, two organised PointCloud2
