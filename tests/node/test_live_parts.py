@@ -132,7 +132,9 @@ def test_worker_times_every_stage_and_gives_the_labelled_scan_in_the_input_frame
     back = np.column_stack([lab.fields[k] for k in ("rx", "ry", "rz")])
     np.testing.assert_allclose(back, scan.xyz, atol=1e-5)  # corrected, in the input frame
     st = worker.status()
-    assert [name for name, _, _ in st.stages] == [*STAGES, "overhead", "own"]
+    # One scan filtered in the calling thread: no previous one to let go out first.
+    stages = [name for name in STAGES if name != "yield"]
+    assert [name for name, _, _ in st.stages] == [*stages, "overhead", "own"]
     receive = dict((n, m) for n, m, _ in st.stages)["receive"]
     assert receive == pytest.approx((10**9 - 5 * 10**8) / 1e6)  # stamp to submit
     assert dict(st.values())["wait median ms"] == "1.0"  # submit to the worker: one tick

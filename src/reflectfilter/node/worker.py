@@ -39,17 +39,30 @@ __all__ = ["STAGES", "FilterWorker", "Filtered", "Pending", "Status", "to_input_
 
 Layout = tuple[int, int] | None
 
-#: The longest the filter thread lets the previous scan's labelled cloud go out first (s).
-YIELD_S = 0.05
+#: The longest the filter thread lets the previous scan's labelled cloud go out first (s):
+#: building and sending it takes 1–2 ms alone; a longer wait would cost the filter thread
+#: more of the sensor's period than it spares the labelled cloud.
+YIELD_S = 0.005
 
 #: Where a scan's latency goes, in order: ``receive`` (stamp to the node's callback: the
-#: driver's serialisation, transport, rospy's decoding), ``wait`` (in the queue, then for the
-#: previous scan's labelled cloud to go out: at most :data:`YIELD_S`), ``decode``
-#: (message → scan), ``pose`` (its tf pose, post-filter only), ``filter`` (the pre-filter),
+#: driver's serialisation, transport, rospy's decoding), ``wait`` (in the queue), ``decode``
+#: (message → scan), ``pose`` (its tf pose, post-filter only), ``yield`` (for the previous
+#: scan's labelled cloud to go out: at most :data:`YIELD_S`), ``filter`` (the pre-filter),
 #: ``handoff`` (filtered to the publishing thread taking it), ``encode`` (labelled scan,
 #: labelled cloud), ``send`` (its publisher's call); then, once it is out and not part of
 #: the latency, ``after`` (the other outputs: valid cloud, markers).
-STAGES = ("receive", "wait", "decode", "pose", "filter", "handoff", "encode", "send", "after")
+STAGES = (
+    "receive",
+    "wait",
+    "decode",
+    "pose",
+    "yield",
+    "filter",
+    "handoff",
+    "encode",
+    "send",
+    "after",
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -323,7 +336,7 @@ class FilterWorker:
                 # labelled cloud (a ms or two of work) goes out before they start.
                 self._previous.wait(YIELD_S)
                 t0, t1 = t1, tick()
-                times["wait"] = times.get("wait", 0) + t1 - t0
+                times["yield"] = t1 - t0
             result = self.stream.process(world if world is not None else scan)
             times["filter"] = tick() - t1
         except Exception as exc:  # one bad scan must not end a live node
