@@ -396,6 +396,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rate", type=float, default=10.0, help="3DRef clouds per second")
     p.add_argument("--sim-scans", type=int, default=20, help="simulated Hokuyo scans")
     p.add_argument("--shared-data", type=Path, default=SHARED)
+    p.add_argument(
+        "--node-arg",
+        action="append",
+        default=[],
+        help="a ROS argument for the node, e.g. _publish_thread:=false (repeatable)",
+    )
     a = p.parse_args(argv)
     missing = [m for m in ("rospy", "sensor_msgs", "diagnostic_msgs") if not _importable(m)]
     if missing or shutil.which("roscore") is None:
@@ -429,7 +435,7 @@ def main(argv: list[str] | None = None) -> int:
                 frames,
                 a.rate,
                 counts,
-                ["_profile:=hesai-qt64"],
+                ["_profile:=hesai-qt64", *a.node_arg],
                 Path(tmp) / "node-3dref.log",
             )
             fig.equal_to_ply = equal_ply
@@ -451,7 +457,7 @@ def main(argv: list[str] | None = None) -> int:
                     frames,
                     1.0 / period,
                     [a.sim_scans],
-                    [],
+                    list(a.node_arg),
                     Path(tmp) / "node-sim.log",
                 )
             )

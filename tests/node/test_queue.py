@@ -324,3 +324,33 @@ def test_latency_ends_when_the_labelled_cloud_is_out() -> None:
     assert worker.status().latency_max_ms == pytest.approx(500.0)
     worker.handle(Pending("/unmarked", 10**8, "laser", lambda: (_scan(), None)))
     assert worker.status().latency_max_ms == pytest.approx((10**12 - 10**8) / 1e6)
+
+
+def test_without_the_publishing_thread_the_filter_thread_publishes_first() -> None:
+    release = threading.Event()
+    published: list[int] = []
+    decoded: list[int] = []
+
+    def publish(done: Filtered) -> None:
+        release.wait(60)
+        published.append(done.pending.stamp_ns)
+
+    def pending(k: int) -> Pending:
+        def decode() -> tuple[ScanTuple, None]:
+            decoded.append(k)
+            return _scan(), None
+
+        return Pending("/points", k, "laser", decode)
+
+    worker = FilterWorker(Config(), publish, queue_size=1, pipeline=False)
+    worker.start()
+    worker.submit(pending(1))
+    _wait_for(lambda: decoded == [1])
+    worker.submit(pending(2))
+    time.sleep(0.5)  # the filter thread is held in scan 1's publish: 2 stays queued
+    assert decoded == [1] and len(worker.queue) == 1
+    release.set()
+    _wait_for(lambda: len(published) == 2)
+    worker.stop()
+    assert published == [1, 2] and decoded == [1, 2]
+    assert not worker._sender.is_alive()

@@ -51,6 +51,7 @@ class _NodeParams(BaseModel):
     phantoms: Literal["restore", "remove"] = "restore"
     end_after: float = Field(2.0, gt=0)
     tf_wait: float = Field(0.5, ge=0)
+    publish_thread: bool = True
 
     @field_validator("fixed_frame", "joint", mode="before")
     @classmethod
@@ -92,6 +93,8 @@ NODE_PARAMETERS: dict[str, str] = {
     "end_after": "post-filter: seconds without a scan that end the sequence: open objects "
     "are fused and the scans held are given out (default 2)",
     "tf_wait": "post-filter with ~fixed_frame: seconds to wait for a scan's tf pose (default 0.5)",
+    "publish_thread": "publish from a thread of its own, so that the filter thread starts the "
+    "next scan at once (default true; false: the filter thread publishes each scan itself)",
 }
 
 
@@ -113,6 +116,7 @@ class NodeOptions:
     phantoms: Literal["restore", "remove"] = "restore"
     end_after: float = 2.0
     tf_wait: float = 0.5
+    publish_thread: bool = True
 
 
 def _merge(base: dict[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
@@ -176,4 +180,5 @@ def node_options(params: Mapping[str, Any], source: str = "ROS parameters") -> N
         node.phantoms,
         node.end_after,
         node.tf_wait,
+        node.publish_thread,
     )

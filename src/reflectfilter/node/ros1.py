@@ -125,6 +125,7 @@ class ReflectFilterNode:
             on_error=self._on_error,
             window=options.diagnostics_window,
             place=self._place if options.fuse else None,
+            pipeline=options.publish_thread,
         )
         # rospy serialises in publish() and writes from a thread per subscriber (queue_size
         # set), so the filter thread never waits for a slow subscriber's socket.

@@ -185,7 +185,8 @@ def to_input_frame(points: FloatArray, pose: Pose) -> FloatArray:
 
 class FilterWorker:
     """One pre-filter thread behind a :class:`DropOldestQueue` of ``queue_size`` scans, and
-    one publishing thread behind it that takes the filtered scans in order.
+    one publishing thread behind it that takes the filtered scans in order (without
+    ``pipeline``, the filter thread publishes each scan itself before it takes the next).
 
     At most ``out_size`` filtered scans wait for the publishing thread; beyond that the
     filter thread waits for it (a filtered scan is never dropped; scans are dropped at the
@@ -209,6 +210,7 @@ class FilterWorker:
         window: int = 100,
         place: Callable[[Pending], Pose | None] | None = None,
         out_size: int = 1,
+        pipeline: bool = True,
     ) -> None:
         self.stream = StreamFilter(config)
         self.publish = publish
@@ -231,6 +233,7 @@ class FilterWorker:
         self._out_size = max(1, out_size)
         self._out_cond = threading.Condition(threading.Lock())
         self._previous: threading.Event | None = None  # the last handed-off scan's ``sent``
+        self.pipeline = pipeline
 
     def warm_up(self) -> None:
         """Run the filter once on a small made-up scan (a wall with echoes behind a pane), so
@@ -261,14 +264,15 @@ class FilterWorker:
         self.queue.put(item)
 
     def start(self) -> None:
-        self._sender.start()
+        if self.pipeline:
+            self._sender.start()
         self._thread.start()
 
     def stop(self, timeout: float = 5.0) -> None:
         """Finish and publish the scan in hand, drop the queued ones, end the threads."""
         self.queue.close()
         self._thread.join(timeout)
-        if not self._thread.is_alive():
+        if not self._thread.is_alive() and self._sender.is_alive():
             self._sender.join(timeout)
 
     def _run(self) -> None:
@@ -278,7 +282,9 @@ class FilterWorker:
                 if item is None or self.queue.closed:
                     return
                 out = self.filter(item)
-                if out is not None:
+                if out is not None and not self.pipeline:
+                    self.deliver(out)
+                elif out is not None:
                     self._hand_off(out)
                     self._previous = out.sent
         finally:
