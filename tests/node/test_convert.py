@@ -215,7 +215,7 @@ def test_parameters_override_the_file_which_overrides_the_profile(tmp_path: Path
 def test_no_parameters_give_the_defaults() -> None:
     opts = node_options({})
     assert opts.config == Config() and opts.queue_size == 1 and opts.topics == ()
-    assert opts.publish_thread and not node_options({"publish_thread": False}).publish_thread
+    assert not opts.publish_thread and node_options({"publish_thread": True}).publish_thread
 
 
 @pytest.mark.parametrize(

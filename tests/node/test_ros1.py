@@ -172,7 +172,7 @@ def test_cloud_labels_headers_and_parameters(
     start_node: Any, publisher: Any, sim_scans: list[ScanTuple], tmp_path: Path
 ) -> None:
     """Echo-field clouds in; labels equal the library's under the config the file and the
-    parameters make; stamps and frames carried over."""
+    parameters make; stamps and frames carried over (here with the publishing thread)."""
     cfg_file = tmp_path / "node.yaml"
     cfg_file.write_text("objects:\n  n_object: 40\noutlier:\n  n_inlier: 10\n", encoding="utf-8")
     # The file sets two fields; the parameter overrides one of them.
@@ -182,6 +182,7 @@ def test_cloud_labels_headers_and_parameters(
     node = start_node(
         "rft1_node",
         "_topics:=/rft1/points",
+        "_publish_thread:=true",
         f"_config:={cfg_file}",
         "_outlier/n_inlier:=12",
         "_queue_size:=10",

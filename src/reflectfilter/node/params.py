@@ -51,7 +51,7 @@ class _NodeParams(BaseModel):
     phantoms: Literal["restore", "remove"] = "restore"
     end_after: float = Field(2.0, gt=0)
     tf_wait: float = Field(0.5, ge=0)
-    publish_thread: bool = True
+    publish_thread: bool = False
 
     @field_validator("fixed_frame", "joint", mode="before")
     @classmethod
@@ -94,7 +94,8 @@ NODE_PARAMETERS: dict[str, str] = {
     "are fused and the scans held are given out (default 2)",
     "tf_wait": "post-filter with ~fixed_frame: seconds to wait for a scan's tf pose (default 0.5)",
     "publish_thread": "publish from a thread of its own, so that the filter thread starts the "
-    "next scan at once (default true; false: the filter thread publishes each scan itself)",
+    "next scan at once (default false: the filter thread publishes each scan itself, which "
+    "measured less time per scan on 2 cores, where the filter uses both)",
 }
 
 
@@ -116,7 +117,7 @@ class NodeOptions:
     phantoms: Literal["restore", "remove"] = "restore"
     end_after: float = 2.0
     tf_wait: float = 0.5
-    publish_thread: bool = True
+    publish_thread: bool = False
 
 
 def _merge(base: dict[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
