@@ -9,8 +9,10 @@ cloud received equals ``PreFilter(config).process`` of its scan as published (fl
 positions; the 3DRef frames also against their PLY values). A drop is a published cloud
 whose labelled cloud never arrived here. Per stream it also prints where a scan's time went
 in the node (its ``/diagnostics`` over every scan: reception, queue wait, decoding, filter,
-encoding, publishing, and all but the filter), and the conversions of a 3DRef frame timed
-alone in this process. Needs ROS 1 (README: "Live node (ROS 1)").
+hand-off to the publishing thread, encoding and publishing the labelled cloud, the other
+outputs after it; all but the filter, and of that all but the wait), and the conversions
+of a 3DRef frame timed alone in this process (rospy's message decoding and encoding against
+the node's own reading and writing of the bytes). Needs ROS 1 (README: "Live node (ROS 1)").
 """
 
 from __future__ import annotations
@@ -174,6 +176,15 @@ class Figures:
                     + ", ".join(f"{n} {m} / {p}" for n, m, p in c.stages)
                     + f"; stamp to published in the node {c.node_latency} ms"
                 )
+                medians = {n: m for n, m, _ in c.stages}
+                with contextlib.suppress(KeyError, ValueError, ZeroDivisionError):
+                    share = float(medians["filter"]) / c.latency_median_ms
+                    lines.append(
+                        f"    the filter's median is {100 * share:.0f} % of the latency median; "
+                        f"overhead (latency minus filter) {medians['overhead']} ms, of which "
+                        f"{medians['own']} ms the node's own work (all but the wait for the "
+                        "filter to be free)"
+                    )
         if len(self.checkpoints) >= 2:
             a, b = self.checkpoints[0].rss_kb, self.checkpoints[-1].rss_kb
             lines.append(
@@ -284,7 +295,7 @@ class Stream:
             )
             self.figures.stages = tuple(
                 (n, self.status[f"{n} median ms"], self.status[f"{n} p95 ms"])
-                for n in (*STAGES, "overhead")
+                for n in (*STAGES, "overhead", "own")
                 if f"{n} median ms" in self.status
             )
 
@@ -385,6 +396,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rate", type=float, default=10.0, help="3DRef clouds per second")
     p.add_argument("--sim-scans", type=int, default=20, help="simulated Hokuyo scans")
     p.add_argument("--shared-data", type=Path, default=SHARED)
+    p.add_argument(
+        "--node-arg",
+        action="append",
+        default=[],
+        help="a ROS argument for the node, e.g. _publish_thread:=false (repeatable)",
+    )
     a = p.parse_args(argv)
     missing = [m for m in ("rospy", "sensor_msgs", "diagnostic_msgs") if not _importable(m)]
     if missing or shutil.which("roscore") is None:
@@ -418,7 +435,7 @@ def main(argv: list[str] | None = None) -> int:
                 frames,
                 a.rate,
                 counts,
-                ["_profile:=hesai-qt64"],
+                ["_profile:=hesai-qt64", *a.node_arg],
                 Path(tmp) / "node-3dref.log",
             )
             fig.equal_to_ply = equal_ply
@@ -440,7 +457,7 @@ def main(argv: list[str] | None = None) -> int:
                     frames,
                     1.0 / period,
                     [a.sim_scans],
-                    [],
+                    list(a.node_arg),
                     Path(tmp) / "node-sim.log",
                 )
             )
@@ -483,14 +500,25 @@ def conversion_row(frames: Sequence[Frame], cfg: Config, repeat: int = 10) -> st
 
     import io
 
+    from reflectfilter.node.convert import wire_cloud, wire_cloud_parts
+
+    def wire_write(parts: CloudData) -> None:
+        buff = io.BytesIO()
+        for part in wire_cloud_parts(0, 0, "hesai", parts):
+            buff.write(part)
+
     for f in frames:
         raw = io.BytesIO()
         msg_of(f.parts, f.data).serialize(raw)
+        received = raw.getvalue()
         scan0, _ = cloud_scan(cloud_view(msg_of(f.parts, f.data)))
         result = PreFilter(cfg).process(scan0)
         labelled0 = result.labelled_scan(scan0)
         for _ in range(repeat):
-            msg = timed("rospy decode", lambda raw=raw: PointCloud2().deserialize(raw.getvalue()))
+            # rospy's own message decoding and encoding, as the node did before it read and
+            # wrote the bytes itself (the "wire" figures)
+            msg = timed("rospy decode", lambda r=received: PointCloud2().deserialize(r))
+            timed("wire read", lambda r=received: wire_cloud(r))
             view = cloud_view(msg)
             timed("decode", lambda view=view: cloud_scan(view))
             lab = timed(
@@ -503,6 +531,7 @@ def conversion_row(frames: Sequence[Frame], cfg: Config, repeat: int = 10) -> st
             )
             out = msg_of(lab, lab.data.tobytes())
             timed("rospy encode", lambda out=out: out.serialize(io.BytesIO()))
+            timed("wire write", lambda lab=lab: wire_write(lab))
     return "3DRef frame conversions in one thread, no transport, median ms: " + ", ".join(
         f"{k} {np.median(v):.2f}" for k, v in times.items()
     )
