@@ -98,7 +98,7 @@ def _viewpoint(path: str, values: Sequence[float]) -> Pose:
         raise ScanFormatError(f"{path}: {exc}") from None
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _exact_in_float32(values: NDArray[np.float64]) -> bool:
     # Stops at the first value float32 would change: at once for most float64 data.
     for v in values:  # noqa: SIM110 (numba compiles loops, not generators)

@@ -59,7 +59,7 @@ class MultiEchoLine:
         return xyz, inten, (echo_index + 1).astype(np.uint8), step.astype(np.int64)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _walk_echo_arrays(
     buf: NDArray[np.uint8], pos: int, big: bool
 ) -> tuple[NDArray[np.int64], NDArray[np.int64], int]:  # pragma: no cover - compiled

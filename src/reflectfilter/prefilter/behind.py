@@ -117,7 +117,7 @@ def lands_on_room(
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _unit_rays(
     xyz: FloatArray, intensity: NDArray[np.float32], origin: FloatArray, select: NDArray[np.bool_]
 ) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -15,7 +15,7 @@ from reflectfilter.config import BoxFilterConfig, RangeFilterConfig
 from reflectfilter.scan import Pose, ScanTuple
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _threshold_finite(
     xyz: NDArray[np.float64], origin: NDArray[np.float64], d_min: float, d_max: float
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
@@ -51,7 +51,7 @@ def scan_ranges(
     return ranges, keep
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _outside(
     xyz: NDArray[np.float64],
     origin: NDArray[np.float64],

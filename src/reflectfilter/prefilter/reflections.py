@@ -35,13 +35,13 @@ class Reflections:
         return int(self.affected.sum())
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _nearer(a: float, b: float) -> bool:
     # NaN ranges sort last, as in the sort-based form.
     return a < b or (np.isnan(b) and not np.isnan(a))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _mark(
     slot: NDArray[np.int64], ranges: NDArray[np.float64], n_slots: int, echo_distance: float
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:

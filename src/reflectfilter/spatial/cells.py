@@ -30,14 +30,14 @@ NEIGHBOUR_OFFSETS = np.array(
 )
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def hash_key(key: np.int64, mask: np.int64) -> np.int64:
     # Fibonacci hashing of the packed key; the high bits are the best mixed.
     h = np.uint64(key) * np.uint64(0x9E3779B97F4A7C15)
     return np.int64(np.int64(h >> np.uint64(32)) & mask)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def slot(table: NDArray[np.int64], key: np.int64) -> np.int64:
     """Where ``key`` is in the open-addressing table, or the free slot it would take."""
     mask = np.int64(table.shape[0] - 1)
@@ -47,13 +47,13 @@ def slot(table: NDArray[np.int64], key: np.int64) -> np.int64:
     return s
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def lookup(table: NDArray[np.int64], ids: NDArray[np.int64], key: np.int64) -> np.int64:
     s = slot(table, key)
     return np.int64(ids[s]) if table[s] == key else np.int64(-1)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _cell_key(x: float, y: float, z: float, inv: float, base: NDArray[np.int64]) -> np.int64:
     """The packed key of the cell of (x, y, z), cells of 1 / ``inv`` from ``base``."""
     cx = np.int64(np.floor(x * inv)) - base[0]
@@ -62,7 +62,7 @@ def _cell_key(x: float, y: float, z: float, inv: float, base: NDArray[np.int64])
     return np.int64((cx << 42) | (cy << 21) | cz)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _in_box(
     points: NDArray[np.float64], lo: NDArray[np.float64], hi: NDArray[np.float64]
 ) -> NDArray[np.int64]:
@@ -76,7 +76,7 @@ def _in_box(
     return out[:m]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def box_around(
     query: NDArray[np.float64], radius: NDArray[np.float64], sel: NDArray[np.int64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
@@ -107,7 +107,7 @@ Grid = tuple[
 ]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def build_grid(
     ref: NDArray[np.float64],
     query: NDArray[np.float64],

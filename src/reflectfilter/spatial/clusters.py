@@ -12,7 +12,7 @@ from reflectfilter.spatial.cells import BITS, MAX_CELLS_PER_AXIS
 _MAX_CLUSTER_REACH = 6
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _find(parent: NDArray[np.int64], i: int) -> int:
     while parent[i] != i:
         parent[i] = parent[parent[i]]  # path halving
@@ -39,7 +39,7 @@ def _shells(
     return shells, np.ascontiguousarray(gap), np.append(starts, d.shape[0]).astype(np.int64)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _components(
     points: NDArray[np.float64],
     tol: NDArray[np.float64],

@@ -111,7 +111,7 @@ class Plane:
         return (a, b, c, float(self.d))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _behind(
     xyz: FloatArray, idx: NDArray[np.intp], normal: FloatArray, d: float, depth: float
 ) -> NDArray[np.intp]:
@@ -193,7 +193,7 @@ class Rectangle:
         return inside
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _in_rectangle(
     x: float,
     y: float,
@@ -210,7 +210,7 @@ def _in_rectangle(
     return bool(abs(u) <= half[0] + margin and abs(v) <= half[1] + margin)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _on_and_behind(
     xyz: FloatArray,
     idx: NDArray[np.intp],

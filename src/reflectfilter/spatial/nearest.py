@@ -18,7 +18,7 @@ from reflectfilter.spatial.cells import (
 )
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def keep_nearest(
     best_d: NDArray[np.float64], best_i: NDArray[np.int64], m: int, d2: float, i: int
 ) -> int:
@@ -53,7 +53,7 @@ def _visit_order() -> NDArray[np.int64]:
 _VISIT = _visit_order()
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _earlier(d2: float, rank: int, idx: int, bd: float, br: int, bi: int) -> bool:
     """Whether a candidate comes first: nearer, else found earlier in the 27-cell order of
     ``NEIGHBOUR_OFFSETS`` (``rank``), else of the lower index (its order within a cell)."""
@@ -64,7 +64,7 @@ def _earlier(d2: float, rank: int, idx: int, bd: float, br: int, bi: int) -> boo
     return idx < bi
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def cell_gaps(x: float, y: float, z: float, inv: float) -> NDArray[np.float64]:
     """Lower bounds of the distance from (x, y, z) to the cells below (column 0) and above
     (column 2) along each axis, cells of 1 / ``inv``: to the query cell's faces, less a hair
@@ -82,7 +82,7 @@ def cell_gaps(x: float, y: float, z: float, inv: float) -> NDArray[np.float64]:
     return gap
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def take_cell(
     x: float,
     y: float,
@@ -131,7 +131,7 @@ def take_cell(
     return m
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _query_cell(
     query: NDArray[np.float64],
     radius: float,
@@ -180,7 +180,7 @@ def _query_cell(
                 index[i, s] = missing
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _nearest_cells(
     query: NDArray[np.float64],
     radius: float,
@@ -200,7 +200,7 @@ def _nearest_cells(
             _query_cell(query, radius, grid, dist, index, missing, c, inv, visit)
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def _nearest_cells_parallel(
     query: NDArray[np.float64],
     radius: float,

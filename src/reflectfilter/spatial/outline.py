@@ -72,7 +72,7 @@ def nearest_along_reference(
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _nearest_along(uv: FloatArray, k: int, ask: NDArray[np.int64]) -> FloatArray:
     """:func:`nearest_along_reference` on a grid of about two points a cell: the rings of
     cells around a point are searched until no nearer neighbour can lie further out."""
@@ -159,7 +159,7 @@ def convex_hull_2d(uv: FloatArray) -> FloatArray:
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _monotone_chain(p: FloatArray, order: NDArray[np.intp]) -> NDArray[np.intp]:
     n = order.shape[0]
     hull = np.empty(2 * n, np.intp)

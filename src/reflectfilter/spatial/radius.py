@@ -43,7 +43,7 @@ _BLOCK = 16
 PARALLEL_MIN_QUERIES = 30_000
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _bands(
     query: NDArray[np.float64], radius: NDArray[np.float64], pending: NDArray[np.bool_]
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
@@ -87,7 +87,7 @@ def _bands(
     return order, starts
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _count_within(
     points: NDArray[np.float64], x: float, y: float, z: float, r2: float, first: int, end: int
 ) -> int:
@@ -102,7 +102,7 @@ def _count_within(
     return count
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _scan_order_count(
     i: int, points: NDArray[np.float64], radius: NDArray[np.float64], stop_at: int, window: int
 ) -> int:
@@ -123,7 +123,7 @@ def _scan_order_count(
     return count + _count_within(points, x, y, z, r2, hi, min(n, i + window + 1))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _scan_order(
     first: int,
     end: int,
@@ -139,7 +139,7 @@ def _scan_order(
             out[i] = stop_at
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def _scan_order_parallel(
     chunks: NDArray[np.int64],
     points: NDArray[np.float64],
@@ -152,7 +152,7 @@ def _scan_order_parallel(
         _scan_order(chunks[k], chunks[k + 1], points, radius, stop_at, window, out)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _count_cells(
     c_first: int,
     c_end: int,
@@ -209,7 +209,7 @@ def _count_cells(
             out[i] = min(count, stop_at)
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def _count_cells_parallel(
     chunks: NDArray[np.int64],
     query: NDArray[np.float64],

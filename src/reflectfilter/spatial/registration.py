@@ -63,12 +63,12 @@ def _offsets(fine: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
 OFFSETS, OFFSET_BOUNDS = _offsets(FINE)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _cell_of(x: float, inv: float, base: np.int64) -> np.int64:
     return np.int64(np.floor(x * inv)) - base
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _occupied_near(
     x: float,
     y: float,
@@ -91,7 +91,7 @@ def _occupied_near(
     return False
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _nearest_one(
     x: float,
     y: float,
@@ -162,7 +162,7 @@ def _nearest_one(
     return best_j, best_d2
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def _nearest_all(
     query: FloatArray,
     grid: ReachCells,
@@ -194,7 +194,7 @@ def _nearest_all(
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _icp(
     source: FloatArray,
     grid: ReachCells,

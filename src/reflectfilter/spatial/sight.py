@@ -33,7 +33,7 @@ DirectionCells = tuple[
 ]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def unit_rays(
     xyz: FloatArray, origin: FloatArray
 ) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
@@ -66,7 +66,7 @@ def unit_rays_reference(
     return rays[ok] / rng[ok, None], rng[ok], np.flatnonzero(ok).astype(np.int64)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _knn_one(
     x: float,
     y: float,
@@ -107,13 +107,13 @@ def _knn_one(
     return m
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _inside(x: float, y: float, z: float) -> bool:
     # A unit direction (or the zero vector); anything else is outside the grid's box.
     return abs(x) <= 1.5 and abs(y) <= 1.5 and abs(z) <= 1.5
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def _look(
     query: FloatArray,
     ranges: FloatArray,
@@ -153,7 +153,7 @@ def _look(
             first[i] = low
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def _summary(
     query: FloatArray,
     query_ranges: FloatArray,
@@ -362,7 +362,7 @@ class DirectionGridReference:
         return low, high, src, gap[rows, best]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _sample_depth(
     start: FloatArray,
     end: FloatArray,
@@ -401,7 +401,7 @@ def _sample_depth(
     return rng - first, max(land_distance, land_spacings * rng * step)
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def _crossings(
     start: FloatArray,
     end: FloatArray,
