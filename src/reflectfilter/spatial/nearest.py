@@ -38,8 +38,9 @@ def keep_nearest(
 
 
 #: Queries from which the search is shared out over the cores (fewer: waking the threads
-#: costs more than the search).
-PARALLEL_QUERIES = 20_000
+#: costs more than the search). From 2,000 rather than 20,000, the family scans took 5-25 %
+#: less wall time on two idle cores (the threads sleep between regions, see the package).
+PARALLEL_QUERIES = 2_000
 
 
 def _visit_order() -> NDArray[np.int64]:
