@@ -141,6 +141,11 @@ class ObjectConfig(_Section):
     #: Explained phantoms join across gaps of this many beam spacings: a mirror image has
     #: holes where the reflected beam finds nothing it can detect (a floor at grazing angle).
     grow_spacings: float = Field(4.0, ge=0)
+    #: Beyond the paper: after the objects found by their surface echoes, look for mirrors
+    #: without any (a clean mirror a few metres from a scanner whose raw intensity falls
+    #: with range) in the room's walls, by the points seen behind them
+    #: (:mod:`reflectfilter.prefilter.echoless_mirrors`).
+    echoless_mirrors: bool = True
 
 
 class CleanConfig(_Section):

@@ -23,6 +23,7 @@ from reflectfilter.config import Config
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.checks import IcpTarget, TypeChecks, analyze_object_type
 from reflectfilter.prefilter.decision import BehindRule, behind_rule
+from reflectfilter.prefilter.echoless_mirrors import find_echoless_mirrors
 from reflectfilter.prefilter.extent import refine_mirror_plane, refine_on_surfaces
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, identify_objects
 from reflectfilter.prefilter.timing import Timer
@@ -38,7 +39,8 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
         planes = identify_objects(
             xyz[surface], cands.ranges[surface], scan.origin, cfg.objects, cfg.sensor, rng
         )
-    if not planes:
+    echoless = cfg.objects.echoless_mirrors
+    if not planes and not echoless:
         return []
     with timer.stage("separate_objects"):
         # The room: what the registration and the landing tests compare phantoms with.
@@ -78,6 +80,9 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
                 )
             )
         found.extend(rule.further_panes(found, claimed))
+    if echoless:
+        with timer.stage("echoless_mirrors"):
+            found.extend(find_echoless_mirrors(cands, target, rule, found, claimed, cfg))
     return found
 
 

@@ -1,0 +1,338 @@
+"""Beyond the paper: mirrors whose own surface gives no echo, found by what is seen through them.
+
+The paper (Sec. III) finds a reflector by its surface: the pulses with several echoes mark
+it, and identifyObjects fits planes to those. A clean mirror scatters almost nothing back:
+a scanner whose raw intensity falls with range (the rotating Hokuyo) gets no echo of a
+mirror's dust a few metres away, and its phantoms come as single echoes. They are there all
+the same, behind the wall the mirror hangs on. So a reflector is also looked for in the walls:
+
+1. **walls**: the largest planes of the room, fitted by RANSAC on the room's valid points
+   (the voxel centroids the registration uses), each sample triple drawn within one cell so
+   that it lies on one surface;
+2. **a region seen through**: the rays to the points more than ``objects.grow_depth``
+   behind a wall cross its plane; those crossings inside the wall's measured extent,
+   clustered as a mirror's growth joins its phantoms (``objects.grow_spacings`` beam
+   spacings), are places where the sensor saw through the wall;
+3. **enclosed by its wall**: a hung mirror has its wall all around it; a doorway reaches
+   down to the floor, where the wall's own points end too (a passage at a corner reaches
+   the wall's end, the gap under a table is no wall at all). So the region, widened by a
+   margin, must lie inside the wall's measured extent. Without this test a doorway into a
+   room symmetric about the wall (floor, ceiling and side walls always are) could not be
+   told from a mirror;
+4. **a reflection**: the points behind the region, reflected across the wall's plane, land
+   on the room, and the sensor's lines of sight do not contradict them: the reflection
+   geometry cue of the type checks (:mod:`reflectfilter.prefilter.type_cues`) must vote
+   mirror and the type checks as a whole too. Real surfaces beyond an opening reflect into
+   the free space the sensor saw through, or behind a surface it saw.
+
+The object is a mirror whose surface has no echo: its rectangle spans, on the wall's plane,
+the crossings of the rays to the points behind it whose reflection lands on the room (the
+behind rule's explanation); its points behind are decided as any mirror's.
+
+Failure cases: a mirror that reaches within the margin of the floor, the ceiling or the
+end of its wall is taken for an opening; a mirror tilted from its wall (leaning on it)
+images the room off the wall's plane, so its phantoms do not land; a wall not among the
+largest planes (short, or seen at grazing incidence) is not searched; an opening that is
+enclosed by its wall (a window, a serving hatch) into a room mirror-symmetric to this one
+about the wall is taken for a mirror.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.config import Config
+from reflectfilter.labels import ObjectType, Vote
+from reflectfilter.prefilter.checks import GeometryResult, IcpTarget, analyze_object_type
+from reflectfilter.prefilter.decision import BehindRule
+from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
+
+#: A box room has six faces; two more planes cover an inner wall or the largest furniture.
+MAX_WALLS = 8
+#: Room points the RANSAC scores (every k-th voxel centroid): a wall of a few square metres
+#: still holds hundreds of them, and the scores of every hypothesis stay one small matrix.
+SAMPLE_POINTS = 2000
+#: Plane hypotheses drawn once; the walls are taken from them largest first.
+HYPOTHESES = 128
+#: Sample triples are drawn within one cell of this edge (m): three points so close mostly
+#: lie on one surface (but at the room's edges), and far enough apart that range noise of a
+#: few centimetres tilts their normal by a few degrees only (the refit on the inliers then
+#: places the wall).
+TRIPLE_CELL = 1.0
+#: A triple spanning less than this area (m²) gives no normal worth scoring.
+MIN_TRIPLE_AREA = 0.01
+#: A plane holding fewer sample points is a piece of furniture seen from afar, not a wall
+#: with room for a mirror beside the mirror itself.
+MIN_WALL_SAMPLES = 30
+#: A region must lie this far (m), or one beam spacing at its range if more, inside its
+#: wall's measured extent: a doorway's region reaches down to the floor line (the rays to
+#: the floor just behind the wall cross its plane a few centimetres above it, ``grow_depth``
+#: × the sensor's height / range) and the wall's own points end there too, within a beam
+#: spacing; a hung mirror has its wall all around it.
+ENCLOSED_BY = 0.15
+#: The wall around a region (m) its plane is fitted again on: wide enough for hundreds of
+#: the room's points at any range, narrow enough that the wall is flat there.
+WALL_AROUND = 1.0
+#: Cells (m) in which a wall's solid and open area are counted: about the spacing of the
+#: room sample on a wall a few metres away, so that a solid wall fills its cells.
+AREA_CELL = 0.2
+#: A mirror's frame, if any, lies within this distance (m) of the region seen through it.
+FRAME_WIDTH = 0.1
+#: Points behind a wall taken into a region's tests (every k-th beyond): its shape and its
+#: evidence, not every point, bound the time on a wall the sensor sees much through.
+MAX_REGION_POINTS = 4000
+#: Regions tested per wall, largest first: beyond the largest few, a wall full of holes is
+#: no wall with a mirror but a screen or a grille.
+MAX_REGIONS = 3
+#: Share of the points behind the region whose reflection must land on the room: a mirror
+#: images the room the sensor sees, so most of its phantoms land (those that do not image
+#: what the sensor's own view missed); through an opening, only what is mirror-symmetric.
+MIN_LANDING_SHARE = 0.5
+
+
+def find_echoless_mirrors(
+    cands: Candidates,
+    target: IcpTarget,
+    rule: BehindRule,
+    found: list[DetectedObject],
+    claimed: NDArray[np.bool_],
+    cfg: Config,
+) -> list[DetectedObject]:
+    """The mirrors without surface echoes behind the room's walls, after the objects ``found``
+    (numbered on from them; ``claimed`` is updated with their points)."""
+    scan = cands.scan
+    xyz, origin = scan.xyz, scan.origin
+    obj = cfg.objects
+    walls = room_walls(target.points, origin, cfg, np.random.default_rng(cfg.seed))
+    out: list[DetectedObject] = []
+    for wall in walls:
+        while len(found) + len(out) < obj.max_objects:
+            pool = np.flatnonzero(cands.claimable & ~claimed)
+            deep = wall.plane.behind(xyz, pool, obj.grow_depth)
+            if deep.size < obj.n_object or not wall.opaque(obj.grow_depth, origin):
+                break
+            crossings = wall.plane.ray_crossings(origin, xyz[deep])
+            inside = wall.extent.contains(crossings)
+            if int(inside.sum()) < obj.n_object:
+                break
+            mirror = _mirror_on(
+                cands, target, rule, wall, deep[inside], crossings[inside], pool, cfg
+            )
+            if mirror is None:
+                break
+            claimed[mirror.surface] = True
+            claimed[mirror.behind] = True
+            out.append(replace(mirror, id=len(found) + len(out)))
+    return out
+
+
+def _mirror_on(
+    cands: Candidates,
+    target: IcpTarget,
+    rule: BehindRule,
+    wall: Wall,
+    deep: NDArray[np.intp],
+    crossings: FloatArray,
+    pool: NDArray[np.intp],
+    cfg: Config,
+) -> DetectedObject | None:
+    """The largest region of ``crossings`` on ``wall`` that is a mirror (module text, 2–4)."""
+    scan, obj = cands.scan, cfg.objects
+    origin = scan.origin
+    if deep.size > MAX_REGION_POINTS:
+        # Every k-th: a region's extent and its evidence need its shape, not every point.
+        keep = slice(None, None, -(-deep.size // MAX_REGION_POINTS))
+        deep, crossings = deep[keep], crossings[keep]
+    wide = obj.model_copy(update={"cluster_spacings": obj.grow_spacings})
+    ranges = np.linalg.norm(crossings - origin, axis=1)
+    labels = cluster(crossings, ranges, wide, cfg.sensor)
+    sizes = np.bincount(labels)
+    for c in np.argsort(-sizes, kind="stable")[:MAX_REGIONS]:
+        if sizes[c] < obj.n_object:
+            break
+        members = labels == c
+        region = Rectangle.from_points(wall.plane, crossings[members], sampled=True)
+        if min(region.width, region.height) < obj.min_extent:
+            continue
+        margin = max(ENCLOSED_BY, float(np.median(ranges[members])) * cfg.sensor.beam_step)
+        if not enclosed(region, wall.extent, margin):
+            continue
+        local = _wall_around(wall.plane, region, target.points, cfg)
+        behind = scan.xyz[deep[members]]
+        # The mirror spans the crossings of the phantoms the behind rule explains.
+        explained = rule.explained(local, behind)
+        if int(explained.sum()) < max(obj.n_object, MIN_LANDING_SHARE * sizes[c]):
+            continue
+        crossed = local.ray_crossings(origin, behind[explained])
+        rect = Rectangle.from_points(local, crossed, sampled=True)
+        if min(rect.width, rect.height) < obj.min_extent:
+            continue
+        split = Split(rect, scan, pool, cands.measured[pool], cfg.clean)
+        checks = analyze_object_type(scan, rect, split.surface, split.behind_measured, target, cfg)
+        geo = checks.reflection_geometry
+        if not (
+            checks.type is ObjectType.MIRROR
+            and isinstance(geo, GeometryResult)
+            and geo.vote is Vote.MIRROR
+            and geo.lands >= MIN_LANDING_SHARE
+        ):
+            continue
+        phantom = rule.decide(rect, split.surface, split.behind, ObjectType.MIRROR)
+        return DetectedObject(
+            0, ObjectType.MIRROR, rect, checks, split.surface, split.behind, phantom
+        )
+    return None
+
+
+def _wall_around(plane: Plane, region: Rectangle, room: FloatArray, cfg: Config) -> Plane:
+    """The wall's plane fitted again on the room's points on it around ``region``.
+
+    A mirror hangs flat on its wall, and the wall right around it places it better than a
+    plane over the whole room (a wall is not flat over metres). Refitted on the points
+    within ``objects.refine_distance`` of the first fit, as identifyObjects places its
+    planes: a door leaf a few centimetres proud of the wall then drops out. A frame
+    around the mirror, as proud, is left out with the ring of ``FRAME_WIDTH`` around it.
+    """
+    near = np.flatnonzero(np.abs(plane.signed_distance(room)) <= cfg.clean.plane_distance)
+    foot = plane.project(room[near])
+    near = near[region.contains(foot, WALL_AROUND) & ~region.contains(foot, FRAME_WIDTH)]
+    if near.size < MIN_WALL_SAMPLES:
+        return plane
+    points = room[near]
+    local = Plane.fit(points)
+    close = np.abs(local.signed_distance(points)) <= cfg.objects.refine_distance
+    if int(close.sum()) >= MIN_WALL_SAMPLES:
+        local = Plane.fit(points[close])
+    return local.facing(region.centre + plane.normal)
+
+
+def enclosed(region: Rectangle, extent: Rectangle, margin: float) -> bool:
+    """Whether ``region``, widened by ``margin``, lies inside the wall's measured ``extent``
+    (both on the wall's plane): a region seen through the wall with the wall all around it.
+
+    >>> up, along = np.array([0.0, 0, 1]), np.array([0, 1.0, 0])
+    >>> plane, axes = Plane(np.array([-1.0, 0, 0]), 3.0), np.array([along, up])  # x = 3
+    >>> wall = Rectangle(plane, np.array([3.0, 0, 1.25]), axes, np.array([2.0, 1.25]))
+    >>> door = Rectangle(plane, np.array([3.0, 0, 1.02]), axes, np.array([0.45, 1.0]))
+    >>> hung = Rectangle(plane, np.array([3.0, 0, 1.2]), axes, np.array([0.4, 0.5]))
+    >>> enclosed(door, wall, 0.15), enclosed(hung, wall, 0.15)
+    (False, True)
+    """
+    signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
+    ring = region.centre + (signs * (region.half + margin)) @ region.axes
+    return bool(extent.contains(ring).all())
+
+
+class Wall:
+    """A plane of the room, facing the sensor, and the sample points on it; its measured
+    extent (the rectangle of those points) is computed when first asked for."""
+
+    def __init__(
+        self, plane: Plane, on: FloatArray, sample: FloatArray, room: FloatArray, band: float
+    ) -> None:
+        self.plane = plane
+        self.on = on  #: the sample points on the plane
+        self.sample = sample  #: the room sample it was fitted in
+        self.room = room  #: every room point, for the extent
+        self.band = band  #: how near the plane a point is on it
+
+    @functools.cached_property
+    def extent(self) -> Rectangle:
+        """The rectangle of the room points on the plane (every one: the sample's would
+        end up to a sample spacing short of the wall's ends)."""
+        on = np.abs(self.plane.signed_distance(self.room)) <= self.band
+        return Rectangle.from_points(self.plane, self.room[on])
+
+    def opaque(self, depth: float, origin: FloatArray) -> bool:
+        """Whether less of the wall is open than solid: the cells of :data:`AREA_CELL` on
+        its plane that the rays to the room sample seen through it (more than ``depth``
+        behind it, crossing it inside its extent) pass, against those its own points hold.
+
+        A wall hides what lies behind it but where it is open (a doorway is a small part
+        of a wall, a mirror too). A plane through which more is seen than lies on it is no
+        wall but a cut through the room: the strips where it crosses the room's own
+        surfaces and furniture fronts that happen to line up.
+        """
+        behind = self.sample[self.plane.signed_distance(self.sample) < -depth]
+        if behind.shape[0] == 0:
+            return True
+        crossings = self.plane.ray_crossings(origin, behind)
+        open_cells = _cells(self.extent, crossings[self.extent.contains(crossings)])
+        return open_cells <= _cells(self.extent, self.on)
+
+
+def _cells(rect: Rectangle, points: FloatArray) -> int:
+    """The number of :data:`AREA_CELL` cells of the rectangle's plane that hold points."""
+    if points.shape[0] == 0:
+        return 0
+    uv = np.floor((points - rect.centre) @ rect.axes.T / AREA_CELL).astype(np.int64)
+    return int(np.unique((uv[:, 0] << 32) + uv[:, 1]).size)
+
+
+def room_walls(
+    points: FloatArray, origin: FloatArray, cfg: Config, rng: np.random.Generator
+) -> list[Wall]:
+    """The largest planes of the room ``points``, largest first, each facing ``origin``.
+
+    A point within ``clean.plane_distance`` of a plane is on it; each point belongs to one
+    plane at most.
+    """
+    n = points.shape[0]
+    if n < MIN_WALL_SAMPLES:
+        return []
+    sample = np.ascontiguousarray(points[:: -(-n // SAMPLE_POINTS)])
+    band = cfg.clean.plane_distance
+    close = _hypotheses(sample, rng, band)
+    if close is None:
+        return []
+    free = np.ones(sample.shape[0], np.bool_)
+    score = np.count_nonzero(close, axis=0)
+    walls: list[Wall] = []
+    while len(walls) < MAX_WALLS:
+        best = int(np.argmax(score))
+        if score[best] < MIN_WALL_SAMPLES:
+            break
+        plane = Plane.fit(sample[free & close[:, best]]).facing(origin)
+        on = free & (np.abs(plane.signed_distance(sample)) <= band)
+        free &= ~on
+        score -= np.count_nonzero(close[on], axis=0)  # a point belongs to one wall
+        score[best] = 0
+        if int(on.sum()) >= MIN_WALL_SAMPLES:
+            walls.append(Wall(plane, sample[on], sample, points, band))
+    return walls
+
+
+def _hypotheses(
+    sample: FloatArray, rng: np.random.Generator, band: float
+) -> NDArray[np.bool_] | None:
+    """Per sample point and plane hypothesis, whether the point lies within ``band`` of it.
+
+    Each hypothesis is the plane of three sample points of one :data:`TRIPLE_CELL` cell,
+    the first drawn over all points (so a plane is drawn as often as it holds points).
+    """
+    m = sample.shape[0]
+    cell = np.floor((sample - sample.min(axis=0)) / TRIPLE_CELL).astype(np.int64)
+    key = (cell[:, 0] << 42) | (cell[:, 1] << 21) | cell[:, 2]
+    order = np.argsort(key, kind="stable")
+    _, starts, counts = np.unique(key[order], return_index=True, return_counts=True)
+    cell_of = np.empty(m, np.int64)
+    cell_of[order] = np.repeat(np.arange(starts.size), counts)
+    first = rng.integers(0, m, HYPOTHESES)
+    c = cell_of[first]
+    second = order[starts[c] + rng.integers(0, counts[c])]
+    third = order[starts[c] + rng.integers(0, counts[c])]
+    a = sample[first]
+    normals = np.cross(sample[second] - a, sample[third] - a)
+    length = np.linalg.norm(normals, axis=1)
+    good = length >= 2.0 * MIN_TRIPLE_AREA
+    if not good.any():
+        return None
+    normals = normals[good] / length[good, None]
+    offsets = -np.einsum("ij,ij->i", normals, a[good])
+    out: NDArray[np.bool_] = np.abs(sample @ normals.T + offsets) <= band
+    return out
