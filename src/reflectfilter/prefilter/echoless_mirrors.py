@@ -47,7 +47,12 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import Config
 from reflectfilter.labels import ObjectType, Vote
-from reflectfilter.prefilter.checks import GeometryResult, IcpTarget, analyze_object_type
+from reflectfilter.prefilter.checks import (
+    GeometryResult,
+    IcpTarget,
+    analyze_object_type,
+    reflection_checks,
+)
 from reflectfilter.prefilter.decision import BehindRule
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
@@ -117,7 +122,7 @@ def find_echoless_mirrors(
             if deep.size < obj.n_object or not wall.opaque(obj.grow_depth, origin):
                 break
             crossings = wall.plane.ray_crossings(origin, xyz[deep])
-            inside = wall.extent.contains(crossings)
+            inside = wall.outline.contains(crossings)
             if int(inside.sum()) < obj.n_object:
                 break
             mirror = _mirror_on(
@@ -173,14 +178,16 @@ def _mirror_on(
         if min(rect.width, rect.height) < obj.min_extent:
             continue
         split = Split(rect, scan, pool, cands.measured[pool], cfg.clean)
-        checks = analyze_object_type(scan, rect, split.surface, split.behind_measured, target, cfg)
-        geo = checks.reflection_geometry
+        # The reflection geometry first: it decides most regions, without a registration.
+        geo, _ = reflection_checks(scan, rect, split.behind_measured, target, cfg)
         if not (
-            checks.type is ObjectType.MIRROR
-            and isinstance(geo, GeometryResult)
+            isinstance(geo, GeometryResult)
             and geo.vote is Vote.MIRROR
             and geo.lands >= MIN_LANDING_SHARE
         ):
+            continue
+        checks = analyze_object_type(scan, rect, split.surface, split.behind_measured, target, cfg)
+        if checks.type is not ObjectType.MIRROR:
             continue
         phantom = rule.decide(rect, split.surface, split.behind, ObjectType.MIRROR)
         return DetectedObject(
@@ -242,11 +249,21 @@ class Wall:
         self.band = band  #: how near the plane a point is on it
 
     @functools.cached_property
+    def outline(self) -> Rectangle:
+        """The rectangle of its sample points: where its plane is a measured wall."""
+        return Rectangle.from_points(self.plane, self.on, sampled=True)
+
+    @functools.cached_property
     def extent(self) -> Rectangle:
-        """The rectangle of the room points on the plane (every one: the sample's would
-        end up to a sample spacing short of the wall's ends)."""
-        on = np.abs(self.plane.signed_distance(self.room)) <= self.band
-        return Rectangle.from_points(self.plane, self.room[on])
+        """The outline's rectangle bounding every room point on the plane: the sample's
+        ends lie up to a sample spacing short of the wall's."""
+        out = self.outline
+        on = self.room[np.abs(self.plane.signed_distance(self.room)) <= self.band]
+        uv = (on - out.centre) @ out.axes.T
+        lo, hi = uv.min(axis=0), uv.max(axis=0)
+        return Rectangle(
+            self.plane, out.centre + ((lo + hi) / 2) @ out.axes, out.axes, (hi - lo) / 2
+        )
 
     def opaque(self, depth: float, origin: FloatArray) -> bool:
         """Whether less of the wall is open than solid: the cells of :data:`AREA_CELL` on
@@ -262,8 +279,8 @@ class Wall:
         if behind.shape[0] == 0:
             return True
         crossings = self.plane.ray_crossings(origin, behind)
-        open_cells = _cells(self.extent, crossings[self.extent.contains(crossings)])
-        return open_cells <= _cells(self.extent, self.on)
+        open_cells = _cells(self.outline, crossings[self.outline.contains(crossings)])
+        return open_cells <= _cells(self.outline, self.on)
 
 
 def _cells(rect: Rectangle, points: FloatArray) -> int:
