@@ -266,21 +266,22 @@ class Wall:
         )
 
     def opaque(self, depth: float, origin: FloatArray) -> bool:
-        """Whether less of the wall is open than solid: the cells of :data:`AREA_CELL` on
-        its plane that the rays to the room sample seen through it (more than ``depth``
-        behind it, crossing it inside its extent) pass, against those its own points hold.
+        """Whether the wall bounds the room: less of its plane is seen through than is
+        solid. Counted in cells of :data:`AREA_CELL` on the plane: those the rays to the
+        room sample more than ``depth`` behind it cross, anywhere, against those its own
+        points hold.
 
-        A wall hides what lies behind it but where it is open (a doorway is a small part
-        of a wall, a mirror too). A plane through which more is seen than lies on it is no
-        wall but a cut through the room: the strips where it crosses the room's own
-        surfaces and furniture fronts that happen to line up.
+        A wall of the room hides what lies beyond it but where it is open (a doorway and a
+        mirror are small parts of a wall). A plane through which more is seen than lies on
+        it is no wall but a cut through the room (the strips where it crosses the room's
+        own surfaces, furniture fronts that happen to line up); and a room is often nearly
+        symmetric about such a cut, so that what lies beyond it reflects onto the room.
         """
         behind = self.sample[self.plane.signed_distance(self.sample) < -depth]
         if behind.shape[0] == 0:
             return True
         crossings = self.plane.ray_crossings(origin, behind)
-        open_cells = _cells(self.outline, crossings[self.outline.contains(crossings)])
-        return open_cells <= _cells(self.outline, self.on)
+        return _cells(self.outline, crossings) <= _cells(self.outline, self.on)
 
 
 def _cells(rect: Rectangle, points: FloatArray) -> int:

@@ -11,7 +11,9 @@ points not yet claimed, the type checks, for a growing type the plane measured a
 extent grown over its phantoms (:mod:`reflectfilter.prefilter.extent`), and the decision
 behind the plane (:mod:`reflectfilter.prefilter.decision`). Each object's affected points
 leave the affected set, so the loop ends, and points claimed by one object are not claimed
-again; several objects per scan are found.
+again; several objects per scan are found. Then, with ``objects.echoless_mirrors``, the
+mirrors that gave no surface echo at all are looked for behind the room's walls
+(:mod:`reflectfilter.prefilter.echoless_mirrors`).
 """
 
 from __future__ import annotations
