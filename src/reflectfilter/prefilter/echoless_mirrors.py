@@ -8,7 +8,8 @@ the same, behind the wall the mirror hangs on. So a reflector is also looked for
 
 1. **walls**: the largest planes of the room, fitted by RANSAC on the room's valid points
    (the voxel centroids the registration uses), each sample triple drawn within one cell so
-   that it lies on one surface;
+   that it lies on one surface; a plane of which more is seen through than is solid is a
+   cut through the room, not a wall that bounds it (:meth:`Wall.opaque`);
 2. **a region seen through**: the rays to the points more than ``objects.grow_depth``
    behind a wall cross its plane; those crossings inside the wall's measured extent,
    clustered as a mirror's growth joins its phantoms (``objects.grow_spacings`` beam
@@ -71,8 +72,8 @@ HYPOTHESES = 128
 TRIPLE_CELL = 1.0
 #: A triple spanning less than this area (m²) gives no normal worth scoring.
 MIN_TRIPLE_AREA = 0.01
-#: A plane holding fewer sample points is a piece of furniture seen from afar, not a wall
-#: with room for a mirror beside the mirror itself.
+#: A plane holding fewer sample points is a piece of furniture or a sliver of wall, too
+#: small to hold a mirror with its wall all around it.
 MIN_WALL_SAMPLES = 30
 #: A region must lie this far (m), or one beam spacing at its range if more, inside its
 #: wall's measured extent: a doorway's region reaches down to the floor line (the rays to
