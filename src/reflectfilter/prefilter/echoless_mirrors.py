@@ -20,7 +20,10 @@ the same, behind the wall the mirror hangs on. So a reflector is also looked for
    margin, must lie inside the wall's measured extent. Without this test a doorway into a
    room symmetric about the wall (floor, ceiling and side walls always are) could not be
    told from a mirror;
-4. **a reflection**: the points behind the region, reflected across the wall's plane, land
+4. **nothing transmitted**: a pane reflects and transmits, so its pulses return two echoes
+   behind its plane (the phantom and the real surface); a mirror's only where the image of
+   an edge splits a footprint (:func:`transmits`);
+5. **a reflection**: the points behind the region, reflected across the wall's plane, land
    on the room, and the sensor's lines of sight do not contradict them: the reflection
    geometry cue of the type checks (:mod:`reflectfilter.prefilter.type_cues`) must vote
    mirror and the type checks as a whole too. Real surfaces beyond an opening reflect into
@@ -95,6 +98,11 @@ MAX_REGION_POINTS = 4000
 #: Regions tested per wall, largest first: beyond the largest few, a wall full of holes is
 #: no wall with a mirror but a screen or a grille.
 MAX_REGIONS = 3
+#: Share of the points behind a region whose pulse has a second echo behind it, above which
+#: the region transmits: a mirror's images of edges split a few per cent of its pulses (the
+#: echoless mirrors of the dev split: 0–2 %), a pane's reflected and transmitted parts split
+#: every pulse whose two echoes lie apart.
+MAX_SPLIT_SHARE = 0.1
 #: Share of the points behind the region whose reflection must land on the room: a mirror
 #: images the room the sensor sees, so most of its phantoms land (those that do not image
 #: what the sensor's own view missed); through an opening, only what is mirror-symmetric.
@@ -147,7 +155,7 @@ def _mirror_on(
     pool: NDArray[np.intp],
     cfg: Config,
 ) -> DetectedObject | None:
-    """The largest region of ``crossings`` on ``wall`` that is a mirror (module text, 2–4)."""
+    """The largest region of ``crossings`` on ``wall`` that is a mirror (module text, 2–5)."""
     scan, obj = cands.scan, cfg.objects
     origin = scan.origin
     if deep.size > MAX_REGION_POINTS:
@@ -179,6 +187,8 @@ def _mirror_on(
         if min(rect.width, rect.height) < obj.min_extent:
             continue
         split = Split(rect, scan, pool, cands.measured[pool], cfg.clean)
+        if transmits(cands.pulse[split.behind]):
+            continue
         # The reflection geometry first: it decides most regions, without a registration.
         geo, _ = reflection_checks(scan, rect, split.behind_measured, target, cfg)
         if not (
@@ -217,6 +227,23 @@ def _wall_around(plane: Plane, region: Rectangle, room: FloatArray, cfg: Config)
     if int(close.sum()) >= MIN_WALL_SAMPLES:
         local = Plane.fit(points[close])
     return local.facing(region.centre + plane.normal)
+
+
+def transmits(pulse: NDArray[np.int64]) -> bool:
+    """Whether more than :data:`MAX_SPLIT_SHARE` of the points behind a region (their pulse
+    ids ``pulse``) share their pulse with another point behind it.
+
+    A mirror transmits nothing: a pulse through it returns one echo behind it, or two where
+    the image of an edge splits its footprint. A pane both reflects and transmits, so one
+    pulse returns two echoes behind its plane, the phantom and the real surface beyond.
+
+    >>> transmits(np.array([1, 2, 3, 4, 5, 6])), transmits(np.array([1, 1, 2, 2, 3, 4]))
+    (False, True)
+    """
+    if pulse.size == 0:
+        return False
+    ids, counts = np.unique(pulse, return_counts=True)
+    return float(np.isin(pulse, ids[counts >= 2]).mean()) > MAX_SPLIT_SHARE
 
 
 def enclosed(region: Rectangle, extent: Rectangle, margin: float) -> bool:
