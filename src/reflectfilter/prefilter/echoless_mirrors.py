@@ -57,9 +57,10 @@ from reflectfilter.prefilter.checks import (
     analyze_object_type,
     reflection_checks,
 )
-from reflectfilter.prefilter.decision import BehindRule
+from reflectfilter.prefilter.decision import BehindRule, behind_rule
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.voxels import voxel_centroids
 
 #: A box room has six faces; two more planes cover an inner wall or the largest furniture.
 MAX_WALLS = 8
@@ -109,20 +110,47 @@ MAX_SPLIT_SHARE = 0.1
 MIN_LANDING_SHARE = 0.5
 
 
+class RoomContext:
+    """What the search asks of the room of one scan: its voxel centroids (the walls' sample),
+    the registration target and the behind rule. Given by Algorithm 2 when it built them,
+    else built on first use: most scans without an object have no region worth a test."""
+
+    def __init__(
+        self,
+        cands: Candidates,
+        room: NDArray[np.bool_],
+        cfg: Config,
+        built: tuple[IcpTarget, BehindRule] | None = None,
+    ) -> None:
+        """``room``: the mask of the room's valid points over the scan."""
+        self.cands, self.room, self.cfg = cands, room, cfg
+        self._built = built
+
+    @functools.cached_property
+    def points(self) -> FloatArray:
+        if self._built is not None:
+            return self._built[0].points
+        return voxel_centroids(self.cands.scan.xyz, self.cfg.checks.icp_target_voxel, self.room)
+
+    def built(self) -> tuple[IcpTarget, BehindRule]:
+        if self._built is None:
+            c = self.cfg.checks
+            target = IcpTarget(
+                self.cands.scan.xyz, c.icp_target_voxel, self.room, c.icp_max_correspondence
+            )
+            self._built = (target, behind_rule(self.cands, target, self.cfg))
+        return self._built
+
+
 def find_echoless_mirrors(
-    cands: Candidates,
-    target: IcpTarget,
-    rule: BehindRule,
-    found: list[DetectedObject],
-    claimed: NDArray[np.bool_],
-    cfg: Config,
+    context: RoomContext, found: list[DetectedObject], claimed: NDArray[np.bool_]
 ) -> list[DetectedObject]:
     """The mirrors without surface echoes behind the room's walls, after the objects ``found``
     (numbered on from them; ``claimed`` is updated with their points)."""
-    scan = cands.scan
-    xyz, origin = scan.xyz, scan.origin
+    cands, cfg = context.cands, context.cfg
+    xyz, origin = cands.scan.xyz, cands.scan.origin
     obj = cfg.objects
-    walls = room_walls(target.points, origin, cfg, np.random.default_rng(cfg.seed))
+    walls = room_walls(context.points, origin, cfg, np.random.default_rng(cfg.seed))
     out: list[DetectedObject] = []
     for wall in walls:
         while len(found) + len(out) < obj.max_objects:
@@ -134,9 +162,7 @@ def find_echoless_mirrors(
             inside = wall.outline.contains(crossings)
             if int(inside.sum()) < obj.n_object:
                 break
-            mirror = _mirror_on(
-                cands, target, rule, wall, deep[inside], crossings[inside], pool, cfg
-            )
+            mirror = _mirror_on(context, wall, deep[inside], crossings[inside], pool)
             if mirror is None:
                 break
             claimed[mirror.surface] = True
@@ -146,16 +172,14 @@ def find_echoless_mirrors(
 
 
 def _mirror_on(
-    cands: Candidates,
-    target: IcpTarget,
-    rule: BehindRule,
+    context: RoomContext,
     wall: Wall,
     deep: NDArray[np.intp],
     crossings: FloatArray,
     pool: NDArray[np.intp],
-    cfg: Config,
 ) -> DetectedObject | None:
     """The largest region of ``crossings`` on ``wall`` that is a mirror (module text, 2–5)."""
+    cands, cfg = context.cands, context.cfg
     scan, obj = cands.scan, cfg.objects
     origin = scan.origin
     if deep.size > MAX_REGION_POINTS:
@@ -176,6 +200,7 @@ def _mirror_on(
         margin = max(ENCLOSED_BY, float(np.median(ranges[members])) * cfg.sensor.beam_step)
         if not enclosed(region, wall.extent, margin):
             continue
+        target, rule = context.built()
         local = _wall_around(wall.plane, region, target.points, cfg)
         behind = scan.xyz[deep[members]]
         # The mirror spans the crossings of the phantoms the behind rule explains.

@@ -25,7 +25,7 @@ from reflectfilter.config import Config
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.checks import IcpTarget, TypeChecks, analyze_object_type
 from reflectfilter.prefilter.decision import BehindRule, behind_rule
-from reflectfilter.prefilter.echoless_mirrors import find_echoless_mirrors
+from reflectfilter.prefilter.echoless_mirrors import RoomContext, find_echoless_mirrors
 from reflectfilter.prefilter.extent import refine_mirror_plane, refine_on_surfaces
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, identify_objects
 from reflectfilter.prefilter.timing import Timer
@@ -41,13 +41,17 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
         planes = identify_objects(
             xyz[surface], cands.ranges[surface], scan.origin, cfg.objects, cfg.sensor, rng
         )
+    # The room: what the registration and the landing tests compare phantoms with.
+    room = cands.measured & ~cands.affected
+    room[surface] = False
     echoless = cfg.objects.echoless_mirrors
-    if not planes and not echoless:
-        return []
+    if not planes:
+        if not echoless:
+            return []
+        with timer.stage("echoless_mirrors"):
+            context = RoomContext(cands, room, cfg)
+            return find_echoless_mirrors(context, [], np.zeros(len(scan), np.bool_))
     with timer.stage("separate_objects"):
-        # The room: what the registration and the landing tests compare phantoms with.
-        room = cands.measured & ~cands.affected
-        room[surface] = False
         target = IcpTarget(
             xyz, cfg.checks.icp_target_voxel, room, cfg.checks.icp_max_correspondence
         )
@@ -84,7 +88,8 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
         found.extend(rule.further_panes(found, claimed))
     if echoless:
         with timer.stage("echoless_mirrors"):
-            found.extend(find_echoless_mirrors(cands, target, rule, found, claimed, cfg))
+            context = RoomContext(cands, room, cfg, (target, rule))
+            found.extend(find_echoless_mirrors(context, found, claimed))
     return found
 
 
