@@ -152,9 +152,9 @@ def find_echoless_mirrors(
     obj = cfg.objects
     walls = room_walls(context.points, origin, cfg, np.random.default_rng(cfg.seed))
     out: list[DetectedObject] = []
+    pool = np.flatnonzero(cands.claimable & ~claimed)
     for wall in walls:
         while len(found) + len(out) < obj.max_objects:
-            pool = np.flatnonzero(cands.claimable & ~claimed)
             deep = wall.plane.behind(xyz, pool, obj.grow_depth)
             if deep.size < obj.n_object or not wall.opaque(obj.grow_depth, origin):
                 break
@@ -167,6 +167,7 @@ def find_echoless_mirrors(
                 break
             claimed[mirror.surface] = True
             claimed[mirror.behind] = True
+            pool = np.flatnonzero(cands.claimable & ~claimed)
             out.append(replace(mirror, id=len(found) + len(out)))
     return out
 
