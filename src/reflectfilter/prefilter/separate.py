@@ -11,7 +11,9 @@ points not yet claimed, the type checks, for a growing type the plane measured a
 extent grown over its phantoms (:mod:`reflectfilter.prefilter.extent`), and the decision
 behind the plane (:mod:`reflectfilter.prefilter.decision`). Each object's affected points
 leave the affected set, so the loop ends, and points claimed by one object are not claimed
-again; several objects per scan are found.
+again; several objects per scan are found. Then, with ``objects.echoless_mirrors``, the
+mirrors that gave no surface echo at all are looked for behind the room's walls
+(:mod:`reflectfilter.prefilter.echoless_mirrors`).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from reflectfilter.config import Config
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.checks import TypeChecks, analyze_object_type
 from reflectfilter.prefilter.decision import BehindRule, behind_rule
+from reflectfilter.prefilter.echoless_mirrors import RoomContext, find_echoless_mirrors
 from reflectfilter.prefilter.extent import refine_mirror_plane, refine_on_surfaces
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, identify_objects
 from reflectfilter.prefilter.room import IcpTarget
@@ -39,12 +42,17 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
         planes = identify_objects(
             xyz[surface], cands.ranges[surface], scan.origin, cfg.objects, cfg.sensor, rng
         )
+    # The room: what the registration and the landing tests compare phantoms with.
+    room = cands.measured & ~cands.affected
+    room[surface] = False
+    echoless = cfg.objects.echoless_mirrors
     if not planes:
-        return []
+        if not echoless:
+            return []
+        with timer.stage("echoless_mirrors"):
+            context = RoomContext(cands, room, cfg)
+            return find_echoless_mirrors(context, [], np.zeros(len(scan), np.bool_))
     with timer.stage("separate_objects"):
-        # The room: what the registration and the landing tests compare phantoms with.
-        room = cands.measured & ~cands.affected
-        room[surface] = False
         target = IcpTarget(
             xyz, cfg.checks.icp_target_voxel, room, cfg.checks.icp_max_correspondence
         )
@@ -79,6 +87,10 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
                 )
             )
         found.extend(rule.further_panes(found, claimed))
+    if echoless:
+        with timer.stage("echoless_mirrors"):
+            context = RoomContext(cands, room, cfg, (target, rule))
+            found.extend(find_echoless_mirrors(context, found, claimed))
     return found
 
 
