@@ -53,12 +53,12 @@ from reflectfilter.config import Config
 from reflectfilter.labels import ObjectType, Vote
 from reflectfilter.prefilter.checks import (
     GeometryResult,
-    IcpTarget,
     analyze_object_type,
     reflection_checks,
 )
 from reflectfilter.prefilter.decision import BehindRule, behind_rule
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
+from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.voxels import voxel_centroids
 
