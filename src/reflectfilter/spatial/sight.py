@@ -67,31 +67,36 @@ def unit_rays_reference(
 
 
 @nb.njit(cache=True, nogil=True)
+def _inside(x: float, y: float, z: float) -> bool:
+    # A unit direction (or the zero vector); anything else is outside the grid's box.
+    return abs(x) <= 1.5 and abs(y) <= 1.5 and abs(z) <= 1.5
+
+
+#: The k best so far of one query: squared distances, cell ranks, direction indices.
+Best = tuple[FloatArray, NDArray[np.int64], NDArray[np.int64]]
+
+
+@nb.njit(cache=True, nogil=True)
 def _knn_one(
     x: float,
     y: float,
     z: float,
+    grid: DirectionCells,
     r2: float,
-    table: NDArray[np.int64],
-    ids: NDArray[np.int64],
-    ref_sorted: FloatArray,
-    r_start: NDArray[np.int64],
-    r_index: NDArray[np.int64],
     inv: float,
-    base: NDArray[np.int64],
     visit: NDArray[np.int64],
-    best_d: FloatArray,
-    best_r: NDArray[np.int64],
-    best_i: NDArray[np.int64],
+    best: Best,
 ) -> int:
-    """The ``len(best_d)`` nearest references closer than the radius to one query, in the
-    order and with the ties of :func:`reflectfilter.spatial.nearest.nearest_within`; how
-    many were found."""
+    """The ``len(best[0])`` nearest directions closer than the radius to one query (none
+    outside the grid's box), in the order and with the ties of
+    :func:`reflectfilter.spatial.nearest.nearest_within`; how many were found."""
+    if not _inside(x, y, z):
+        return 0
+    table, ids, ref_sorted, r_start, r_index, base = grid
     cx = np.int64(np.floor(x * inv)) - base[0]
     cy = np.int64(np.floor(y * inv)) - base[1]
     cz = np.int64(np.floor(z * inv)) - base[2]
     gap = cell_gaps(x, y, z, inv)
-    best = (best_d, best_r, best_i)
     m = 0
     for u in range(27):
         o = visit[u]
@@ -105,12 +110,6 @@ def _knn_one(
         if b >= 0:
             m = take_cell(x, y, z, r2, o, b, gap, ref_sorted, r_start, r_index, best, m)
     return m
-
-
-@nb.njit(cache=True, nogil=True)
-def _inside(x: float, y: float, z: float) -> bool:
-    # A unit direction (or the zero vector); anything else is outside the grid's box.
-    return abs(x) <= 1.5 and abs(y) <= 1.5 and abs(z) <= 1.5
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -127,22 +126,14 @@ def _look(
 ) -> None:
     """Per query the indices of the ``index.shape[1]`` nearest directions (``len(ranges)``
     where fewer) and the least range among them (``inf`` where none)."""
-    table, ids, ref_sorted, r_start, r_index, base = grid
     n, k = index.shape
     missing = ranges.shape[0]
     chunks = 64 if parallel else 1
     for c in nb.prange(chunks):
-        best_d = np.empty(k, np.float64)
-        best_r = np.empty(k, np.int64)
-        best_i = np.empty(k, np.int64)
+        best = (np.empty(k, np.float64), np.empty(k, np.int64), np.empty(k, np.int64))
+        best_i = best[2]
         for i in range(c * n // chunks, (c + 1) * n // chunks):
-            x, y, z = query[i, 0], query[i, 1], query[i, 2]
-            m = 0
-            if _inside(x, y, z):
-                m = _knn_one(
-                    x, y, z, r2, table, ids, ref_sorted, r_start, r_index, inv, base, visit,
-                    best_d, best_r, best_i,
-                )  # fmt: skip
+            m = _knn_one(query[i, 0], query[i, 1], query[i, 2], grid, r2, inv, visit, best)
             low = np.inf
             for s in range(k):
                 if s < m:
@@ -171,21 +162,13 @@ def _summary(
     greatest range, and the one whose range is nearest the query's (the first of the
     nearest-first order among equally near ranges) with that gap: ``out`` columns
     (least, greatest, gap), ``source`` its index; (inf, -inf, inf) and -1 where none."""
-    table, ids, ref_sorted, r_start, r_index, base = grid
     n = query.shape[0]
     chunks = 64 if parallel else 1
     for c in nb.prange(chunks):
-        best_d = np.empty(k, np.float64)
-        best_r = np.empty(k, np.int64)
-        best_i = np.empty(k, np.int64)
+        best = (np.empty(k, np.float64), np.empty(k, np.int64), np.empty(k, np.int64))
+        best_i = best[2]
         for i in range(c * n // chunks, (c + 1) * n // chunks):
-            x, y, z = query[i, 0], query[i, 1], query[i, 2]
-            m = 0
-            if _inside(x, y, z):
-                m = _knn_one(
-                    x, y, z, r2, table, ids, ref_sorted, r_start, r_index, inv, base, visit,
-                    best_d, best_r, best_i,
-                )  # fmt: skip
+            m = _knn_one(query[i, 0], query[i, 1], query[i, 2], grid, r2, inv, visit, best)
             low, high, gap, src = np.inf, -np.inf, np.inf, np.int64(-1)
             for s in range(m):
                 r = ranges[best_i[s]]
@@ -374,7 +357,7 @@ def _sample_depth(
     r2: float,
     inv: float,
     visit: NDArray[np.int64],
-    best: tuple[FloatArray, NDArray[np.int64], NDArray[np.int64]],
+    best: Best,
     land_distance: float,
     land_spacings: float,
     step: float,
@@ -382,19 +365,13 @@ def _sample_depth(
     """The sample at ``f`` along segment ``i``: its range less the least range of the
     returns in its direction (``-inf`` where none), and its landing tolerance (rounded as
     the numpy form computes them)."""
-    table, ids, ref_sorted, r_start, r_index, base = grid
     rays = np.empty(3)
     for a in range(3):
         rays[a] = (start[i, a] + f * (end[i, a] - start[i, a])) - origin[a]
     rng = np.sqrt(rays[0] * rays[0] + rays[1] * rays[1] + rays[2] * rays[2])
     scale = max(rng, 1e-12)
     x, y, z = rays[0] / scale, rays[1] / scale, rays[2] / scale
-    m = 0
-    if _inside(x, y, z):
-        m = _knn_one(
-            x, y, z, r2, table, ids, ref_sorted, r_start, r_index, inv, base, visit,
-            best[0], best[1], best[2],
-        )  # fmt: skip
+    m = _knn_one(x, y, z, grid, r2, inv, visit, best)
     first = np.inf
     for s in range(m):
         first = min(first, ranges[best[2][s]])
