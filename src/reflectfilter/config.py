@@ -220,6 +220,11 @@ class CheckConfig(_Section):
     #: split's mirrors fitted up to 7° off showed at most 0.66, while half the glass objects
     #: lie above 0.7 and would only pay for the registration (on the QT64 front, +50 %).
     cue_plane_contradicted: float = Field(0.7, gt=0, le=1)
+    #: ... and only for an object whose smaller side is at most this (m): a plane fitted to
+    #: echoes spread wider cannot be degrees off (2 cm of echo noise over 2 m tilts it by
+    #: about 0.6°), so its reflected points need no second plane (a glass front, a
+    #: floor-to-ceiling partition).
+    cue_plane_max_extent: float = Field(2.0, gt=0)
     #: Then once more, point-to-plane, with the phantoms whose reflection lands on the room.
     refine_on_surfaces: bool = True
     #: Voxel size of the ICP target (the valid points), for speed.

@@ -296,14 +296,19 @@ def tested_geometry(
 ) -> tuple[ReflectedPoints, GeometryFigures]:
     """:func:`reflection_geometry` on the fitted plane, or on the plane the reflected points
     measure (:func:`registered_plane`) where that contradicts less and the fitted one leaves
-    the test undecided or voting glass with at most ``cue_plane_contradicted`` contradicted:
-    a small mirror's few echoes tilt the fitted plane by degrees, and its image then misses
-    the room."""
+    the test undecided or voting glass with at most ``cue_plane_contradicted`` contradicted,
+    on an object no wider than ``cue_plane_max_extent`` on its smaller side: a small
+    mirror's few echoes tilt the fitted plane by degrees, and its image then misses the
+    room."""
     r = reflect_and_look(rect.plane, behind, sight, nearest_distance, cfg, sensor)
     g = reflection_geometry(r)
     enough = g.decided >= cfg.cue_min_points
-    if not cfg.cue_registered_plane or (
-        enough and not cfg.contradicted_threshold < g.contradicted <= cfg.cue_plane_contradicted
+    if (
+        not cfg.cue_registered_plane
+        or min(rect.width, rect.height) > cfg.cue_plane_max_extent
+        or (
+            enough and not cfg.contradicted_threshold < g.contradicted <= cfg.cue_plane_contradicted
+        )
     ):
         return r, g
     plane = registered_plane(rect.plane, rect.centre, behind, register, cfg)
