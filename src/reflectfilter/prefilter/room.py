@@ -52,6 +52,7 @@ class IcpTarget:
         # grid answers them without a k-d tree's long walk for points far from the room.
         self.grid = ReachGrid(self.points, reach)
         self._wide: dict[float, ReachGrid] = {}
+        self._surfaces: tuple[FloatArray, FloatArray, tuple[Any, Any]] | None = None
 
     @functools.cached_property
     def cloud(self) -> Any:
@@ -67,15 +68,29 @@ class IcpTarget:
 
         return small_gicp.KdTree(self.cloud, num_threads=_threads())
 
-    @functools.cached_property
-    def surfaces(self) -> tuple[Any, Any]:
-        """The room's points with their normals (from 10 neighbours each) and their k-d
-        tree, estimated on first use and shared by every registration on surfaces of the
-        scan (a mirror's plane, each plane the type test measures)."""
+    def surfaces(self, lo: FloatArray, hi: FloatArray) -> tuple[Any, Any] | None:
+        """The room's points in a box that holds ``lo`` … ``hi``, with their normals (from 10
+        neighbours each) and their k-d tree; None with fewer than 10 points there.
+
+        The last box is kept and serves every later call whose box it holds (the type test
+        asks up to two registrations of one object's points): a correspondence lies within
+        the registration's distance of the moving points and its normal's neighbours a few
+        voxels from it, so any box around the source gives it the same normal; the whole
+        room would too, but costs its every normal (a room of 40k voxels: 40 ms).
+        """
         import small_gicp
 
-        small_gicp.estimate_normals(self.cloud, self.tree, num_neighbors=10, num_threads=_threads())
-        return self.cloud, self.tree
+        kept = self._surfaces
+        if kept is not None and (kept[0] <= lo).all() and (hi <= kept[1]).all():
+            return kept[2]
+        near = in_box(self.points, lo, hi)
+        if near.size < 10:
+            return None
+        cloud = small_gicp.PointCloud(np.ascontiguousarray(self.points[near]))
+        tree = small_gicp.KdTree(cloud)
+        small_gicp.estimate_normals(cloud, tree, num_neighbors=10, num_threads=_threads())
+        self._surfaces = (lo, hi, (cloud, tree))
+        return cloud, tree
 
     def register_on_surfaces(
         self, source: FloatArray, max_distance: float, iterations: int
@@ -83,19 +98,18 @@ class IcpTarget:
         """T (target ← source) by point-to-plane ICP, or None if it did not converge.
 
         Point-to-plane fits a set onto the room's walls and floor far more tightly than
-        point-to-point onto their samples. A correspondence lies within ``max_distance`` of
-        the moving source, and the 10 neighbours of its normal a few voxels from it, so the
-        room's normals, estimated once, are those a box about the source would give.
+        point-to-point onto their samples. Only the target points around the source take
+        part (:meth:`surfaces`): the rest could never be a correspondence.
         """
         import small_gicp
 
         if source.shape[0] < 3 or self.n_points < 10:
             return None
         reach = 2 * max_distance
-        near = in_box(self.points, source.min(axis=0) - reach, source.max(axis=0) + reach)
-        if near.size < 10:
+        local = self.surfaces(source.min(axis=0) - reach, source.max(axis=0) + reach)
+        if local is None:
             return None
-        cloud, tree = self.surfaces
+        cloud, tree = local
         result = small_gicp.align(
             cloud,
             small_gicp.PointCloud(np.ascontiguousarray(source, dtype=np.float64)),
