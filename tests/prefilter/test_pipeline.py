@@ -8,6 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from reflectfilter import Config, Label, Pose, PreFilter, ScanTuple
+from reflectfilter.config import CheckConfig
 from reflectfilter.errors import ScanDataError
 from reflectfilter.labels import ObjectType
 from reflectfilter.sim import SimulatedScan, TruthClass, load_scene, simulate
@@ -158,3 +159,17 @@ def test_far_from_the_origin_corrected_points_keep_float64(sims) -> None:  # typ
     np.testing.assert_allclose(got, by_hand, rtol=0, atol=1e-6)
     unmoved = res.labels != Label.MIRRORED
     assert np.array_equal(out.fields["rx"][unmoved], moved.xyz[unmoved, 0])
+
+
+def test_a_pane_with_more_points_behind_than_are_tested_gives_the_same_labels_shuffled() -> None:
+    # A corridor pane with 8,770 points behind it: more than the type tests take
+    # (checks.cue_max_points), so their sample must not depend on the points' order.
+    from reflectfilter.sim.families import draw
+
+    scan = draw("clear-glass", 5).simulate().scan
+    res = PreFilter().process(scan)
+    assert max(len(o.behind) for o in res.objects) > CheckConfig().cue_max_points
+    perm = np.random.default_rng(11).permutation(len(scan))
+    shuffled = PreFilter().process(scan.select(perm))
+    assert np.array_equal(shuffled.labels, res.labels[perm])
+    assert [o.type for o in shuffled.objects] == [o.type for o in res.objects]

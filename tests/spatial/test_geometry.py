@@ -7,6 +7,7 @@ from reflectfilter.spatial.outline import (
     SPACING_QUERIES,
     _nearest_along,
     convex_hull_2d,
+    even_sample,
     nearest_along_reference,
     sample_spacing,
 )
@@ -109,3 +110,15 @@ def test_convex_hull_has_qhulls_corners(n: int, seed: int, flat: float) -> None:
 def test_convex_hull_of_points_on_a_line_is_its_two_ends() -> None:
     line = np.array([[0.0, 0.0], [2.0, 2.0], [1.0, 1.0]])
     assert sorted(convex_hull_2d(line).tolist()) == [[0.0, 0.0], [2.0, 2.0]]
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 3000), k=st.integers(1, 500), seed=st.integers(0, 2**32 - 1))
+def test_even_sample_takes_the_same_points_in_any_order(n: int, k: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    pts = np.round(rng.normal(size=(n, 3)), 2)  # rounded: ties in the first coordinates
+    perm = rng.permutation(n)
+    a = pts[even_sample(pts, k)]
+    b = pts[perm][even_sample(pts[perm], k)]
+    assert len(a) == n if n <= k else 0 < len(a) <= k  # every point, or at most k
+    assert sorted(map(tuple, a)) == sorted(map(tuple, b))

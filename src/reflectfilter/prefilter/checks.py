@@ -28,6 +28,7 @@ from reflectfilter.prefilter.type_cues import (
 )
 from reflectfilter.scan import ScanTuple
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.outline import even_sample
 
 
 @dataclass(frozen=True, slots=True)
@@ -380,7 +381,8 @@ def reflection_checks(
     c = cfg.checks
     if behind_idx.size < c.cue_min_points or target.n_points < c.icp_min_points:
         return _abstain(), _abstain()
-    idx = behind_idx[:: -(-behind_idx.size // c.cue_max_points)]
+    # A bounded, even sample, taken whatever order the scan's points come in.
+    idx = np.sort(behind_idx[even_sample(scan.xyz[behind_idx], c.cue_max_points)])
     sight = room_sight(scan, target)
     xyz = scan.xyz[idx]
     r, g = tested_geometry(

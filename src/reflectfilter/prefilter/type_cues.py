@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import CheckConfig, SensorProfile
 from reflectfilter.labels import Vote
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.outline import even_sample
 from reflectfilter.spatial.sight import DirectionGrid, unit_rays
 
 #: A point-to-plane registration onto the room: ``(points, max_distance, iterations)`` → the
@@ -266,7 +267,7 @@ def registered_plane(
     """
     if behind.shape[0] < c.icp_min_points:
         return None
-    behind = behind[:: -(-behind.shape[0] // c.icp_max_points)]
+    behind = behind[even_sample(behind, c.icp_max_points)]  # whatever the points' order
     image = plane.reflect(behind)
     # Near correspondences first (the inlier distance's reach, as the plane refinement
     # of a mirror), then the registration's own: either may fail to settle on a room's

@@ -15,15 +15,26 @@ FloatArray = NDArray[np.float64]
 SPACING_QUERIES = 2048
 
 
+def even_sample(points: FloatArray, n: int) -> NDArray[np.int64]:
+    """The indices of all the points, or of at most ``n`` of them taken evenly in the order
+    of their coordinates (the first, then the second, ...): the subset does not depend on
+    the order in which the points come.
+
+    >>> p = np.array([[2.0, 0], [0.0, 1], [1.0, 0], [3.0, 5]])
+    >>> even_sample(p, 2).tolist(), even_sample(p[::-1], 2).tolist()
+    ([1, 0], [2, 3])
+    """
+    m = points.shape[0]
+    if m <= n:
+        return np.arange(m, dtype=np.int64)
+    order = np.lexsort(np.asarray(points).T[::-1])
+    return np.ascontiguousarray(order[:: -(-m // n)].astype(np.int64))
+
+
 def spacing_queries(uv: FloatArray) -> NDArray[np.int64]:
-    """The points whose spacing is measured: all, or at most :data:`SPACING_QUERIES` evenly
-    taken in the order of their coordinates (so the subset does not depend on the points'
-    order)."""
-    n = uv.shape[0]
-    if n <= SPACING_QUERIES:
-        return np.arange(n, dtype=np.int64)
-    order = np.lexsort((uv[:, 1], uv[:, 0]))
-    return np.ascontiguousarray(order[:: -(-n // SPACING_QUERIES)].astype(np.int64))
+    """The points whose spacing is measured: all, or at most :data:`SPACING_QUERIES` of
+    them (:func:`even_sample`)."""
+    return even_sample(uv, SPACING_QUERIES)
 
 
 def sample_spacing(uv: FloatArray, k: int = 8) -> FloatArray:
