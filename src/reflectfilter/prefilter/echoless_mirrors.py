@@ -60,6 +60,7 @@ from reflectfilter.prefilter.decision import BehindRule, behind_rule
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.outline import even_sample
 from reflectfilter.spatial.voxels import voxel_centroids
 
 #: A box room has six faces; two more planes cover an inner wall or the largest furniture.
@@ -184,8 +185,9 @@ def _mirror_on(
     scan, obj = cands.scan, cfg.objects
     origin = scan.origin
     if deep.size > MAX_REGION_POINTS:
-        # Every k-th: a region's extent and its evidence need its shape, not every point.
-        keep = slice(None, None, -(-deep.size // MAX_REGION_POINTS))
+        # An even sample: a region's extent and its evidence need its shape, not every
+        # point (taken in the order of the crossings' coordinates, whatever the scan's).
+        keep = np.sort(even_sample(crossings, MAX_REGION_POINTS))
         deep, crossings = deep[keep], crossings[keep]
     wide = obj.model_copy(update={"cluster_spacings": obj.grow_spacings})
     ranges = np.linalg.norm(crossings - origin, axis=1)
@@ -357,7 +359,7 @@ def room_walls(
     n = points.shape[0]
     if n < MIN_WALL_SAMPLES:
         return []
-    sample = np.ascontiguousarray(points[:: -(-n // SAMPLE_POINTS)])
+    sample = np.ascontiguousarray(points[even_sample(points, SAMPLE_POINTS)])
     band = cfg.clean.plane_distance
     close = _hypotheses(sample, rng, band)
     if close is None:
