@@ -15,7 +15,6 @@ from reflectfilter.prefilter.behind import (
     REAL,
     BehindDecision,
     SightLines,
-    _Landings,
     continues_surface,
     decide_behind,
     surface_normals,
@@ -27,7 +26,7 @@ from reflectfilter.prefilter.decision import (
     share_margin,
 )
 from reflectfilter.prefilter.room import IcpTarget
-from reflectfilter.prefilter.type_cues import RoomSight
+from reflectfilter.prefilter.type_cues import RoomSight, reflect_and_look
 from reflectfilter.spatial.geometry import Plane
 
 RNG = np.random.default_rng(7)
@@ -190,29 +189,31 @@ def test_behind_glass_the_intensity_cue_falls_on_the_landing_points() -> None:
     assert d.phantom.tolist()[1:3] == [False, True]
 
 
-def test_landings_asked_once_answer_the_same_points_again() -> None:
-    """Room points at x = 0 and x = 1 on the axis: the distances from x = 0.3 and x = 5 are
-    0.3 and 4 (exact up to the bound 0.5: the far one only beyond it)."""
+def test_distances_asked_already_are_not_asked_again() -> None:
+    """Room points at x = 0 and x = 1 on the axis, a plane at x = 2: the points behind it at
+    x = 3.7 and x = 4 reflect onto x = 0.3 and x = 0, 0.3 and 0 from the room. Given those
+    distances, the reflection test asks the room nothing and decides as it does asking."""
     room = np.array([[0.0, 0, 0], [1.0, 0, 0]])
     target = IcpTarget(room, 0.001)
-    q = np.array([[0.3, 0, 0], [5.0, 0, 0]])
-    landings = _Landings(q, target)
-    first = landings.ask(np.full(2, 0.5))
-    assert first[0] == pytest.approx(0.3) and first[1] > 0.5
+    plane = Plane(np.array([-1.0, 0.0, 0.0]), 2.0)  # x = 2, facing the sensor at x < 2
+    behind = np.array([[3.7, 0, 0], [4.0, 0, 0]])
+    origin = np.array([-1.0, 0.0, 0.0])
+    sight = RoomSight.of(room, np.ones(2, np.float32), origin)
+    cfg, sensor = CheckConfig(), SensorProfile()
+    asked = reflect_and_look(plane, behind, sight, target.nearest_distance, cfg, sensor)
     calls: list[int] = []
-    ask = target.nearest_distance
 
     def counted(points: np.ndarray, upper: Any = None) -> np.ndarray:
         calls.append(len(points))
-        return ask(points, upper)
+        return target.nearest_distance(points, upper)
 
-    target.nearest_distance = counted  # type: ignore[method-assign]
-    again = landings.nearest(q.copy(), np.full(2, 0.4))
-    assert again[0] == pytest.approx(0.3) and again[1] > 0.4 and calls == []
-    # A farther bound, or other points: asked of the room.
-    assert landings.nearest(q, np.full(2, 5.0))[1] == pytest.approx(4.0)
-    assert landings.nearest(q[::-1].copy(), np.full(2, 0.4))[1] == pytest.approx(0.3)
-    assert calls == [2, 2]
+    known = np.array([0.3, 0.0])
+    given = reflect_and_look(plane, behind, sight, counted, cfg, sensor, known)
+    assert calls == []
+    np.testing.assert_allclose(asked.q, [[0.3, 0, 0], [0.0, 0, 0]], atol=1e-12)
+    assert asked.lands.tolist() == given.lands.tolist() == [False, True]
+    assert asked.free.tolist() == given.free.tolist()
+    assert asked.hidden.tolist() == given.hidden.tolist()
 
 
 def test_continuing_surface_asks_the_room_only_where_the_fit_does_not_settle_it() -> None:

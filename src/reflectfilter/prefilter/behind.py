@@ -68,7 +68,6 @@ positive sum is a phantom.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -286,13 +285,13 @@ def _glass_geometry(
     cfg: BehindConfig,
     checks: CheckConfig,
     sensor: SensorProfile,
-    nearest: Callable[[FloatArray, FloatArray], FloatArray] | None = None,
+    landing: FloatArray | None = None,
 ) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_]]:
     """The geometric evidence behind glass (see the module text), which points land, and
-    which landings count only by their brightness (on a continuing surface). ``nearest``:
-    the distance to the room, if not ``target.nearest_distance``."""
-    ask = target.nearest_distance if nearest is None else nearest
-    r = reflect_and_look(plane, xyz, room, ask, checks, sensor)
+    which landings count only by their brightness (on a continuing surface). ``landing``:
+    the reflected points' distances to the room, if asked already (as
+    :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them)."""
+    r = reflect_and_look(plane, xyz, room, target.nearest_distance, checks, sensor, landing)
     geometry = np.zeros(xyz.shape[0], np.int8)
     geometry[r.lands] = PHANTOM
     by_brightness = np.zeros(xyz.shape[0], np.bool_)
@@ -331,40 +330,6 @@ def _glass_geometry(
     return geometry, r.lands, by_brightness & ~contradicted
 
 
-class _Landings:
-    """The distances from the reflected points ``q`` to the room, asked of the room once: a
-    later question about the same points up to no farther a bound is answered from the
-    first (distances exact up to a bound, as :meth:`IcpTarget.nearest_distance` gives them;
-    beyond it only known to lie beyond)."""
-
-    def __init__(self, q: FloatArray, target: IcpTarget) -> None:
-        self.q, self.target = q, target
-        self.distance: FloatArray | None = None
-        self.bound: FloatArray | None = None
-
-    def ask(self, bound: FloatArray) -> FloatArray:
-        """The distances, exact up to ``bound`` (one a point)."""
-        n = self.q.shape[0]
-        self.bound = np.broadcast_to(np.asarray(bound, np.float64), (n,))
-        d = self.target.nearest_distance(self.q, self.bound) if self.target.n_points else None
-        self.distance = np.full(n, np.inf) if d is None else d
-        return self.distance
-
-    def nearest(self, points: FloatArray, upper: FloatArray) -> FloatArray:
-        """As ``target.nearest_distance(points, upper)``; from the first answer where these
-        are its points and no bound exceeds its own."""
-        distance, bound = self.distance, self.bound
-        if (
-            distance is not None
-            and bound is not None
-            and points.shape == self.q.shape
-            and bool(np.all(np.broadcast_to(upper, bound.shape) <= bound))
-            and np.array_equal(points, self.q)
-        ):
-            return distance.copy()
-        return self.target.nearest_distance(points, upper)
-
-
 def decide_behind(
     plane: Plane,
     origin: FloatArray,
@@ -400,7 +365,6 @@ def decide_behind(
     # Only distances up to the near-miss bound are read below.
     bound = cfg.miss_factor * tol
     glass_test = kind is ObjectType.GLASS and room is not None and checks is not None
-    landings = _Landings(q, target)
     if glass_test:
         assert room is not None and checks is not None
         # The type test asks the same reflected points up to its own bound: one question.
@@ -408,14 +372,14 @@ def decide_behind(
             checks.land_distance, checks.land_spacings * rng * sensor.beam_step
         )
         bound = np.maximum(bound, own)
-    landing = landings.ask(bound)
+    landing = target.nearest_distance(q, bound) if target.n_points else np.full(n, np.inf)
     lands = landing <= tol
     geometry = np.zeros(n, np.int8)
     by_brightness = np.zeros(n, np.bool_)
     if glass_test:
         assert room is not None and checks is not None
         geometry, lands, by_brightness = _glass_geometry(
-            plane, xyz, intensity, target, room, cfg, checks, sensor, landings.nearest
+            plane, xyz, intensity, target, room, cfg, checks, sensor, landing
         )
         # The returns in a reflected point's direction are read only by the intensity cue,
         # which only a landing point can have: most points behind glass do not land.

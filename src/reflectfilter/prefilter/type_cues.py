@@ -141,11 +141,13 @@ def reflect_and_look(
     nearest_distance: Callable[[FloatArray, FloatArray], FloatArray],
     cfg: CheckConfig,
     sensor: SensorProfile,
+    landing: FloatArray | None = None,
 ) -> ReflectedPoints:
     """Reflect ``behind`` across ``plane`` and test each reflected point against the room.
 
     ``nearest_distance(points, upper)``: the distance to the nearest valid point, exact up to
-    ``upper``.
+    ``upper``. ``landing``: those distances of the reflected points, if the caller has asked
+    them already, exact up to at least ``miss_factor`` × the landing tolerance.
     """
     q = plane.reflect(behind)
     step = sensor.beam_step
@@ -154,7 +156,8 @@ def reflect_and_look(
     )
     tol = np.maximum(cfg.land_distance, cfg.land_spacings * rng * step)
     bound = cfg.miss_factor * tol
-    landing = nearest_distance(q, bound)
+    if landing is None:
+        landing = nearest_distance(q, bound)
     lands = landing <= tol
     seen = np.isfinite(nearest)
     free = seen & (rng < nearest - tol)
