@@ -61,6 +61,10 @@ def _offsets(fine: int) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
 
 
 OFFSETS, OFFSET_BOUNDS = _offsets(FINE)
+#: How a query finds its cells: the fine cell's inverse size and size, the coarse cell's
+#: inverse size, the cell base (fine x y z, then coarse x y z), the offsets searched and
+#: their least distances in cells (:data:`OFFSETS`, :data:`OFFSET_BOUNDS`).
+CellFrame = tuple[float, float, float, NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -97,12 +101,7 @@ def _nearest_one(
     y: float,
     z: float,
     grid: ReachCells,
-    inv: float,
-    cell: float,
-    coarse_inv: float,
-    base: NDArray[np.int64],
-    offsets: NDArray[np.int64],
-    bounds: NDArray[np.float64],
+    frame: CellFrame,
     r2: float,
     guess: np.int64,
 ) -> tuple[np.int64, float]:
@@ -115,6 +114,7 @@ def _nearest_one(
     point. Cells outside the grid's key range hold nothing.
     """
     table, ids, ref_sorted, r_start, c_table, c_ids = grid
+    inv, cell, coarse_inv, base, offsets, bounds = frame
     best_j = np.int64(-1)
     best_d2 = np.inf
     if guess >= 0:
@@ -164,32 +164,12 @@ def _nearest_one(
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def _nearest_all(
-    query: FloatArray,
-    grid: ReachCells,
-    inv: float,
-    cell: float,
-    coarse_inv: float,
-    base: NDArray[np.int64],
-    offsets: NDArray[np.int64],
-    bounds: NDArray[np.float64],
-    r2: FloatArray,
+    query: FloatArray, grid: ReachCells, frame: CellFrame, r2: FloatArray
 ) -> FloatArray:
     out = np.full(query.shape[0], np.inf)
     for i in nb.prange(query.shape[0]):
-        _, d2 = _nearest_one(
-            query[i, 0],
-            query[i, 1],
-            query[i, 2],
-            grid,
-            inv,
-            cell,
-            coarse_inv,
-            base,
-            offsets,
-            bounds,
-            r2[i],
-            np.int64(-1),
-        )
+        x, y, z = query[i, 0], query[i, 1], query[i, 2]
+        _, d2 = _nearest_one(x, y, z, grid, frame, r2[i], np.int64(-1))
         out[i] = np.sqrt(d2)
     return out
 
@@ -198,12 +178,7 @@ def _nearest_all(
 def _icp(
     source: FloatArray,
     grid: ReachCells,
-    inv: float,
-    cell: float,
-    coarse_inv: float,
-    base: NDArray[np.int64],
-    offsets: NDArray[np.int64],
-    bounds: NDArray[np.float64],
+    frame: CellFrame,
     max_distance: float,
     iterations: int,
     rotation_eps: float,
@@ -237,20 +212,7 @@ def _icp(
                     + rot[a, 2] * source[i, 2]
                     + trans[a]
                 )
-            j, _ = _nearest_one(
-                moved[i, 0],
-                moved[i, 1],
-                moved[i, 2],
-                grid,
-                inv,
-                cell,
-                coarse_inv,
-                base,
-                offsets,
-                bounds,
-                r2,
-                match[i],
-            )
+            j, _ = _nearest_one(moved[i, 0], moved[i, 1], moved[i, 2], grid, frame, r2, match[i])
             match[i] = j
         m = 0
         for i in range(n):
@@ -342,6 +304,7 @@ class ReachGrid:
             table, ids, _, ref_sorted, r_start, _, _, _ = build_grid(p, p, none, self.cell, lo, hi)
             c_table, c_ids, *_ = build_grid(p, p, none, self.cell * FINE, lo, hi)
             self._grid = (table, ids, ref_sorted, r_start, c_table, c_ids)
+            self._frame = (self.inv, self.cell, self.coarse_inv, self.base, OFFSETS, OFFSET_BOUNDS)
 
     def _tree_distance(self, query: FloatArray) -> FloatArray:
         from scipy.spatial import cKDTree
@@ -373,12 +336,7 @@ class ReachGrid:
         out: FloatArray = _nearest_all(
             q,
             self._grid,
-            self.inv,
-            self.cell,
-            self.coarse_inv,
-            self.base,
-            OFFSETS,
-            OFFSET_BOUNDS,
+            self._frame,
             np.ascontiguousarray(reach * reach),
         )
         return out
@@ -409,12 +367,7 @@ class ReachGrid:
         t, done, converged, m = _icp(
             s,
             self._grid,
-            self.inv,
-            self.cell,
-            self.coarse_inv,
-            self.base,
-            OFFSETS,
-            OFFSET_BOUNDS,
+            self._frame,
             float(max_distance),
             int(iterations),
             float(rotation_eps),
