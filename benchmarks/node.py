@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import Config
-from reflectfilter.io.ros import CloudData, cloud_arrays, encode_cloud
+from reflectfilter.io.ros import CloudData, as_published, cloud_arrays, encode_cloud
 from reflectfilter.node.convert import cloud_view, stamp_ns
 from reflectfilter.node.worker import STAGES
 from reflectfilter.prefilter.pipeline import PreFilter
@@ -314,15 +314,7 @@ class Frame:
 
 
 def _frame(scan: ScanTuple, cfg: Config, name: str) -> Frame:
-    sent = ScanTuple(
-        scan.xyz.astype(np.float32).astype(np.float64),
-        scan.intensity.astype(np.float32),
-        scan.echo,
-        scan.beam,
-        dict(scan.fields),
-        scan.viewpoint,
-        dict(scan.aliases),
-    )
+    sent = as_published(scan)
     parts = encode_cloud(scan)
     return Frame(parts, parts.data.tobytes(), PreFilter(cfg).process(sent).labels, name)
 

@@ -4,23 +4,13 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
-from reflectfilter.io.ros import CloudData
+from reflectfilter.io.ros import CloudData, as_published
 from reflectfilter.scan import ScanTuple
 
 
 def as_sent(scan: ScanTuple) -> ScanTuple:
     """The scan a PointCloud2 of float32 positions and intensities carries."""
-    return ScanTuple(
-        scan.xyz.astype(np.float32).astype(np.float64),
-        scan.intensity.astype(np.float32),
-        scan.echo,
-        scan.beam,
-        dict(scan.fields),
-        scan.viewpoint,
-        dict(scan.aliases),
-    )
+    return as_published(scan)
 
 
 def to_msg(parts: CloudData, stamp: int, frame: str) -> Any:

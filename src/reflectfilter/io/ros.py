@@ -324,6 +324,26 @@ def encode_cloud(scan: ScanTuple, layout: tuple[int, int] | None = None) -> Clou
     return CloudData(fields, dtype.itemsize, height, width, data)
 
 
+def as_published(scan: ScanTuple) -> ScanTuple:
+    """The scan a cloud of :func:`encode_cloud` carries: positions and intensities rounded
+    to float32, the rest as it is. What a node filters of a scan that was published, so what
+    a file-based run must filter to give the same labels.
+
+    >>> scan = ScanTuple.from_arrays([[0.1, 0, 0]], intensity=[3.0])
+    >>> as_published(scan).xyz[0, 0] == np.float64(np.float32(0.1))
+    np.True_
+    """
+    return ScanTuple(
+        scan.xyz.astype(np.float32).astype(np.float64),
+        scan.intensity.astype(np.float32),
+        scan.echo,
+        scan.beam,
+        dict(scan.fields),
+        scan.viewpoint,
+        dict(scan.aliases),
+    )
+
+
 def valid_cloud_scan(labelled: ScanTuple) -> ScanTuple:
     """The points a map should keep (:data:`KEPT_LABELS`: valid, and real surfaces seen
     through glass), from a labelled scan, with the input's fields only (their ``rx ry rz``
