@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -100,6 +101,33 @@ def _wait_for(cond: Any, timeout: float = 60.0) -> None:
         time.sleep(0.005)
 
 
+def _recorded(decoded: list[int], scan: ScanTuple) -> Callable[[int], Pending]:
+    """Scan ``k`` as received (stamp ``k``), which notes ``k`` in ``decoded`` when decoded."""
+
+    def pending(k: int) -> Pending:
+        def decode() -> tuple[ScanTuple, None]:
+            decoded.append(k)
+            return scan, None
+
+        return Pending("/points", k, "laser", decode)
+
+    return pending
+
+
+def _held(
+    release: threading.Event, published: list[int], in_publish: list[int]
+) -> Callable[[Filtered], None]:
+    """A publish that notes a scan's stamp in ``in_publish``, waits for ``release``, then
+    notes it in ``published``."""
+
+    def publish(done: Filtered) -> None:
+        in_publish.append(done.pending.stamp_ns)
+        release.wait(60)
+        published.append(done.pending.stamp_ns)
+
+    return publish
+
+
 def test_worker_slow_filter_drops_oldest_and_driver_never_waits() -> None:
     """While the filter thread is held up on a scan, the driver's submits return at once;
     what waited longest is dropped, the newest scan is the next one filtered."""
@@ -148,22 +176,10 @@ def test_filter_goes_on_while_a_scan_is_published_and_the_order_is_kept() -> Non
     release = threading.Event()
     published: list[int] = []
     in_publish: list[int] = []
-
-    def publish(done: Filtered) -> None:
-        in_publish.append(done.pending.stamp_ns)
-        release.wait(60)
-        published.append(done.pending.stamp_ns)
-
+    publish = _held(release, published, in_publish)
     worker = FilterWorker(Config(), publish, queue_size=1, out_size=2)
-    scan = _scan()
     decoded: list[int] = []
-
-    def pending(k: int) -> Pending:
-        def decode() -> tuple[ScanTuple, None]:
-            decoded.append(k)
-            return scan, None
-
-        return Pending("/points", k, "laser", decode)
+    pending = _recorded(decoded, _scan())
 
     worker.start()
     worker.submit(pending(1))
@@ -188,21 +204,9 @@ def test_by_default_one_filtered_scan_waits_for_the_publisher() -> None:
     release = threading.Event()
     published: list[int] = []
     in_publish: list[int] = []
-
-    def publish(done: Filtered) -> None:
-        in_publish.append(done.pending.stamp_ns)
-        release.wait(60)
-        published.append(done.pending.stamp_ns)
-
-    worker = FilterWorker(Config(), publish, queue_size=1)
+    worker = FilterWorker(Config(), _held(release, published, in_publish), queue_size=1)
     decoded: list[int] = []
-
-    def pending(k: int) -> Pending:
-        def decode() -> tuple[ScanTuple, None]:
-            decoded.append(k)
-            return _scan(), None
-
-        return Pending("/points", k, "laser", decode)
+    pending = _recorded(decoded, _scan())
 
     worker.start()
     worker.submit(pending(1))
@@ -335,13 +339,7 @@ def test_without_the_publishing_thread_the_filter_thread_publishes_first() -> No
         release.wait(60)
         published.append(done.pending.stamp_ns)
 
-    def pending(k: int) -> Pending:
-        def decode() -> tuple[ScanTuple, None]:
-            decoded.append(k)
-            return _scan(), None
-
-        return Pending("/points", k, "laser", decode)
-
+    pending = _recorded(decoded, _scan())
     worker = FilterWorker(Config(), publish, queue_size=1, pipeline=False)
     worker.start()
     worker.submit(pending(1))
