@@ -58,7 +58,10 @@ def test_a_room_without_returns_shows_nothing_in_any_direction() -> None:
     from reflectfilter.prefilter.type_cues import RoomSight
 
     room = RoomSight.of(np.zeros((0, 3)), np.zeros(0, np.float32), np.zeros(3))
-    rng, index, nbr = room.look(np.array([[1.0, 0, 0], [0, 2.0, 0]]), 0.01, 3)
+    points = np.array([[1.0, 0, 0], [0, 2.0, 0]])
+    rng, low, high, src, gap = room.summary(points, 0.01, 3)
     assert rng.tolist() == [1.0, 2.0]
-    assert (index == 0).all()  # len(ranges): no return
-    assert np.isnan(nbr).all()
+    assert (src == -1).all()  # no return
+    assert np.isinf(low).all() and np.isinf(high).all() and np.isinf(gap).all()
+    rng, first = room.look_first(points, 0.01, 3)
+    assert rng.tolist() == [1.0, 2.0] and np.isinf(first).all()

@@ -77,47 +77,31 @@ class RoomSight:
             grid = self.grids[radius] = DirectionGrid(self.directions, radius)
         return grid
 
-    def _ask(
-        self, points: FloatArray, radius: float, k: int
-    ) -> tuple[FloatArray, NDArray[np.int64], FloatArray]:
+    def _directions(self, points: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The points' ranges and unit directions from the sensor."""
         rays = points - self.origin
         rng = np.linalg.norm(rays, axis=1)
-        dirs = rays / np.maximum(rng, 1e-12)[:, None]
-        # Chord of a small angle ≈ the angle.
-        index, first = self.grid(radius).look(dirs, self.ranges, k)
-        return rng, index, first
-
-    def look(
-        self, points: FloatArray, radius: float, k: int
-    ) -> tuple[FloatArray, NDArray[np.int64], FloatArray]:
-        """Per point: its range, and the indices and ranges ``(n, k)`` of up to ``k`` returns
-        within the angle ``radius`` (radians) of its direction (``len(ranges)`` and NaN where
-        there are fewer)."""
-        rng, index, _ = self._ask(points, radius, k)
-        hit = index < self.ranges.size
-        # A room with no return yet (every point of a scan claimed) has no range to read.
-        padded = np.append(self.ranges, np.nan)
-        nbr: FloatArray = padded[np.where(hit, index, self.ranges.size)]
-        return rng, index, nbr
+        return rng, rays / np.maximum(rng, 1e-12)[:, None]
 
     def summary(
         self, points: FloatArray, radius: float, k: int
     ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int64], FloatArray]:
-        """Per point: its range; of the returns :meth:`look` finds, the least and the
-        greatest range (inf and -inf where none), the index of the one nearest in range to
-        the point (-1 where none) and that difference (inf where none)."""
-        rays = points - self.origin
-        rng = np.linalg.norm(rays, axis=1)
-        dirs = rays / np.maximum(rng, 1e-12)[:, None]
+        """Per point: its range; of the ``k`` returns nearest its direction within the angle
+        ``radius`` (radians), the least and the greatest range (inf and -inf where none),
+        the index of the one nearest in range to the point (-1 where none) and that
+        difference (inf where none)."""
+        rng, dirs = self._directions(points)
+        # Chord of a small angle ≈ the angle.
         low, high, src, gap = self.grid(radius).summary(dirs, rng, self.ranges, k)
         return rng, low, high, src, gap
 
     def look_first(
         self, points: FloatArray, radius: float, k: int
     ) -> tuple[FloatArray, FloatArray]:
-        """Per point: its range, and the least range of the returns :meth:`look` finds
-        (``inf`` where none)."""
-        rng, _, first = self._ask(points, radius, k)
+        """Per point: its range, and the least range of the ``k`` returns nearest its
+        direction within the angle ``radius`` (radians; ``inf`` where none)."""
+        rng, dirs = self._directions(points)
+        _, first = self.grid(radius).look(dirs, self.ranges, k)
         return rng, first
 
 
