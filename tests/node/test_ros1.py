@@ -12,6 +12,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -72,7 +73,9 @@ class Collector:
         self.sub.unregister()
 
 
-def wait_for(what: Callable[[], Any], message: str, node: Any, timeout: float = TIMEOUT) -> Any:
+def wait_for(
+    what: Callable[[], Any], message: str, node: Any, timeout: float = TIMEOUT, fail: bool = True
+) -> Any:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         value = what()
@@ -81,6 +84,8 @@ def wait_for(what: Callable[[], Any], message: str, node: Any, timeout: float = 
         if node.proc.poll() is not None:
             pytest.fail(f"node exited ({node.proc.returncode}): {node.output()[-2000:]}")
         time.sleep(0.05)
+    if not fail:
+        return None
     pytest.fail(f"timed out waiting for {message}; node log: {node.output()[-2000:]}")
 
 
@@ -277,35 +282,43 @@ def test_fast_driver_slow_subscriber_drops_counted_memory_flat(
     msgs = [to_msg(parts, 10**9 * (k + 1), "laser") for k in range(3)]
     sent = 0
     rss: list[int] = []
+
+    def settled(expect: int) -> bool:
+        st = out.status()
+        if st is None:
+            return False
+        got = int(st["scans received"]) + int(st["messages lost before the node"])
+        done = int(st["scans published"]) + int(st["scans dropped"]) + int(st["scans failed"])
+        return got == expect and done == int(st["scans received"])
+
     try:
         wait_for(lambda: connected(pub, out), "the node to connect", node)
-        for _batch in range(6):
+        for _batch in range(8):
             for k in range(30):
                 msg = msgs[k % 3]
                 pub.publish(msg)  # as fast as rospy serialises: ~100 Hz
                 sent += 1
 
-            def settled(expect: int = sent) -> bool:
-                st = out.status()
-                if st is None:
-                    return False
-                got = int(st["scans received"]) + int(st["messages lost before the node"])
-                done = (
-                    int(st["scans published"]) + int(st["scans dropped"]) + int(st["scans failed"])
-                )
-                return got == expect and done == int(st["scans received"])
-
-            wait_for(settled, f"the node to settle after {sent} scans", node)
+            # rospy drops beyond its small queue, and the node sees a loss only in the seq of
+            # a later message: scans sent one at a time until one arrives show the tail's.
+            for _flush in range(20):
+                pub.publish(msgs[0])
+                sent += 1
+                if wait_for(partial(settled, sent), "", node, timeout=10.0, fail=False):
+                    break
+            wait_for(partial(settled, sent), f"the node to settle after {sent} scans", node)
             rss.append(node.rss_kb())
         st = out.status()
         assert st is not None
         assert int(st["scans failed"]) == 0
         assert int(st["scans dropped"]) > 0  # the filter cannot keep up with ~100 Hz
         assert int(st["scans published"]) > 0
-        # Memory after the 6th batch within 10 % of the most after the first three (those
-        # grow the allocator's pools and rospy's buffers to their working size); a queue
-        # that kept its 3.5 MB clouds would add ~100 MB a batch.
-        assert rss[-1] <= 1.10 * max(rss[:3]), rss
+        # Memory after the 8th batch within 10 % of the most after the first four. Those
+        # grow the allocator's pools and rospy's buffers to their working size: measured,
+        # the node's RSS climbs by 20-40 MB in steps over its first ~120 scans, then stays
+        # (the same with glibc's arenas or its mmap threshold pinned). A queue that kept
+        # its 3.5 MB clouds would add ~100 MB a batch.
+        assert rss[-1] <= 1.10 * max(rss[:4]), rss
     finally:
         out.close()
 
