@@ -238,6 +238,7 @@ class CheckConfig(_Section):
     #: the wrong way on a mirror that reflects evenly lit walls; what the points behind the
     #: plane show when reflected back onto the room is the physical proof.
     vote: VoteMode = VoteMode.WEIGHTED
+    #: At 0 the registration runs only on an object typed mirror (it measures the plane).
     icp_weight: float = Field(0.0, ge=0)
     #: The two physical tests of the points behind the plane (see
     #: :mod:`reflectfilter.prefilter.type_cues`): at most this many of them, taken evenly.

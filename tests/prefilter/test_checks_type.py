@@ -170,6 +170,10 @@ def test_the_mirror_on_a_wall_is_typed_mirror() -> None:
     res = PreFilter().process(scene.scan)
     assert [o.type for o in res.objects] == [ObjectType.MIRROR]
     assert res.objects[0].checks.reflection_geometry.vote is Vote.MIRROR
+    # The registration has no say in the type (weight 0) but measures the mirror: the
+    # phantoms, reflected across the fitted plane, snap onto the walls they image.
+    t = res.objects[0].checks.transformation
+    assert t.value is not None and t.converged and t.fitness > 0.8
 
 
 def test_the_corridor_pane_is_typed_glass() -> None:
@@ -178,6 +182,13 @@ def test_the_corridor_pane_is_typed_glass() -> None:
     assert res.objects
     assert all(o.type is ObjectType.GLASS for o in res.objects), [o.type for o in res.objects]
     assert all(o.checks.reflection_geometry.vote is Vote.GLASS for o in res.objects)
+    # Of glass, with a weight of 0, the registration is not run (it would measure nothing:
+    # what lies behind is real). Under the paper's rule it votes, so it runs.
+    assert all(o.checks.transformation.value is None for o in res.objects)
+    assert all(o.checks.transformation.vote is Vote.ABSTAIN for o in res.objects)
+    paper = PreFilter(Config().updated(checks={"vote": "majority"})).process(scene.scan)
+    assert paper.objects
+    assert all(o.checks.transformation.value is not None for o in paper.objects)
 
 
 def test_the_paper_rule_counts_its_three_checks_only() -> None:

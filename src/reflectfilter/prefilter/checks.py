@@ -362,11 +362,18 @@ def analyze_object_type(
     mif = mean_intensity_factor(scan.intensity[on_idx], scan.intensity[behind_idx], c)
     if c.vote is VoteMode.WEIGHTED and c.echo_reading:
         mif = surface_echo_reading(mif, c, cfg.sensor)
-    trans = transformation_check(rect.plane, scan.xyz[behind_idx], target, c)
     var = intensity_variation(scan.intensity[behind_idx], c)
     geo, bright = reflection_checks(scan, rect, behind_idx, target, cfg)
-    checks = [mif, trans, var, geo, bright]
-    kind = vote(checks, c.vote, check_weights(c))
+    weights = check_weights(c)
+    trans = TransformationResult(None, Vote.ABSTAIN)  # not run
+    if weights[1] > 0:
+        trans = transformation_check(rect.plane, scan.xyz[behind_idx], target, c)
+    kind = vote([mif, trans, var, geo, bright], c.vote, weights)
+    if kind is ObjectType.MIRROR and trans.value is None:
+        # Without a say in the type, the registration still measures a mirror's plane
+        # (extent.refine_mirror_plane) and weighs its views in the post-filter; of glass,
+        # what lies behind is mostly real and measures no plane.
+        trans = transformation_check(rect.plane, scan.xyz[behind_idx], target, c)
     return TypeChecks(mif, trans, var, kind, geo, bright)
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import Config, ObjectConfig, SensorProfile
+from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.checks import TypeChecks
 from reflectfilter.prefilter.objects import cluster
 from reflectfilter.prefilter.room import IcpTarget
@@ -22,10 +23,13 @@ from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
 
 def refine_mirror_plane(rect: Rectangle, checks: TypeChecks, cfg: Config) -> Plane:
-    """The mirror plane measured by ICP ∘ reflection, if close to the fitted plane."""
+    """The mirror plane measured by ICP ∘ reflection, if close to the fitted plane.
+
+    A mirror's only: behind glass most points are real, and their reflection measures no
+    plane."""
     plane = rect.plane
     t = checks.transformation
-    if not cfg.checks.refine_plane or not t.converged:
+    if not cfg.checks.refine_plane or checks.type is not ObjectType.MIRROR or not t.converged:
         return plane
     return _measured_plane(plane, t.matrix, rect.centre, cfg)
 
