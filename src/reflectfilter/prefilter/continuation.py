@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import BehindConfig
 from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.spatial.nearest import nearest_within
+from reflectfilter.spatial.normals import local_planes
 
 
 def surface_normals(
@@ -40,16 +41,9 @@ def surface_normals(
     for b in np.unique(band):
         sel = np.flatnonzero(band == b)
         dist[sel], idx[sel] = nearest_within(q[sel], room, float(radius[sel].max()), k)
-    near = dist <= radius[:, None]
-    count = near.sum(axis=1)
-    pts = room[np.where(near, idx, 0)]
-    w = near[:, :, None].astype(np.float64)
-    centre = (pts * w).sum(axis=1) / np.maximum(count, 1)[:, None]
-    d = (pts - centre[:, None, :]) * w
-    evals, evecs = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
+    normal, spread, count = local_planes(room, idx, dist <= radius[:, None])
     # A plane: the smallest spread well below the other two (not a line of samples).
-    planar: NDArray[np.bool_] = (count >= min_points) & (evals[:, 0] < 0.2 * evals[:, 1])
-    normal: FloatArray = evecs[:, :, 0]
+    planar: NDArray[np.bool_] = (count >= min_points) & (spread[:, 0] < 0.2 * spread[:, 1])
     return normal, planar
 
 
