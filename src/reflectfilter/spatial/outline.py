@@ -27,8 +27,26 @@ def even_sample(points: FloatArray, n: int) -> NDArray[np.int64]:
     m = points.shape[0]
     if m <= n:
         return np.arange(m, dtype=np.int64)
-    order = np.lexsort(np.asarray(points).T[::-1])
+    order = coordinate_order(np.asarray(points))
     return np.ascontiguousarray(order[:: -(-m // n)].astype(np.int64))
+
+
+def coordinate_order(points: FloatArray) -> NDArray[np.intp]:
+    """The order of the points by their first coordinate, then the second, ... (ties in
+    all kept in input order): ``np.lexsort`` of the columns, last key first.
+
+    Measured points rarely share a first coordinate, and where none do, the order by it
+    alone is the same; one key sorts several times faster than all of them.
+
+    >>> coordinate_order(np.array([[1.0, 2], [0.0, 5], [1.0, 1]])).tolist()
+    [1, 2, 0]
+    """
+    first = points[:, 0]
+    order = np.argsort(first)
+    ranked = first[order]
+    if points.shape[1] == 1 or not (ranked[1:] == ranked[:-1]).any():
+        return order
+    return np.lexsort(points.T[::-1])
 
 
 def spacing_queries(uv: FloatArray) -> NDArray[np.int64]:
@@ -165,9 +183,46 @@ def convex_hull_2d(uv: FloatArray) -> FloatArray:
     [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
     """
     p = np.ascontiguousarray(uv, dtype=np.float64)
-    order = np.lexsort((p[:, 1], p[:, 0]))
+    if p.shape[0] > 64:
+        # Akl–Toussaint: no point inside the quadrilateral of the extreme points can be a
+        # corner; only those outside it or on it are sorted (the same corners, in the
+        # same order).
+        p = p[_outside_extremes(p)]
+    order = coordinate_order(p)
     out: FloatArray = p[_monotone_chain(p, order)]
     return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _outside_extremes(p: FloatArray) -> NDArray[np.bool_]:
+    """Which points lie outside or on the quadrilateral of the points of least and greatest
+    x + y and x − y (counter-clockwise: least x + y, greatest x − y, greatest x + y, least
+    x − y); the corners of the hull are among them."""
+    n = p.shape[0]
+    corner = np.zeros(4, np.int64)
+    for i in range(1, n):
+        s, d = p[i, 0] + p[i, 1], p[i, 0] - p[i, 1]
+        if s < p[corner[0], 0] + p[corner[0], 1]:
+            corner[0] = i
+        if d > p[corner[1], 0] - p[corner[1], 1]:
+            corner[1] = i
+        if s > p[corner[2], 0] + p[corner[2], 1]:
+            corner[2] = i
+        if d < p[corner[3], 0] - p[corner[3], 1]:
+            corner[3] = i
+    keep = np.ones(n, np.bool_)
+    for i in range(n):
+        inside = True
+        for e in range(4):
+            a, b = corner[e], corner[(e + 1) % 4]
+            cross = (p[b, 0] - p[a, 0]) * (p[i, 1] - p[a, 1]) - (p[b, 1] - p[a, 1]) * (
+                p[i, 0] - p[a, 0]
+            )
+            if cross <= 0.0:  # on the edge or outside it (or the edge degenerate)
+                inside = False
+                break
+        keep[i] = not inside
+    return keep
 
 
 @nb.njit(cache=True, nogil=True)
