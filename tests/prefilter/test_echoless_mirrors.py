@@ -199,6 +199,22 @@ def test_a_mirror_without_a_surface_echo_is_found_behind_its_wall() -> None:
     assert (res.labels[real] == Label.MIRRORED).mean() < 0.002
 
 
+def test_a_scan_with_no_pulse_of_several_echoes_is_searched_too() -> None:
+    """The first echo of each pulse only, as a single-return sensor reports it: Algorithm
+    1's line 7 alone would end the scan there, yet the mirror, which gives no echo of its
+    own, is still there to be found."""
+    full = scan_of(Room(CABINETS, mirror=MIRROR), MIRROR_POSE)
+    first = np.flatnonzero(full.scan.echo == 1)
+    scan = full.scan.select(first)
+    want = full.label[first] == Label.MIRRORED
+    assert want.sum() > 300
+    res = PreFilter().process(scan)
+    assert [o.type for o in res.objects] == [ObjectType.MIRROR]
+    hit = (res.labels == Label.MIRRORED) & want
+    assert hit.sum() / want.sum() >= 0.9
+    assert hit.sum() / (res.labels == Label.MIRRORED).sum() >= 0.97
+
+
 def test_without_the_switch_the_paper_method_finds_nothing() -> None:
     """The paper's method needs the surface's echoes: none, no object (what the module adds)."""
     scene = scan_of(Room(CABINETS, mirror=MIRROR), MIRROR_POSE)

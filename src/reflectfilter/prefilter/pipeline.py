@@ -173,7 +173,10 @@ class PreFilter:
             refl = identify_reflections(pulse[inliers], ranges[inliers], cfg.reflections)
 
         objects: list[DetectedObject] = []
-        if refl.n_affected >= cfg.objects.n_object:  # line 7
+        # Line 7 ends a scan with too few pulses of several echoes; a mirror without a
+        # surface echo gives none (its phantoms come alone), so the search for those runs
+        # on every scan.
+        if refl.n_affected >= cfg.objects.n_object or cfg.objects.echoless_mirrors:
             with timer.stage("surface_outlier"):  # line 8
                 surface = inliers[refl.surface]
                 ok = outlier(xyz[surface], ranges[surface], cfg.surface_outlier, cfg.sensor)
