@@ -14,6 +14,10 @@ seen through (``behind_glass``):
 - elsewhere, behind a mirror: with ``behind.per_point``, decided point by point by
   :func:`reflectfilter.prefilter.behind.decide_behind` on the fused plane, "lands on the
   room" asking the valid points of *every* scan of the history; without, all phantoms (the paper);
+- where this scan's pre-filter decided the point behind an object of the other type that is
+  part of a fused pane (a reflective pane one scan typed mirror), it is decided again, point
+  by point, as the pre-filter decides behind glass: its phantoms stay phantoms, its real
+  points become real;
 - elsewhere, behind glass: real (the paper). The landing test cannot tell a real floor,
   ceiling or side wall behind a vertical pane from its reflection (both lie where the other
   would), and behind glass such surfaces are real far more often than not. Measured on the
@@ -35,6 +39,7 @@ from reflectfilter.postfilter.fusion import FusedObject
 from reflectfilter.prefilter.behind import SightLines, decide_behind
 from reflectfilter.prefilter.decision import as_dim_as_pane
 from reflectfilter.prefilter.room import IcpTarget
+from reflectfilter.prefilter.type_cues import RoomSight
 from reflectfilter.spatial.geometry import FloatArray, on_and_behind
 
 #: Labels that an object gives; undone before the fused objects label the scan again.
@@ -52,6 +57,15 @@ def room_target(entries: Sequence[ScanEntry], obj: FusedObject, cfg: Config) -> 
         parts.append(pts[plane.signed_distance(pts) > cfg.clean.plane_distance])
     pts = np.vstack(parts) if parts else np.zeros((0, 3))
     return IcpTarget(pts, cfg.checks.icp_target_voxel, reach=cfg.checks.icp_max_correspondence)
+
+
+def _own_room(xyz: FloatArray, before: NDArray[np.uint8], cfg: Config) -> IcpTarget:
+    """The scan's own valid points as the room."""
+    return IcpTarget(
+        xyz[before == Label.VALID],
+        cfg.checks.icp_target_voxel,
+        reach=cfg.checks.icp_max_correspondence,
+    )
 
 
 def relabel(
@@ -111,6 +125,37 @@ def relabel(
                     own |= on_and_behind(d.rectangle, origin, xyz, behind, cfg.clean)[1]
             own &= np.isin(before[behind], (Label.MIRRORED, Label.BEHIND_GLASS))
             labels[behind[own]] = before[behind[own]]
+        if cfg.behind.per_point and obj.type is ObjectType.GLASS:
+            other = np.zeros(behind.size, np.bool_)
+            for d in obj.detections:
+                if d.scan == entry.index and d.object.type is ObjectType.MIRROR:
+                    other |= on_and_behind(d.rectangle, origin, xyz, behind, cfg.clean)[1]
+            other &= ~own & np.isin(before[behind], (Label.MIRRORED, Label.BEHIND_GLASS))
+            if other.any():
+                if own_room is None:
+                    own_room = _own_room(xyz, before, cfg)
+                if sight is None:
+                    sight = SightLines(
+                        xyz[measured], entry.scan.intensity[measured], origin, cfg.sensor
+                    )
+                valid = before == Label.VALID
+                again = behind[other]
+                decision = decide_behind(
+                    rect.plane,
+                    origin,
+                    xyz[again],
+                    entry.scan.intensity[again],
+                    entry.pulse()[again],
+                    (rooms or {}).get(obj.id, own_room),
+                    sight,
+                    cfg.behind,
+                    cfg.sensor,
+                    obj.type,
+                    RoomSight.of(xyz[valid], entry.scan.intensity[valid], origin),
+                    cfg.checks,
+                )
+                labels[again[decision.phantom]] = Label.MIRRORED
+                own |= other
         rest = behind[~own]
         if obj.type is ObjectType.MIRROR and cfg.behind.per_point and rest.size:
             if sight is None:
@@ -120,11 +165,7 @@ def relabel(
             room = (rooms or {}).get(obj.id)
             if room is None:
                 if own_room is None:
-                    own_room = IcpTarget(
-                        xyz[before == Label.VALID],
-                        cfg.checks.icp_target_voxel,
-                        reach=cfg.checks.icp_max_correspondence,
-                    )
+                    own_room = _own_room(xyz, before, cfg)
                 room = own_room
             pulse = entry.pulse()
             decision = decide_behind(
