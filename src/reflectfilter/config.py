@@ -386,6 +386,17 @@ class BehindConfig(_Section):
     #: a transmitted part) and a phantom brighter than its source (calibrated intensities).
     weight_pulse: float = Field(1.0, ge=0)
     weight_intensity: float = Field(2.0, ge=0)
+    #: Behind glass, on a sensor that reports at least ``alone_min_echoes`` echoes of a
+    #: pulse, nearest first: an echo with no other echo of its pulse behind the plane is the
+    #: transmitted part, real. A pane sends (1 − R)² of the pulse on, ≥ 3.4 × the R² of its
+    #: reflected part for R ≤ 0.35, so the pulse of a phantom also returns what lies behind
+    #: (the pane's echo, the transmitted and the reflected part: 3 echoes). Weight: the
+    #: log-odds ln(0.96 / 0.27) of being alone, real against phantom, among the points that
+    #: land behind the glass planes of the Hokuyo on the dev split. A dual-return sensor
+    #: (strongest and last) drops the transmitted part when the pane's echo is the strongest
+    #: (3DRef: 84 % of the phantoms have no other return behind the front): not used there.
+    weight_alone: float = Field(1.3, ge=0)
+    alone_min_echoes: int = Field(3, ge=2)
     #: The prior: the log-odds of the share of phantoms among the points behind the same
     #: plane that have geometric evidence, kept within [prior_clip, 1 − prior_clip]. It
     #: decides the points without evidence and, behind a mirror, tips the weak ones (share

@@ -18,11 +18,13 @@ from reflectfilter.prefilter.behind import (
     REAL,
     BehindDecision,
     SightLines,
+    alone_behind,
     continues_surface,
     decide_behind,
     landing_tolerance,
     lands_on_room,
     pulse_evidence,
+    transmitted_evidence,
 )
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight
@@ -314,3 +316,51 @@ def test_behind_glass_the_type_tests_contradiction_decides() -> None:
     assert d.geometry.tolist() == [REAL, REAL, PHANTOM]
     m = _decide(behind, kind=ObjectType.MIRROR, typed_test=True)
     assert m.geometry.tolist() == _decide(behind, kind=ObjectType.MIRROR).geometry.tolist()
+
+
+def _pulse_along(direction: np.ndarray, ranges: list[float]) -> np.ndarray:
+    """The echoes of one pulse: points at these ranges along a direction from the sensor."""
+    u = direction / np.linalg.norm(direction)
+    return np.array([r * u for r in ranges])
+
+
+def test_an_echo_alone_behind_a_pane_is_its_transmitted_part() -> None:
+    # A tinted pane at x = 5 (R = 0.25: the reflected part returns R² = 0.06 of the pulse,
+    # the transmitted part (1 − R)² = 0.56). Pulse 0 meets the pane (its echo at range 5),
+    # goes on to a desk at range 7 (transmitted) and is reflected onto the wall at x = 2:
+    # path 5 + 3 = 8, so a phantom at range 8 whose reflection lies on that wall. Pulse 1
+    # has the pane's echo and one echo at range 8 only: behind the pane it is alone.
+    u = np.array([1.0, 0.02, 0.0])
+    xyz = np.vstack([_pulse_along(u, [5.0, 7.0, 8.0]), _pulse_along(u + [0, 0.05, 0], [5.0, 8.0])])
+    pulse = np.array([0, 0, 0, 1, 1])
+    behind = np.array([1, 2, 4])  # the desk, the phantom of pulse 0, the echo of pulse 1
+    alone = alone_behind(PLANE, xyz, pulse, behind, 0.1)
+    assert alone.tolist() == [False, False, True]
+    # Both echoes at range 8 reflect onto the wall at x = 2 (by hand: 2·5 − 8·cos ≈ 2.0).
+    q = PLANE.reflect(xyz[[2, 4]])
+    assert np.allclose(q[:, 0], 2.0, atol=0.02)
+    glass = decide_behind(
+        PLANE,
+        ORIGIN,
+        xyz[behind],
+        np.full(3, 10.0, np.float32),
+        pulse[behind],
+        IcpTarget(ROOM, 0.01),
+        SightLines(ROOM, ROOM_I, ORIGIN, SENSOR),
+        CFG,
+        SENSOR,
+        ObjectType.GLASS,
+        alone=alone,
+    )
+    assert glass.geometry[1:].tolist() == [PHANTOM, PHANTOM]
+    assert glass.transmitted.tolist() == [0, 0, REAL]
+    # The phantom with the desk in its pulse stays a phantom; the lone echo, which lands as
+    # well, is what the pane let through: real.
+    assert glass.phantom[1:].tolist() == [True, False]
+
+
+def test_alone_behind_a_mirror_is_no_evidence() -> None:
+    # A mirror transmits nothing: its phantoms are alone behind it in their pulses.
+    assert transmitted_evidence(ObjectType.MIRROR, np.array([True, True]), 2).tolist() == [0, 0]
+    d = _decide(np.array([[8.0, 0.1, 0.0]]), kind=ObjectType.MIRROR)
+    assert d.phantom.tolist() == [True]

@@ -68,7 +68,7 @@ positive sum is a phantom.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numba as nb
@@ -210,6 +210,8 @@ class BehindDecision:
     #: log-odds is the prior of every point behind the plane (behind glass: of those with
     #: evidence by geometry alone, not by brightness on a continuing surface).
     phantom_share: float
+    #: −1 behind glass: the only echo of its pulse behind the plane, the transmitted part
+    transmitted: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, np.int8))
 
     @property
     def n_phantom(self) -> int:
@@ -268,6 +270,51 @@ def pulse_evidence(pulse: NDArray[np.int64], geometry: NDArray[np.int8]) -> NDAr
     total = np.bincount(inverse, geometry.astype(np.float64))
     others = total[inverse] - geometry
     out: NDArray[np.int8] = (-np.sign(others)).astype(np.int8)
+    return out
+
+
+def transmitted_evidence(
+    kind: ObjectType, alone: NDArray[np.bool_] | None, n: int
+) -> NDArray[np.int8]:
+    """Per echo behind a plane, −1 where it is the only echo of its pulse behind a glass
+    plane: the transmitted part.
+
+    A pane of reflectance R sends (1 − R)² of a pulse on and R² back into the room, out and
+    back; for any pane that lets most through (R ≤ 0.35: ≥ 3.4 times as much) the pulse whose
+    reflected part returns a phantom also returns the surface behind the pane. A sensor that
+    reports a pulse's nearest echoes (the pane's own, the transmitted and the reflected part)
+    shows both, so an echo alone behind the plane is no reflected part. A mirror transmits
+    nothing (its phantoms are alone): no evidence there. Fails where the transmitted beam
+    meets a surface too dark to return an echo, or leaves the sensor's range.
+
+    >>> a = np.array([True, False])
+    >>> transmitted_evidence(ObjectType.GLASS, a, 2).tolist()
+    [-1, 0]
+    >>> transmitted_evidence(ObjectType.MIRROR, a, 2).tolist(), transmitted_evidence(
+    ...     ObjectType.GLASS, None, 2).tolist()
+    ([0, 0], [0, 0])
+    """
+    out = np.zeros(n, np.int8)
+    if alone is not None and kind is ObjectType.GLASS:
+        out[alone] = REAL
+    return out
+
+
+def alone_behind(
+    plane: Plane, xyz: FloatArray, pulse: NDArray[np.int64], behind: NDArray[np.intp], depth: float
+) -> NDArray[np.bool_]:
+    """Per point of ``behind``, whether it is the only echo of its pulse (ids ``pulse``,
+    one per point of ``xyz``) more than ``depth`` behind ``plane``. Every echo counts, also
+    one the filters dropped: it was returned all the same.
+
+    >>> plane = Plane(np.array([-1.0, 0, 0]), 2.0)  # x = 2
+    >>> xyz = np.array([[1.0, 0, 0], [3.0, 0, 0], [3.0, 1, 0], [4.0, 1, 0]])
+    >>> alone_behind(plane, xyz, np.array([0, 0, 1, 1]), np.array([1, 2, 3]), 0.1).tolist()
+    [True, False, False]
+    """
+    deep = plane.behind(xyz, np.arange(xyz.shape[0]), depth)
+    ids, count = np.unique(pulse[deep], return_counts=True)
+    out: NDArray[np.bool_] = ~np.isin(pulse[behind], ids[count >= 2])
     return out
 
 
@@ -343,6 +390,7 @@ def decide_behind(
     kind: ObjectType,
     room: RoomSight | None = None,
     checks: CheckConfig | None = None,
+    alone: NDArray[np.bool_] | None = None,
 ) -> BehindDecision:
     """Decide, for each point ``xyz`` behind ``plane``, phantom or real surface.
 
@@ -351,7 +399,10 @@ def decide_behind(
     ``target``: the valid points (the room); ``sight``: the scan's returns by direction;
     ``kind``: the object's type, the prior when no point has geometric evidence;
     ``room`` and ``checks``: the valid returns by direction and the type test's settings;
-    given, the geometry behind glass is the type test's (see the module text).
+    given, the geometry behind glass is the type test's (see the module text);
+    ``alone``: per point, whether no other echo of its pulse lies behind the plane (of all
+    the scan's echoes), given only for a sensor that reports the nearest echoes of a pulse
+    (:func:`transmitted_evidence`).
     """
     n = xyz.shape[0]
     if n == 0:
@@ -420,10 +471,12 @@ def decide_behind(
         brighter = known & (own > limit * np.nan_to_num(source, nan=np.inf))
         intensity_cue[ask[brighter]] = REAL
 
+    transmitted = transmitted_evidence(kind, alone, n)
     decided = geometry != NONE
     # The share counts a landing too bright for a reflection as real: behind glass whose
-    # walls continue through it every real point lands (they reflect onto themselves).
-    consistent = (geometry == PHANTOM) & (intensity_cue != REAL)
+    # walls continue through it every real point lands (they reflect onto themselves);
+    # and a landing that is its pulse's transmitted part.
+    consistent = (geometry == PHANTOM) & (intensity_cue != REAL) & (transmitted != REAL)
     share = float(np.mean(consistent[decided])) if decided.any() else 0.5
     # The prior from geometry alone (``prior_geometry_only``): a dark continuation of a
     # bright surface behind clear glass must not make the rest of its points phantoms.
@@ -442,7 +495,10 @@ def decide_behind(
     pulse_weight = np.where(pulse_cue < 0, 1.0 - share, 1.0) * cfg.weight_pulse
     geometry_weight = np.where(geometry > 0, cfg.weight_lands, cfg.weight_real)
     evidence = (
-        geometry_weight * geometry + pulse_weight * pulse_cue + cfg.weight_intensity * intensity_cue
+        geometry_weight * geometry
+        + pulse_weight * pulse_cue
+        + cfg.weight_intensity * intensity_cue
+        + cfg.weight_alone * transmitted
     ).astype(np.float64)
     if glass_test:
         # Behind glass the prior decides only the points without evidence: a pane that lets
@@ -454,4 +510,6 @@ def decide_behind(
     phantom = score > 0
     if prior == 0.0:
         phantom |= (score == 0) & (kind is ObjectType.MIRROR)
-    return BehindDecision(phantom, score, landing, geometry, pulse_cue, intensity_cue, share)
+    return BehindDecision(
+        phantom, score, landing, geometry, pulse_cue, intensity_cue, share, transmitted
+    )

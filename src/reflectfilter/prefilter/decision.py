@@ -24,7 +24,13 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import Config
 from reflectfilter.labels import ObjectType
-from reflectfilter.prefilter.behind import BehindDecision, SightLines, decide_behind, lands_on_room
+from reflectfilter.prefilter.behind import (
+    BehindDecision,
+    SightLines,
+    alone_behind,
+    decide_behind,
+    lands_on_room,
+)
 from reflectfilter.prefilter.checks import analyze_object_type
 from reflectfilter.prefilter.extent import (
     Keep,
@@ -262,6 +268,12 @@ class PerPointRule:
             self._sight = SightLines(
                 scan.xyz, scan.intensity, scan.origin, cfg.sensor, select=self.cands.measured
             )
+        alone = None
+        if kind is ObjectType.GLASS and cfg.sensor.max_echoes >= cfg.behind.alone_min_echoes:
+            # The sensor reports a pulse's nearest echoes: the pane's own, the transmitted
+            # and the reflected part all fit (see ``behind.transmitted_evidence``).
+            depth = cfg.clean.behind_distance
+            alone = alone_behind(rect.plane, scan.xyz, self.cands.pulse, behind, depth)
         return decide_behind(
             rect.plane,
             scan.origin,
@@ -275,6 +287,7 @@ class PerPointRule:
             kind,
             room_sight(scan, self.target),
             cfg.checks,
+            alone,
         )
 
     def further_panes(
