@@ -397,6 +397,11 @@ class BehindConfig(_Section):
     #: (3DRef: 84 % of the phantoms have no other return behind the front): not used there.
     weight_alone: float = Field(1.3, ge=0)
     alone_min_echoes: int = Field(3, ge=2)
+    #: A glass object with at least this share of its own echoes behind the plane of
+    #: another glass object, seen through its rectangle, is a surface seen through that
+    #: pane (the wall beyond a tinted partition, with the partition's phantoms behind it)
+    #: and is merged into it. Above 1: never. One half: most of what it is was seen through.
+    seen_through_share: float = Field(0.5, ge=0)
     #: The prior: the log-odds of the share of phantoms among the points behind the same
     #: plane that have geometric evidence, kept within [prior_clip, 1 − prior_clip]. It
     #: decides the points without evidence and, behind a mirror, tips the weak ones (share

@@ -269,3 +269,73 @@ def test_surface_normals_with_mixed_radii_against_brute_force() -> None:
         w, v = np.linalg.eigh(pts.T @ pts)
         assert planar[i] == (near.size >= min_points and w[0] < 0.2 * w[1])
         assert abs(normal[i] @ v[:, 0]) == pytest.approx(1.0, abs=1e-6)
+
+
+def _object(k: int, x: float, half: tuple[float, float], surface: Any, behind: Any) -> Any:
+    from reflectfilter.prefilter.objects import DetectedObject
+    from reflectfilter.spatial.geometry import Rectangle
+
+    plane = Plane(np.array([-1.0, 0.0, 0.0]), x)  # x = const, facing the sensor at 0
+    axes = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    rect = Rectangle(plane, np.array([x, 0.0, 0.0]), axes, np.array(half))
+    return DetectedObject(k, ObjectType.GLASS, rect, None, surface, behind)  # type: ignore[arg-type]
+
+
+def test_a_wall_seen_through_a_tinted_pane_is_merged_into_the_pane() -> None:
+    """The sensor at 0, a pane x = 5 (4 × 3 m), the wall beyond it at x = 9 found as an object
+    of its own with the pane's phantoms 2 m behind it (x = 11: the wall at x = -1 reflected
+    across x = 5). The wall's echoes at |y|, |z| <= 0.8 cross x = 5 at 5/9 of that, inside
+    the pane: the wall is seen through the pane and its points are decided as the pane's."""
+    from reflectfilter.config import Config
+    from reflectfilter.prefilter.decision import PerPointRule
+
+    g = np.arange(-0.8, 0.81, 0.2)
+    yy, zz = (a.ravel() for a in np.meshgrid(g, g))
+    wall = np.c_[np.full(yy.size, 9.0), yy, zz]
+    phantoms = np.c_[np.full(yy.size, 11.0), yy, zz]
+    desk = np.array([[7.0, 0.5, -0.5]])  # a real point behind the pane, the pane's own
+    xyz = np.vstack([desk, wall, phantoms])
+    n_wall = len(wall)
+    wall_idx = 1 + np.arange(n_wall)
+    phantom_idx = 1 + n_wall + np.arange(n_wall)
+    truth = np.zeros(len(xyz), np.bool_)
+    truth[phantom_idx] = True  # what the phantoms are, reflected across the pane
+    rule = _fake_rule(xyz, truth, np.ones(len(xyz), np.bool_))
+    rule.cands.scan.origin = np.zeros(3)
+    rule.cfg = Config()
+    pane = _object(0, 5.0, (2.0, 1.5), np.zeros(0, np.intp), np.array([0]))
+    seen = _object(1, 9.0, (1.0, 1.0), wall_idx, phantom_idx)
+    found = [seen, pane]
+    PerPointRule.merge_seen_through(rule, found)
+    assert len(found) == 1 and found[0].id == 0
+    assert found[0].rectangle is pane.rectangle
+    assert found[0].behind.tolist() == list(range(len(xyz)))
+    assert found[0].phantom is not None
+    assert found[0].phantom.tolist() == truth.tolist()
+
+
+def test_a_pane_seen_through_a_plane_with_the_room_behind_it_stays() -> None:
+    """As above, but behind the second object lies what is real (a second pane with the
+    room beyond), or its echoes are seen mostly beside the first (at y = 3.2 ... 4.8 they
+    cross x = 5 at 5/9 of that, 1.8 ... 2.7: only the three columns up to y = 3.6 within the
+    pane's half width of 2 m, a third): nothing is merged."""
+    from reflectfilter.config import Config
+    from reflectfilter.prefilter.decision import PerPointRule
+
+    g = np.arange(-0.8, 0.81, 0.2)
+    yy, zz = (a.ravel() for a in np.meshgrid(g, g))
+    for shift, phantom in ((0.0, False), (4.0, True)):
+        wall = np.c_[np.full(yy.size, 9.0), yy + shift, zz]
+        beyond = np.c_[np.full(yy.size, 11.0), yy + shift, zz]
+        xyz = np.vstack([wall, beyond])
+        truth = np.zeros(len(xyz), np.bool_)
+        truth[len(wall) :] = phantom
+        rule = _fake_rule(xyz, truth, np.ones(len(xyz), np.bool_))
+        rule.cands.scan.origin = np.zeros(3)
+        rule.cfg = Config()
+        pane = _object(0, 5.0, (2.0, 1.5), np.zeros(0, np.intp), np.zeros(0, np.intp))
+        other = _object(1, 9.0, (1.0, 1.0), np.arange(len(wall)), len(wall) + np.arange(len(wall)))
+        found = [pane, other]
+        PerPointRule.merge_seen_through(rule, found)
+        assert [o.id for o in found] == [0, 1]
+        assert found[1] is other

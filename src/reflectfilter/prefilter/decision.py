@@ -17,6 +17,7 @@ A new rule implements the same four questions and :meth:`BehindRule.further_pane
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
@@ -78,7 +79,9 @@ class BehindRule(Protocol):
         self, found: list[DetectedObject], claimed: NDArray[np.bool_]
     ) -> list[DetectedObject]:
         """Objects on the planes of those found that the loop over candidates did not find
-        (``claimed`` is updated with their points)."""
+        (``claimed`` is updated with their points). A rule may also merge, in place, a found
+        object that is a surface seen through another into that one
+        (:meth:`PerPointRule.merge_seen_through`)."""
         ...
 
 
@@ -306,6 +309,7 @@ class PerPointRule:
         pane, with its own checks and per-point decision.
         """
         cfg, cands = self.cfg, self.cands
+        self.merge_seen_through(found)
         if not cfg.behind.coplanar_panes:
             return []
         scan, origin = cands.scan, cands.scan.origin
@@ -372,6 +376,61 @@ class PerPointRule:
                 queue.extend([pane, parent])  # the parent's plane may hold more panes
                 break
         return out
+
+    def merge_seen_through(self, found: list[DetectedObject]) -> None:
+        """Merge, in place, each glass object whose own echoes were seen through the pane of
+        another into that pane's object; the objects are numbered again in order.
+
+        A pane that reflects and transmits splits a pulse into a transmitted part, which
+        returns the surface behind the pane (the back wall of the room beyond a tinted
+        partition), and a reflected part, which returns a phantom farther on. A sensor
+        that reports the nearer echo as the surface then shows that wall as a plane with
+        echoes behind it: the phantoms, which do not lie behind the wall but behind the
+        pane, and reflected across the wall explain nothing (it is typed glass). When at
+        least ``behind.seen_through_share`` of such an object's echoes lie behind a glass
+        object's plane, their rays crossing it inside its rectangle, and more than half of
+        the points decided behind it are phantoms when reflected across that plane, the
+        object is a surface seen through that pane: its echoes and the points behind it
+        are decided as the pane's (a surface seen through it stays a real point, a phantom
+        is reflected across the pane). Fails where the nearer pane was not found, and for a
+        second pane seen through the first whose own phantoms outnumber what it lets
+        through (they are then decided as the first's).
+        """
+        cfg = self.cfg
+        share = cfg.behind.seen_through_share
+        if share > 1.0:
+            return
+        xyz, origin = self.cands.scan.xyz, self.cands.scan.origin
+        depth = cfg.clean.behind_distance
+        merged = True
+        while merged:
+            merged = False
+            glass = [o for o in found if o.type is ObjectType.GLASS]
+            for a in glass:
+                for b in glass:
+                    if a is b or a.surface.size == 0:
+                        continue
+                    plane = b.rectangle.plane
+                    behind = plane.behind(xyz, a.surface, depth)
+                    inside = b.rectangle.contains(plane.ray_crossings(origin, xyz[behind]))
+                    if inside.sum() < share * a.surface.size or a.behind.size == 0:
+                        continue
+                    # And what lies behind it must be the pane's reflection: mostly phantoms
+                    # when reflected across the pane (not so a second pane seen through a
+                    # false plane before it, with the room beyond both behind it).
+                    if self.decision(b.rectangle, a.behind, ObjectType.GLASS).phantom_share <= 0.5:
+                        continue
+                    points = np.unique(np.concatenate([b.behind, a.surface, a.behind]))
+                    decision = self.decision(b.rectangle, points, ObjectType.GLASS)
+                    found[found.index(b)] = replace(b, behind=points, phantom=decision.phantom)
+                    found.remove(a)
+                    merged = True
+                    break
+                if merged:
+                    break
+        for k, obj in enumerate(found):
+            if obj.id != k:
+                found[k] = replace(obj, id=k)
 
 
 class _Screen:
