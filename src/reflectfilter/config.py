@@ -396,6 +396,14 @@ class BehindConfig(_Section):
     #: (strongest and last) drops the transmitted part when the pane's echo is the strongest
     #: (3DRef: 84 % of the phantoms have no other return behind the front): not used there.
     weight_alone: float = Field(1.3, ge=0)
+    #: Behind glass, on a raw sensor: a point brighter than this, its range taken out by the
+    #: white-target curve, is brighter than a reflection by glass can make it (R² ≤ 0.1225
+    #: for R ≤ 0.35; × 1.1 for the intensity noise, 3 σ of 3 %). Dev split, Hokuyo: no
+    #: phantom behind a glass plane is (the brightest 0.099 of 20 824), 59 % of the real
+    #: points taken for phantoms are. Its weight outweighs the landing and the pulse cues
+    #: together (1.1 + 1.0).
+    glass_phantom_max: float = Field(0.135, ge=0)
+    weight_too_bright: float = Field(4.0, ge=0)
     alone_min_echoes: int = Field(3, ge=2)
     #: A glass object with at least this share of its own echoes behind the plane of
     #: another glass object, seen through its rectangle, is a surface seen through that

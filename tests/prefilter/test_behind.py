@@ -364,3 +364,23 @@ def test_alone_behind_a_mirror_is_no_evidence() -> None:
     assert transmitted_evidence(ObjectType.MIRROR, np.array([True, True]), 2).tolist() == [0, 0]
     d = _decide(np.array([[8.0, 0.1, 0.0]]), kind=ObjectType.MIRROR)
     assert d.phantom.tolist() == [True]
+
+
+def test_behind_glass_a_point_brighter_than_any_glass_reflection_is_real() -> None:
+    # Two points at x = 8 that land on the wall at x = 2 (phantoms by geometry). Their range
+    # is 8.0 and 8.006; a white target there returns 5270 / r² + 2020 ≈ 2102. The pane
+    # reflects at most R² = 0.35² = 0.1225 of a white target's return: 0.2 of it cannot be a
+    # phantom, 0.05 of it can. The wall is bright (0.9 of a white target at its range), so
+    # neither is brighter than 0.35 of its source: only the bound tells the first.
+    behind = np.array([[8.0, 0.1, 0.0], [8.0, -0.3, 0.1]])
+    white = 5270.0 / np.sum(behind**2, axis=1) + 2020.0
+    intensity = np.array([0.2, 0.05]) * white
+    room_i = (0.9 * (5270.0 / np.sum(ROOM**2, axis=1) + 2020.0)).astype(np.float32)
+    d = _decide(behind, intensity=intensity, room_i=room_i)
+    assert d.geometry.tolist() == [PHANTOM, PHANTOM]
+    assert d.intensity.tolist() == [REAL, 0]
+    assert d.phantom.tolist() == [False, True]
+    # A mirror reflects R² ≥ 0.64: as bright a point behind one stays a phantom; and a
+    # calibrated reflectivity has no such bound.
+    assert _decide(behind, intensity=intensity, room_i=room_i, kind=ObjectType.MIRROR).phantom.all()
+    assert _decide(behind, intensity=intensity, room_i=room_i, sensor=CALIBRATED).phantom.all()

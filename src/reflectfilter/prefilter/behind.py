@@ -273,6 +273,41 @@ def pulse_evidence(pulse: NDArray[np.int64], geometry: NDArray[np.int8]) -> NDAr
     return out
 
 
+def brighter_than_glass_reflects(
+    intensity: NDArray[np.float32],
+    xyz: FloatArray,
+    origin: FloatArray,
+    kind: ObjectType,
+    cfg: BehindConfig,
+    sensor: SensorProfile,
+) -> NDArray[np.bool_]:
+    """Which points behind a glass plane are brighter than any reflection by glass can be,
+    on a raw sensor whose white-target curve a / d² + b is known.
+
+    A phantom via a pane of reflectance R returns R² of what its source would return from
+    its place, out and back by the pane, and no diffuse source returns more than a white
+    target at normal incidence at the same path length: with the range taken out by the
+    curve, at most R². Even coated glass (R ≤ 0.35) keeps that at 0.12;
+    ``glass_phantom_max`` adds the intensity noise. A real surface behind the pane keeps
+    (1 − R)² of its own brightness. A calibrated reflectivity has no such bound here (its
+    scale against a white target is the device's). Fails for a phantom of a retroreflector
+    or of another pane's specular spot.
+
+    >>> s = SensorProfile()
+    >>> white_at_4 = s.intensity_a / 16 + s.intensity_b  # a white target 4 m away
+    >>> i = np.array([0.1 * white_at_4, 0.2 * white_at_4], np.float32)
+    >>> xyz = np.array([[4.0, 0, 0], [0, 4.0, 0]])
+    >>> brighter_than_glass_reflects(i, xyz, np.zeros(3), ObjectType.GLASS, BehindConfig(), s)
+    array([False,  True])
+    """
+    n = xyz.shape[0]
+    if kind is not ObjectType.GLASS or sensor.intensity_calibrated or cfg.glass_phantom_max <= 0:
+        return np.zeros(n, np.bool_)
+    own = range_free(intensity, np.linalg.norm(xyz - origin, axis=1), sensor)
+    out: NDArray[np.bool_] = np.nan_to_num(own, nan=0.0) > cfg.glass_phantom_max
+    return out
+
+
 def transmitted_evidence(
     kind: ObjectType, alone: NDArray[np.bool_] | None, n: int
 ) -> NDArray[np.int8]:
@@ -470,6 +505,8 @@ def decide_behind(
         source = range_free(src_i, nbr_r[rows, best], sensor)
         brighter = known & (own > limit * np.nan_to_num(source, nan=np.inf))
         intensity_cue[ask[brighter]] = REAL
+    too_bright = brighter_than_glass_reflects(intensity, xyz, origin, kind, cfg, sensor)
+    intensity_cue[too_bright] = REAL
 
     transmitted = transmitted_evidence(kind, alone, n)
     decided = geometry != NONE
@@ -499,6 +536,7 @@ def decide_behind(
         + pulse_weight * pulse_cue
         + cfg.weight_intensity * intensity_cue
         + cfg.weight_alone * transmitted
+        - cfg.weight_too_bright * too_bright
     ).astype(np.float64)
     if glass_test:
         # Behind glass the prior decides only the points without evidence: a pane that lets
