@@ -18,14 +18,13 @@ from reflectfilter.prefilter.behind import (
     REAL,
     BehindDecision,
     SightLines,
-    alone_behind,
     continues_surface,
     decide_behind,
     landing_tolerance,
     lands_on_room,
     pulse_evidence,
-    transmitted_evidence,
 )
+from reflectfilter.prefilter.pulse_cues import alone_behind, transmitted_evidence
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight
 from reflectfilter.spatial.geometry import Plane

@@ -31,15 +31,19 @@ Each point behind the plane is decided here on its own evidence:
   reflected part; one whose other echo is a phantom is the transmitted part as likely as the
   pane transmits (a mirror's two echoes behind it are both phantoms). An echo of the pane
   itself in the pulse says only that the pulse met the pane (3DRef: such points are
-  phantoms as often as the others).
+  phantoms as often as the others). On a sensor that reports a pulse's nearest echoes, an
+  echo alone behind a glass plane is the transmitted part
+  (:func:`~reflectfilter.prefilter.pulse_cues.transmitted_evidence`).
 - **intensity**: a phantom is its source seen via the pane, out and back: R² of the
   source's brightness measured directly, ranges taken out (a calibrated reflectivity as it
   is, a raw amplitude by the sensor's curve). Behind glass (R ≤ 0.35) a landing point as
   bright as ``glass_brighter_factor`` × its source is real; behind a mirror (R² ≈ 0.8) only
-  a calibrated one brighter than its source is. Fails where the return matched as the
-  source is not the true one (another surface in the same direction) or where the two are
-  seen at very different incidences; a dark real surface behind glass that mirrors onto a
-  bright one stays a phantom.
+  a calibrated one brighter than its source is. On a raw sensor a point behind glass
+  brighter than R² of a white target is real whatever its source
+  (:func:`~reflectfilter.prefilter.pulse_cues.brighter_than_glass_reflects`). Fails
+  where the return matched as the source is not the true one (another surface in the same
+  direction) or where the two are seen at very different incidences; a dark real surface
+  behind glass that mirrors onto a bright one stays a phantom.
 - **prior**: the share of phantoms among the points behind the same plane that have
   geometric evidence (the object's type when none has). It decides the points without
   evidence; behind a mirror (and glass without the type test's view of the room) it also
@@ -69,7 +73,6 @@ positive sum is a phantom.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numba as nb
 import numpy as np
@@ -78,13 +81,19 @@ from numpy.typing import NDArray
 from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.continuation import continues_surface, surface_normals
+from reflectfilter.prefilter.pulse_cues import (
+    NONE,
+    PHANTOM,
+    REAL,
+    brighter_than_glass_reflects,
+    pulse_evidence,
+    range_free,
+    transmitted_evidence,
+)
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight, reflect_and_look
 from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.spatial.sight import DirectionGrid
-
-#: Evidence values: for a phantom, none, for a real surface.
-PHANTOM, NONE, REAL = 1, 0, -1
 
 
 def landing_tolerance(ranges: FloatArray, cfg: BehindConfig, sensor: SensorProfile) -> FloatArray:
@@ -218,20 +227,6 @@ class BehindDecision:
         return int(self.phantom.sum())
 
 
-def range_free(intensity: NDArray[Any], ranges: FloatArray, sensor: SensorProfile) -> NDArray[Any]:
-    """Intensities with their fall with range taken out: a calibrated reflectivity as it is, a
-    raw amplitude divided by the sensor's curve a / d² + b at its range.
-
-    >>> range_free(np.array([7290.0]), np.array([1.0]), SensorProfile()).round(3).tolist()
-    [1.0]
-    """
-    if sensor.intensity_calibrated:
-        return intensity
-    d = np.maximum(ranges, 1e-3)
-    out: NDArray[Any] = intensity / (sensor.intensity_a / (d * d) + sensor.intensity_b)
-    return out
-
-
 def brighter_limit(kind: ObjectType, cfg: BehindConfig, sensor: SensorProfile) -> float | None:
     """How much brighter than its source (range taken out) a phantom behind a plane of this
     type can be; None where that is no evidence.
@@ -250,107 +245,6 @@ def brighter_limit(kind: ObjectType, cfg: BehindConfig, sensor: SensorProfile) -
 
 def _type_sign(kind: ObjectType) -> float:
     return {ObjectType.MIRROR: 1.0, ObjectType.GLASS: -1.0}.get(kind, 0.0)
-
-
-def pulse_evidence(pulse: NDArray[np.int64], geometry: NDArray[np.int8]) -> NDArray[np.int8]:
-    """Per echo, what the geometry of the other echoes of its pulse behind the plane says.
-
-    A pane splits a pulse into a transmitted and a reflected part. If another echo of the
-    pulse is real (the transmitted part), this one is the reflected part: +1. If another is
-    a phantom, this one may be the transmitted part (glass) or a phantom too (the reflected
-    beam split at an edge, all a mirror gives): −1, weighed by how much the pane transmits.
-
-    >>> pulse_evidence(np.array([4, 4, 7, 9, 9]), np.array([1, 0, 1, -1, 1], np.int8)).tolist()
-    [0, -1, 0, -1, 1]
-    """
-    if pulse.size == 0:
-        return np.zeros(0, np.int8)
-    _, inverse = np.unique(pulse, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    total = np.bincount(inverse, geometry.astype(np.float64))
-    others = total[inverse] - geometry
-    out: NDArray[np.int8] = (-np.sign(others)).astype(np.int8)
-    return out
-
-
-def brighter_than_glass_reflects(
-    intensity: NDArray[np.float32],
-    xyz: FloatArray,
-    origin: FloatArray,
-    kind: ObjectType,
-    cfg: BehindConfig,
-    sensor: SensorProfile,
-) -> NDArray[np.bool_]:
-    """Which points behind a glass plane are brighter than any reflection by glass can be,
-    on a raw sensor whose white-target curve a / d² + b is known.
-
-    A phantom via a pane of reflectance R returns R² of what its source would return from
-    its place, out and back by the pane, and no diffuse source returns more than a white
-    target at normal incidence at the same path length: with the range taken out by the
-    curve, at most R². Even coated glass (R ≤ 0.35) keeps that at 0.12;
-    ``glass_phantom_max`` adds the intensity noise. A real surface behind the pane keeps
-    (1 − R)² of its own brightness. A calibrated reflectivity has no such bound here (its
-    scale against a white target is the device's). Fails for a phantom of a retroreflector
-    or of another pane's specular spot.
-
-    >>> s = SensorProfile()
-    >>> white_at_4 = s.intensity_a / 16 + s.intensity_b  # a white target 4 m away
-    >>> i = np.array([0.1 * white_at_4, 0.2 * white_at_4], np.float32)
-    >>> xyz = np.array([[4.0, 0, 0], [0, 4.0, 0]])
-    >>> brighter_than_glass_reflects(i, xyz, np.zeros(3), ObjectType.GLASS, BehindConfig(), s)
-    array([False,  True])
-    """
-    n = xyz.shape[0]
-    if kind is not ObjectType.GLASS or sensor.intensity_calibrated or cfg.glass_phantom_max <= 0:
-        return np.zeros(n, np.bool_)
-    own = range_free(intensity, np.linalg.norm(xyz - origin, axis=1), sensor)
-    out: NDArray[np.bool_] = np.nan_to_num(own, nan=0.0) > cfg.glass_phantom_max
-    return out
-
-
-def transmitted_evidence(
-    kind: ObjectType, alone: NDArray[np.bool_] | None, n: int
-) -> NDArray[np.int8]:
-    """Per echo behind a plane, −1 where it is the only echo of its pulse behind a glass
-    plane: the transmitted part.
-
-    A pane of reflectance R sends (1 − R)² of a pulse on and R² back into the room, out and
-    back; for any pane that lets most through (R ≤ 0.35: ≥ 3.4 times as much) the pulse whose
-    reflected part returns a phantom also returns the surface behind the pane. A sensor that
-    reports a pulse's nearest echoes (the pane's own, the transmitted and the reflected part)
-    shows both, so an echo alone behind the plane is no reflected part. A mirror transmits
-    nothing (its phantoms are alone): no evidence there. Fails where the transmitted beam
-    meets a surface too dark to return an echo, or leaves the sensor's range.
-
-    >>> a = np.array([True, False])
-    >>> transmitted_evidence(ObjectType.GLASS, a, 2).tolist()
-    [-1, 0]
-    >>> transmitted_evidence(ObjectType.MIRROR, a, 2).tolist(), transmitted_evidence(
-    ...     ObjectType.GLASS, None, 2).tolist()
-    ([0, 0], [0, 0])
-    """
-    out = np.zeros(n, np.int8)
-    if alone is not None and kind is ObjectType.GLASS:
-        out[alone] = REAL
-    return out
-
-
-def alone_behind(
-    plane: Plane, xyz: FloatArray, pulse: NDArray[np.int64], behind: NDArray[np.intp], depth: float
-) -> NDArray[np.bool_]:
-    """Per point of ``behind``, whether it is the only echo of its pulse (ids ``pulse``,
-    one per point of ``xyz``) more than ``depth`` behind ``plane``. Every echo counts, also
-    one the filters dropped: it was returned all the same.
-
-    >>> plane = Plane(np.array([-1.0, 0, 0]), 2.0)  # x = 2
-    >>> xyz = np.array([[1.0, 0, 0], [3.0, 0, 0], [3.0, 1, 0], [4.0, 1, 0]])
-    >>> alone_behind(plane, xyz, np.array([0, 0, 1, 1]), np.array([1, 2, 3]), 0.1).tolist()
-    [True, False, False]
-    """
-    deep = plane.behind(xyz, np.arange(xyz.shape[0]), depth)
-    ids, count = np.unique(pulse[deep], return_counts=True)
-    out: NDArray[np.bool_] = ~np.isin(pulse[behind], ids[count >= 2])
-    return out
 
 
 def _unit(v: FloatArray) -> FloatArray:

@@ -25,13 +25,7 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import Config
 from reflectfilter.labels import ObjectType
-from reflectfilter.prefilter.behind import (
-    BehindDecision,
-    SightLines,
-    alone_behind,
-    decide_behind,
-    lands_on_room,
-)
+from reflectfilter.prefilter.behind import BehindDecision, SightLines, decide_behind, lands_on_room
 from reflectfilter.prefilter.checks import analyze_object_type
 from reflectfilter.prefilter.extent import (
     Keep,
@@ -41,6 +35,7 @@ from reflectfilter.prefilter.extent import (
     joinable_near,
 )
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
+from reflectfilter.prefilter.pulse_cues import alone_behind
 from reflectfilter.prefilter.room import IcpTarget, room_sight
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
