@@ -24,6 +24,7 @@ from reflectfilter.prefilter.behind import (
     lands_on_room,
     pulse_evidence,
 )
+from reflectfilter.prefilter.pulse_cues import alone_behind, transmitted_evidence
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight
 from reflectfilter.spatial.geometry import Plane
@@ -314,3 +315,71 @@ def test_behind_glass_the_type_tests_contradiction_decides() -> None:
     assert d.geometry.tolist() == [REAL, REAL, PHANTOM]
     m = _decide(behind, kind=ObjectType.MIRROR, typed_test=True)
     assert m.geometry.tolist() == _decide(behind, kind=ObjectType.MIRROR).geometry.tolist()
+
+
+def _pulse_along(direction: np.ndarray, ranges: list[float]) -> np.ndarray:
+    """The echoes of one pulse: points at these ranges along a direction from the sensor."""
+    u = direction / np.linalg.norm(direction)
+    return np.array([r * u for r in ranges])
+
+
+def test_an_echo_alone_behind_a_pane_is_its_transmitted_part() -> None:
+    # A tinted pane at x = 5 (R = 0.25: the reflected part returns R² = 0.06 of the pulse,
+    # the transmitted part (1 − R)² = 0.56). Pulse 0 meets the pane (its echo at range 5),
+    # goes on to a desk at range 7 (transmitted) and is reflected onto the wall at x = 2:
+    # path 5 + 3 = 8, so a phantom at range 8 whose reflection lies on that wall. Pulse 1
+    # has the pane's echo and one echo at range 8 only: behind the pane it is alone.
+    u = np.array([1.0, 0.02, 0.0])
+    xyz = np.vstack([_pulse_along(u, [5.0, 7.0, 8.0]), _pulse_along(u + [0, 0.05, 0], [5.0, 8.0])])
+    pulse = np.array([0, 0, 0, 1, 1])
+    behind = np.array([1, 2, 4])  # the desk, the phantom of pulse 0, the echo of pulse 1
+    alone = alone_behind(PLANE, xyz, pulse, behind, 0.1)
+    assert alone.tolist() == [False, False, True]
+    # Both echoes at range 8 reflect onto the wall at x = 2 (by hand: 2·5 − 8·cos ≈ 2.0).
+    q = PLANE.reflect(xyz[[2, 4]])
+    assert np.allclose(q[:, 0], 2.0, atol=0.02)
+    glass = decide_behind(
+        PLANE,
+        ORIGIN,
+        xyz[behind],
+        np.full(3, 10.0, np.float32),
+        pulse[behind],
+        IcpTarget(ROOM, 0.01),
+        SightLines(ROOM, ROOM_I, ORIGIN, SENSOR),
+        CFG,
+        SENSOR,
+        ObjectType.GLASS,
+        alone=alone,
+    )
+    assert glass.geometry[1:].tolist() == [PHANTOM, PHANTOM]
+    assert glass.transmitted.tolist() == [0, 0, REAL]
+    # The phantom with the desk in its pulse stays a phantom; the lone echo, which lands as
+    # well, is what the pane let through: real.
+    assert glass.phantom[1:].tolist() == [True, False]
+
+
+def test_alone_behind_a_mirror_is_no_evidence() -> None:
+    # A mirror transmits nothing: its phantoms are alone behind it in their pulses.
+    assert transmitted_evidence(ObjectType.MIRROR, np.array([True, True]), 2).tolist() == [0, 0]
+    d = _decide(np.array([[8.0, 0.1, 0.0]]), kind=ObjectType.MIRROR)
+    assert d.phantom.tolist() == [True]
+
+
+def test_behind_glass_a_point_brighter_than_any_glass_reflection_is_real() -> None:
+    # Two points at x = 8 that land on the wall at x = 2 (phantoms by geometry). Their range
+    # is 8.0 and 8.006; a white target there returns 5270 / r² + 2020 ≈ 2102. The pane
+    # reflects at most R² = 0.35² = 0.1225 of a white target's return: 0.2 of it cannot be a
+    # phantom, 0.05 of it can. The wall is bright (0.9 of a white target at its range), so
+    # neither is brighter than 0.35 of its source: only the bound tells the first.
+    behind = np.array([[8.0, 0.1, 0.0], [8.0, -0.3, 0.1]])
+    white = 5270.0 / np.sum(behind**2, axis=1) + 2020.0
+    intensity = np.array([0.2, 0.05]) * white
+    room_i = (0.9 * (5270.0 / np.sum(ROOM**2, axis=1) + 2020.0)).astype(np.float32)
+    d = _decide(behind, intensity=intensity, room_i=room_i)
+    assert d.geometry.tolist() == [PHANTOM, PHANTOM]
+    assert d.intensity.tolist() == [REAL, 0]
+    assert d.phantom.tolist() == [False, True]
+    # A mirror reflects R² ≥ 0.64: as bright a point behind one stays a phantom; and a
+    # calibrated reflectivity has no such bound.
+    assert _decide(behind, intensity=intensity, room_i=room_i, kind=ObjectType.MIRROR).phantom.all()
+    assert _decide(behind, intensity=intensity, room_i=room_i, sensor=CALIBRATED).phantom.all()

@@ -31,15 +31,19 @@ Each point behind the plane is decided here on its own evidence:
   reflected part; one whose other echo is a phantom is the transmitted part as likely as the
   pane transmits (a mirror's two echoes behind it are both phantoms). An echo of the pane
   itself in the pulse says only that the pulse met the pane (3DRef: such points are
-  phantoms as often as the others).
+  phantoms as often as the others). On a sensor that reports a pulse's nearest echoes, an
+  echo alone behind a glass plane is the transmitted part
+  (:func:`~reflectfilter.prefilter.pulse_cues.transmitted_evidence`).
 - **intensity**: a phantom is its source seen via the pane, out and back: R² of the
   source's brightness measured directly, ranges taken out (a calibrated reflectivity as it
   is, a raw amplitude by the sensor's curve). Behind glass (R ≤ 0.35) a landing point as
   bright as ``glass_brighter_factor`` × its source is real; behind a mirror (R² ≈ 0.8) only
-  a calibrated one brighter than its source is. Fails where the return matched as the
-  source is not the true one (another surface in the same direction) or where the two are
-  seen at very different incidences; a dark real surface behind glass that mirrors onto a
-  bright one stays a phantom.
+  a calibrated one brighter than its source is. On a raw sensor a point behind glass
+  brighter than R² of a white target is real whatever its source
+  (:func:`~reflectfilter.prefilter.pulse_cues.brighter_than_glass_reflects`). Fails
+  where the return matched as the source is not the true one (another surface in the same
+  direction) or where the two are seen at very different incidences; a dark real surface
+  behind glass that mirrors onto a bright one stays a phantom.
 - **prior**: the share of phantoms among the points behind the same plane that have
   geometric evidence (the object's type when none has). It decides the points without
   evidence; behind a mirror (and glass without the type test's view of the room) it also
@@ -68,8 +72,7 @@ positive sum is a phantom.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
@@ -78,13 +81,19 @@ from numpy.typing import NDArray
 from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.continuation import continues_surface, surface_normals
+from reflectfilter.prefilter.pulse_cues import (
+    NONE,
+    PHANTOM,
+    REAL,
+    brighter_than_glass_reflects,
+    pulse_evidence,
+    range_free,
+    transmitted_evidence,
+)
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight, reflect_and_look
 from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.spatial.sight import DirectionGrid
-
-#: Evidence values: for a phantom, none, for a real surface.
-PHANTOM, NONE, REAL = 1, 0, -1
 
 
 def landing_tolerance(ranges: FloatArray, cfg: BehindConfig, sensor: SensorProfile) -> FloatArray:
@@ -210,24 +219,12 @@ class BehindDecision:
     #: log-odds is the prior of every point behind the plane (behind glass: of those with
     #: evidence by geometry alone, not by brightness on a continuing surface).
     phantom_share: float
+    #: −1 behind glass: the only echo of its pulse behind the plane, the transmitted part
+    transmitted: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, np.int8))
 
     @property
     def n_phantom(self) -> int:
         return int(self.phantom.sum())
-
-
-def range_free(intensity: NDArray[Any], ranges: FloatArray, sensor: SensorProfile) -> NDArray[Any]:
-    """Intensities with their fall with range taken out: a calibrated reflectivity as it is, a
-    raw amplitude divided by the sensor's curve a / d² + b at its range.
-
-    >>> range_free(np.array([7290.0]), np.array([1.0]), SensorProfile()).round(3).tolist()
-    [1.0]
-    """
-    if sensor.intensity_calibrated:
-        return intensity
-    d = np.maximum(ranges, 1e-3)
-    out: NDArray[Any] = intensity / (sensor.intensity_a / (d * d) + sensor.intensity_b)
-    return out
 
 
 def brighter_limit(kind: ObjectType, cfg: BehindConfig, sensor: SensorProfile) -> float | None:
@@ -248,27 +245,6 @@ def brighter_limit(kind: ObjectType, cfg: BehindConfig, sensor: SensorProfile) -
 
 def _type_sign(kind: ObjectType) -> float:
     return {ObjectType.MIRROR: 1.0, ObjectType.GLASS: -1.0}.get(kind, 0.0)
-
-
-def pulse_evidence(pulse: NDArray[np.int64], geometry: NDArray[np.int8]) -> NDArray[np.int8]:
-    """Per echo, what the geometry of the other echoes of its pulse behind the plane says.
-
-    A pane splits a pulse into a transmitted and a reflected part. If another echo of the
-    pulse is real (the transmitted part), this one is the reflected part: +1. If another is
-    a phantom, this one may be the transmitted part (glass) or a phantom too (the reflected
-    beam split at an edge, all a mirror gives): −1, weighed by how much the pane transmits.
-
-    >>> pulse_evidence(np.array([4, 4, 7, 9, 9]), np.array([1, 0, 1, -1, 1], np.int8)).tolist()
-    [0, -1, 0, -1, 1]
-    """
-    if pulse.size == 0:
-        return np.zeros(0, np.int8)
-    _, inverse = np.unique(pulse, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    total = np.bincount(inverse, geometry.astype(np.float64))
-    others = total[inverse] - geometry
-    out: NDArray[np.int8] = (-np.sign(others)).astype(np.int8)
-    return out
 
 
 def _unit(v: FloatArray) -> FloatArray:
@@ -343,6 +319,7 @@ def decide_behind(
     kind: ObjectType,
     room: RoomSight | None = None,
     checks: CheckConfig | None = None,
+    alone: NDArray[np.bool_] | None = None,
 ) -> BehindDecision:
     """Decide, for each point ``xyz`` behind ``plane``, phantom or real surface.
 
@@ -351,7 +328,10 @@ def decide_behind(
     ``target``: the valid points (the room); ``sight``: the scan's returns by direction;
     ``kind``: the object's type, the prior when no point has geometric evidence;
     ``room`` and ``checks``: the valid returns by direction and the type test's settings;
-    given, the geometry behind glass is the type test's (see the module text).
+    given, the geometry behind glass is the type test's (see the module text);
+    ``alone``: per point, whether no other echo of its pulse lies behind the plane (of all
+    the scan's echoes), given only for a sensor that reports the nearest echoes of a pulse
+    (:func:`transmitted_evidence`).
     """
     n = xyz.shape[0]
     if n == 0:
@@ -419,11 +399,15 @@ def decide_behind(
         source = range_free(src_i, nbr_r[rows, best], sensor)
         brighter = known & (own > limit * np.nan_to_num(source, nan=np.inf))
         intensity_cue[ask[brighter]] = REAL
+    too_bright = brighter_than_glass_reflects(intensity, xyz, origin, kind, cfg, sensor)
+    intensity_cue[too_bright] = REAL
 
+    transmitted = transmitted_evidence(kind, alone, n)
     decided = geometry != NONE
     # The share counts a landing too bright for a reflection as real: behind glass whose
-    # walls continue through it every real point lands (they reflect onto themselves).
-    consistent = (geometry == PHANTOM) & (intensity_cue != REAL)
+    # walls continue through it every real point lands (they reflect onto themselves);
+    # and a landing that is its pulse's transmitted part.
+    consistent = (geometry == PHANTOM) & (intensity_cue != REAL) & (transmitted != REAL)
     share = float(np.mean(consistent[decided])) if decided.any() else 0.5
     # The prior from geometry alone (``prior_geometry_only``): a dark continuation of a
     # bright surface behind clear glass must not make the rest of its points phantoms.
@@ -442,7 +426,11 @@ def decide_behind(
     pulse_weight = np.where(pulse_cue < 0, 1.0 - share, 1.0) * cfg.weight_pulse
     geometry_weight = np.where(geometry > 0, cfg.weight_lands, cfg.weight_real)
     evidence = (
-        geometry_weight * geometry + pulse_weight * pulse_cue + cfg.weight_intensity * intensity_cue
+        geometry_weight * geometry
+        + pulse_weight * pulse_cue
+        + cfg.weight_intensity * intensity_cue
+        + cfg.weight_alone * transmitted
+        - cfg.weight_too_bright * too_bright
     ).astype(np.float64)
     if glass_test:
         # Behind glass the prior decides only the points without evidence: a pane that lets
@@ -454,4 +442,6 @@ def decide_behind(
     phantom = score > 0
     if prior == 0.0:
         phantom |= (score == 0) & (kind is ObjectType.MIRROR)
-    return BehindDecision(phantom, score, landing, geometry, pulse_cue, intensity_cue, share)
+    return BehindDecision(
+        phantom, score, landing, geometry, pulse_cue, intensity_cue, share, transmitted
+    )
