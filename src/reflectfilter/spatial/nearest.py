@@ -66,14 +66,30 @@ def _earlier(d2: float, rank: int, idx: int, bd: float, br: int, bi: int) -> boo
 
 
 @nb.njit(cache=True, nogil=True)
-def cell_gaps(x: float, y: float, z: float, inv: float) -> NDArray[np.float64]:
+def sort_found(
+    best: tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]], m: int
+) -> None:
+    """The first ``m`` of ``best`` nearest first, with the ties of ``_earlier``."""
+    best_d, best_r, best_i = best
+    for t in range(1, m):
+        d, r, i = best_d[t], best_r[t], best_i[t]
+        s = t
+        while s > 0 and _earlier(d, r, i, best_d[s - 1], best_r[s - 1], best_i[s - 1]):
+            best_d[s], best_r[s], best_i[s] = best_d[s - 1], best_r[s - 1], best_i[s - 1]
+            s -= 1
+        best_d[s], best_r[s], best_i[s] = d, r, i
+
+
+@nb.njit(cache=True, nogil=True)
+def cell_gaps(
+    x: float, y: float, z: float, inv: float, gap: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Lower bounds of the distance from (x, y, z) to the cells below (column 0) and above
     (column 2) along each axis, cells of 1 / ``inv``: to the query cell's faces, less a hair
     for the rounding of the floor that placed the points (cells are a hair wider than the
-    radius, see CELL_SLACK)."""
+    radius, see CELL_SLACK). Written into ``gap`` (3, 3), one buffer for many queries."""
     cell = 1.0 / inv
     hair = 1e-9 * (abs(x) + abs(y) + abs(z) + cell)
-    gap = np.empty((3, 3))
     for a in range(3):
         v = x if a == 0 else (y if a == 1 else z)
         f = np.floor(v * inv)
@@ -153,6 +169,7 @@ def _query_cell(
     best_i = np.empty(k, np.int64)
     best = (best_d, np.empty(k, np.int64), best_i)
     nid = np.empty(27, np.int64)
+    gap = np.empty((3, 3))
     key = cell_key[c]
     cx, cy, cz = key >> 42, (key >> 21) & field, key & field
     for o in range(27):
@@ -166,7 +183,7 @@ def _query_cell(
     for t in range(q_start[c], q_start[c + 1]):
         i = q_order[t]
         x, y, z = query[i, 0], query[i, 1], query[i, 2]
-        gap = cell_gaps(x, y, z, inv)
+        cell_gaps(x, y, z, inv, gap)
         m = 0
         for u in range(27):
             o = visit[u]

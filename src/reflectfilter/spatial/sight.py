@@ -11,12 +11,21 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.spatial.cells import BITS, CELL_SLACK, NEIGHBOUR_OFFSETS, build_grid, lookup
+from reflectfilter.spatial.cells import (
+    BITS,
+    CELL_SLACK,
+    NEIGHBOUR_OFFSETS,
+    _cell_key,
+    build_grid,
+    lookup,
+)
 from reflectfilter.spatial.nearest import (
     _VISIT,
     PARALLEL_QUERIES,
+    _earlier,
     cell_gaps,
     nearest_within_reference,
+    sort_found,
     take_cell,
 )
 
@@ -72,6 +81,12 @@ def _inside(x: float, y: float, z: float) -> bool:
     return abs(x) <= 1.5 and abs(y) <= 1.5 and abs(z) <= 1.5
 
 
+#: The key step to each of the 27 cells about a query's: a sum, as no field of a query's
+#: cell key is 0 or full (the grid's box leaves room about every unit direction).
+_OFFSET_KEYS = (
+    (NEIGHBOUR_OFFSETS[:, 0] << 42) + (NEIGHBOUR_OFFSETS[:, 1] << 21) + NEIGHBOUR_OFFSETS[:, 2]
+)
+
 #: The k best so far of one query: squared distances, cell ranks, direction indices.
 Best = tuple[FloatArray, NDArray[np.int64], NDArray[np.int64]]
 
@@ -86,6 +101,7 @@ def _knn_one(
     inv: float,
     visit: NDArray[np.int64],
     best: Best,
+    gap: FloatArray,
 ) -> int:
     """The ``len(best[0])`` nearest directions closer than the radius to one query (none
     outside the grid's box), in the order and with the ties of
@@ -93,22 +109,86 @@ def _knn_one(
     if not _inside(x, y, z):
         return 0
     table, ids, ref_sorted, r_start, r_index, base = grid
-    cx = np.int64(np.floor(x * inv)) - base[0]
-    cy = np.int64(np.floor(y * inv)) - base[1]
-    cz = np.int64(np.floor(z * inv)) - base[2]
-    gap = cell_gaps(x, y, z, inv)
+    key = _cell_key(x, y, z, inv, base)
+    cell_gaps(x, y, z, inv, gap)
     m = 0
     for u in range(27):
         o = visit[u]
-        b = lookup(
-            table,
-            ids,
-            ((cx + NEIGHBOUR_OFFSETS[o, 0]) << 42)
-            | ((cy + NEIGHBOUR_OFFSETS[o, 1]) << 21)
-            | (cz + NEIGHBOUR_OFFSETS[o, 2]),
-        )
+        b = lookup(table, ids, key + _OFFSET_KEYS[o])
         if b >= 0:
             m = take_cell(x, y, z, r2, o, b, gap, ref_sorted, r_start, r_index, best, m)
+    return m
+
+
+@nb.njit(cache=True, nogil=True)
+def _within(
+    x: float,
+    y: float,
+    z: float,
+    grid: DirectionCells,
+    r2: float,
+    inv: float,
+    visit: NDArray[np.int64],
+    best: Best,
+    gap: FloatArray,
+) -> int:
+    """The ``k`` nearest of one query where at most ``k = len(best[0])`` lie closer than the
+    radius: then they are all of those, put in ``best`` in the order found (not sorted);
+    their number. Where more lie within, ``k + 1`` and :func:`_knn_one` has to choose.
+
+    A scan's lines of sight rarely hold more than ``k`` returns within the radius: one pass
+    that keeps every one found is then the whole search, and cells farther than the radius
+    from the query are not looked up at all."""
+    if not _inside(x, y, z):
+        return 0
+    table, ids, ref_sorted, r_start, r_index, base = grid
+    best_d, best_r, best_i = best
+    k = best_d.shape[0]
+    key = _cell_key(x, y, z, inv, base)
+    cell_gaps(x, y, z, inv, gap)
+    rx, ry, rz = ref_sorted[0], ref_sorted[1], ref_sorted[2]
+    m = 0
+    for u in range(27):
+        o = visit[u]
+        gx = gap[0, NEIGHBOUR_OFFSETS[o, 0] + 1]
+        gy = gap[1, NEIGHBOUR_OFFSETS[o, 1] + 1]
+        gz = gap[2, NEIGHBOUR_OFFSETS[o, 2] + 1]
+        if gx * gx + gy * gy + gz * gz > r2:
+            continue  # every direction there is farther than the radius
+        b = lookup(table, ids, key + _OFFSET_KEYS[o])
+        if b < 0:
+            continue
+        for j in range(r_start[b], r_start[b + 1]):
+            ex = rx[j] - x
+            ey = ry[j] - y
+            ez = rz[j] - z
+            d2 = ex * ex + ey * ey + ez * ez
+            if d2 >= r2:
+                continue
+            if m == k:
+                return int(k) + 1
+            best_d[m], best_r[m], best_i[m] = d2, o, r_index[j]
+            m += 1
+    return m
+
+
+@nb.njit(cache=True, nogil=True)
+def _nearest(
+    x: float,
+    y: float,
+    z: float,
+    grid: DirectionCells,
+    r2: float,
+    inv: float,
+    visit: NDArray[np.int64],
+    best: Best,
+    gap: FloatArray,
+) -> int:
+    """The ``k`` nearest of one query as :func:`_knn_one` finds them, in ``best`` in any
+    order (:func:`reflectfilter.spatial.nearest.sort_found` puts the nearest first)."""
+    m = _within(x, y, z, grid, r2, inv, visit, best, gap)
+    if m > best[0].shape[0]:
+        m = _knn_one(x, y, z, grid, r2, inv, visit, best, gap)
     return m
 
 
@@ -131,9 +211,11 @@ def _look(
     chunks = 64 if parallel else 1
     for c in nb.prange(chunks):
         best = (np.empty(k, np.float64), np.empty(k, np.int64), np.empty(k, np.int64))
+        gap = np.empty((3, 3))
         best_i = best[2]
         for i in range(c * n // chunks, (c + 1) * n // chunks):
-            m = _knn_one(query[i, 0], query[i, 1], query[i, 2], grid, r2, inv, visit, best)
+            m = _nearest(query[i, 0], query[i, 1], query[i, 2], grid, r2, inv, visit, best, gap)
+            sort_found(best, m)
             low = np.inf
             for s in range(k):
                 if s < m:
@@ -166,17 +248,26 @@ def _summary(
     chunks = 64 if parallel else 1
     for c in nb.prange(chunks):
         best = (np.empty(k, np.float64), np.empty(k, np.int64), np.empty(k, np.int64))
-        best_i = best[2]
+        gap_buffer = np.empty((3, 3))
+        best_d, best_r, best_i = best
         for i in range(c * n // chunks, (c + 1) * n // chunks):
-            m = _knn_one(query[i, 0], query[i, 1], query[i, 2], grid, r2, inv, visit, best)
-            low, high, gap, src = np.inf, -np.inf, np.inf, np.int64(-1)
+            m = _nearest(
+                query[i, 0], query[i, 1], query[i, 2], grid, r2, inv, visit, best, gap_buffer
+            )
+            low, high, gap, src, at = np.inf, -np.inf, np.inf, np.int64(-1), 0
             for s in range(m):
                 r = ranges[best_i[s]]
                 low = min(low, r)
                 high = max(high, r)
                 g = abs(r - query_ranges[i])
-                if g < gap:
-                    gap, src = g, best_i[s]
+                if g < gap or (
+                    g == gap
+                    and src >= 0
+                    and _earlier(
+                        best_d[s], best_r[s], best_i[s], best_d[at], best_r[at], best_i[at]
+                    )
+                ):
+                    gap, src, at = g, best_i[s], s
             out[i, 0], out[i, 1], out[i, 2] = low, high, gap
             source[i] = src
 
@@ -358,6 +449,7 @@ def _sample_depth(
     inv: float,
     visit: NDArray[np.int64],
     best: Best,
+    gap: FloatArray,
     land_distance: float,
     land_spacings: float,
     step: float,
@@ -365,13 +457,12 @@ def _sample_depth(
     """The sample at ``f`` along segment ``i``: its range less the least range of the
     returns in its direction (``-inf`` where none), and its landing tolerance (rounded as
     the numpy form computes them)."""
-    rays = np.empty(3)
-    for a in range(3):
-        rays[a] = (start[i, a] + f * (end[i, a] - start[i, a])) - origin[a]
-    rng = np.sqrt(rays[0] * rays[0] + rays[1] * rays[1] + rays[2] * rays[2])
+    rx = (start[i, 0] + f * (end[i, 0] - start[i, 0])) - origin[0]
+    ry = (start[i, 1] + f * (end[i, 1] - start[i, 1])) - origin[1]
+    rz = (start[i, 2] + f * (end[i, 2] - start[i, 2])) - origin[2]
+    rng = np.sqrt(rx * rx + ry * ry + rz * rz)
     scale = max(rng, 1e-12)
-    x, y, z = rays[0] / scale, rays[1] / scale, rays[2] / scale
-    m = _knn_one(x, y, z, grid, r2, inv, visit, best)
+    m = _nearest(rx / scale, ry / scale, rz / scale, grid, r2, inv, visit, best, gap)
     first = np.inf
     for s in range(m):
         first = min(first, ranges[best[2][s]])
@@ -400,6 +491,7 @@ def _crossings(
     chunks = 64 if parallel else 1
     for c in nb.prange(chunks):
         best = (np.empty(k, np.float64), np.empty(k, np.int64), np.empty(k, np.int64))
+        gap = np.empty((3, 3))
         for i in range(c * n // chunks, (c + 1) * n // chunks):
             dx, dy, dz = end[i, 0] - start[i, 0], end[i, 1] - start[i, 1], end[i, 2] - start[i, 2]
             seg = np.sqrt(dx * dx + dy * dy + dz * dz) / ns
@@ -411,7 +503,7 @@ def _crossings(
             for j in range(ns - 1, -1, -1):
                 depth, tol = _sample_depth(
                     start, end, origin, i, fractions[j], ranges, grid, r2, inv, visit, best,
-                    land[0], land[1], land[2],
+                    gap, land[0], land[1], land[2],
                 )  # fmt: skip
                 before = np.isfinite(depth) and depth < -tol
                 on = abs(depth) <= tol
