@@ -20,59 +20,248 @@ def _find(parent: NDArray[np.int64], i: int) -> int:
     return i
 
 
+@nb.njit(cache=True, nogil=True)
+def _numbered(parent: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Component labels of a union-find forest, numbered by each component's smallest
+    point index (first seen = smallest index: the numbering of scipy's components)."""
+    n = parent.shape[0]
+    labels = np.full(n, -1, np.int64)
+    root_label = np.full(n, -1, np.int64)
+    n_labels = 0
+    for i in range(n):
+        r = _find(parent, i)
+        if root_label[r] < 0:
+            root_label[r] = n_labels
+            n_labels += 1
+        labels[i] = root_label[r]
+    return labels
+
+
+@nb.njit(cache=True, nogil=True)
+def _extent(
+    p: NDArray[np.float64], t: NDArray[np.float64]
+) -> tuple[bool, float, float, NDArray[np.float64], NDArray[np.float64]]:
+    """Whether every point and tolerance is finite; the least and greatest tolerance; the
+    points' box."""
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    t_min, t_max, finite = np.inf, -np.inf, True
+    for i in range(p.shape[0]):
+        finite = finite and np.isfinite(t[i])
+        t_min, t_max = min(t_min, t[i]), max(t_max, t[i])
+        for a in range(3):
+            finite = finite and np.isfinite(p[i, a])
+            lo[a], hi[a] = min(lo[a], p[i, a]), max(hi[a], p[i, a])
+    return finite, t_min, t_max, lo, hi
+
+
+@nb.njit(cache=True, nogil=True)
 def _shells(
     reach: NDArray[np.int64], cell: float, tol_max: float
 ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]]:
     """Cell offsets within ``reach`` per axis that can hold a pair within ``tol_max``,
     nearest first; the closest possible distance of each; where each shell of one closest
-    distance starts (the last entry: their number)."""
-    axes = [np.arange(-r, r + 1) for r in reach.tolist()]
-    d = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    g = np.maximum(np.abs(d) - 1, 0)
-    gap = cell * np.sqrt((g[:, 0] * g[:, 0] + g[:, 1] * g[:, 1] + g[:, 2] * g[:, 2]).astype(float))
-    keep = (gap <= tol_max) & (d != 0).any(axis=1)
-    d, gap = d[keep], gap[keep]
-    order = np.argsort(gap, kind="stable")
-    d, gap = d[order], gap[order]
-    starts = np.flatnonzero(np.diff(gap, prepend=-1.0))
-    shells = np.ascontiguousarray(d, np.int64)
-    return shells, np.ascontiguousarray(gap), np.append(starts, d.shape[0]).astype(np.int64)
+    distance starts (the last entry: their number). The distance grows with the integer
+    sum of squared cell gaps, so the shells are sorted by that (counting sort)."""
+    r0, r1, r2 = reach[0], reach[1], reach[2]
+    total = (2 * r0 + 1) * (2 * r1 + 1) * (2 * r2 + 1)
+    d = np.empty((total, 3), np.int64)
+    g2 = np.empty(total, np.int64)
+    m = 0
+    for dx in range(-r0, r0 + 1):
+        for dy in range(-r1, r1 + 1):
+            for dz in range(-r2, r2 + 1):
+                gx, gy, gz = max(abs(dx) - 1, 0), max(abs(dy) - 1, 0), max(abs(dz) - 1, 0)
+                s = gx * gx + gy * gy + gz * gz
+                if (dx == 0 and dy == 0 and dz == 0) or cell * np.sqrt(float(s)) > tol_max:
+                    continue
+                d[m, 0], d[m, 1], d[m, 2], g2[m] = dx, dy, dz, s
+                m += 1
+    top = 0
+    for o in range(m):
+        top = max(top, g2[o])
+    count = np.zeros(top + 2, np.int64)
+    for o in range(m):
+        count[g2[o] + 1] += 1
+    for v in range(top + 1):
+        count[v + 1] += count[v]
+    first = count[:-1].copy()
+    shells = np.empty((m, 3), np.int64)
+    gaps = np.empty(m)
+    for o in range(m):
+        j = first[g2[o]]
+        first[g2[o]] += 1
+        shells[j] = d[o]
+        gaps[j] = cell * np.sqrt(float(g2[o]))
+    n_shells = 0
+    for v in range(top + 1):
+        n_shells += count[v + 1] > count[v]
+    shell_starts = np.empty(n_shells + 1, np.int64)
+    n_shells = 0
+    for v in range(top + 1):
+        if count[v + 1] > count[v]:
+            shell_starts[n_shells] = count[v]
+            n_shells += 1
+    shell_starts[n_shells] = m
+    return shells, gaps, shell_starts
+
+
+@nb.njit(cache=True, nogil=True)
+def _cells(
+    p: NDArray[np.float64],
+    t: NDArray[np.float64],
+    cell: float,
+    lo: NDArray[np.float64],
+    reach: int,
+) -> tuple[
+    NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.int64]
+]:
+    """The points by cell: their order, the sorted cell keys, each cell's start in that
+    order (the last entry: the number of points), each cell's largest tolerance, and the
+    cells' extent per axis (at most ``reach``)."""
+    n = p.shape[0]
+    keys = np.empty(n, np.int64)
+    c_min = np.full(3, np.iinfo(np.int64).max)
+    c_max = np.full(3, np.iinfo(np.int64).min)
+    for i in range(n):
+        key = np.int64(0)
+        for a in range(3):
+            ca = np.int64(np.floor((p[i, a] - lo[a]) / cell)) + reach + 1
+            c_min[a], c_max[a] = min(c_min[a], ca), max(c_max[a], ca)
+            key = (key << 21) | ca
+        keys[i] = key
+    order = np.argsort(keys, kind="mergesort")
+    n_cells = 0
+    for s in range(n):
+        n_cells += s == 0 or keys[order[s]] != keys[order[s - 1]]
+    uniq = np.empty(n_cells, np.int64)
+    starts = np.empty(n_cells + 1, np.int64)
+    cell_tol = np.empty(n_cells)
+    c = -1
+    for s in range(n):
+        i = order[s]
+        if s == 0 or keys[i] != keys[order[s - 1]]:
+            c += 1
+            uniq[c], starts[c], cell_tol[c] = keys[i], s, t[i]
+        cell_tol[c] = max(cell_tol[c], t[i])
+    starts[n_cells] = n
+    per_axis = np.minimum(reach, c_max - c_min)
+    return order, uniq, starts, cell_tol, per_axis
+
+
+@nb.njit(cache=True, nogil=True)
+def _join_cells(
+    points: NDArray[np.float64],
+    tol: NDArray[np.float64],
+    order: NDArray[np.int64],
+    starts: NDArray[np.int64],
+    parent: NDArray[np.int64],
+    a: int,
+    b: int,
+    box: NDArray[np.float64],
+) -> None:
+    """Join cells ``a`` and ``b`` if a pair of their points lies within both tolerances;
+    ``box``: cell b's box (lowest corner, highest corner), widened by a hair."""
+    ra = _find(parent, order[starts[a]])
+    rb = _find(parent, order[starts[b]])
+    if ra == rb:
+        return
+    for s in range(starts[a], starts[a + 1]):
+        i = order[s]
+        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        # A point of a farther from b's box than its own tolerance has no partner there.
+        gx = max(box[0] - px, 0.0, px - box[3])
+        gy = max(box[1] - py, 0.0, py - box[4])
+        gz = max(box[2] - pz, 0.0, pz - box[5])
+        if gx * gx + gy * gy + gz * gz > tol[i] * tol[i]:
+            continue
+        for u in range(starts[b], starts[b + 1]):
+            j = order[u]
+            lo_, hi_ = (i, j) if i < j else (j, i)
+            # As numpy's norm of p[lo] - p[hi]: ((x² + y²) + z²), then sqrt.
+            ex = points[lo_, 0] - points[hi_, 0]
+            ey = points[lo_, 1] - points[hi_, 1]
+            ez = points[lo_, 2] - points[hi_, 2]
+            if np.sqrt(ex * ex + ey * ey + ez * ez) <= min(tol[i], tol[j]):
+                parent[ra] = rb
+                return
+
+
+@nb.njit(cache=True, nogil=True)
+def _join_close_cells(
+    points: NDArray[np.float64],
+    tol: NDArray[np.float64],
+    order: NDArray[np.int64],
+    keys: NDArray[np.int64],
+    starts: NDArray[np.int64],
+    parent: NDArray[np.int64],
+    cell_tol: NDArray[np.float64],
+    grid: tuple[float, NDArray[np.float64], int, int],
+) -> None:
+    """Every pair of occupied cells close enough to hold a joining pair, joined where one
+    does: for few cells, fewer pairs than the offsets each cell would look up. The touching
+    pairs first, then the farther ones, most of them joined by then (one lookup each). Keys
+    sort by their x field first: cells b > a farther than ``reach`` along x end a search.
+    ``grid``: the cell size, the lowest corner, the border in cells and the reach."""
+    cell, lo, offset, reach = grid
+    field = np.int64((1 << BITS) - 1)
+    margin = cell * 1e-6
+    box = np.empty(6)
+    n = keys.shape[0]
+    xyz = np.empty((n, 3), np.int64)
+    for a in range(n):
+        xyz[a, 0], xyz[a, 1], xyz[a, 2] = keys[a] >> 42, (keys[a] >> 21) & field, keys[a] & field
+    for touching in (True, False):
+        for a in range(n):
+            for b in range(a + 1, n):
+                dx = xyz[b, 0] - xyz[a, 0]
+                if dx > reach or cell * (dx - 1) > cell_tol[a]:
+                    break  # too far along x for the largest tolerance of a
+                dy, dz = abs(xyz[b, 1] - xyz[a, 1]), abs(xyz[b, 2] - xyz[a, 2])
+                if (dx <= 1 and dy <= 1 and dz <= 1) != touching:
+                    continue
+                gx, gy, gz = max(dx - 1, 0), max(dy - 1, 0), max(dz - 1, 0)
+                gap = cell * np.sqrt(float(gx * gx + gy * gy + gz * gz))
+                if gap <= cell_tol[a] and gap <= cell_tol[b]:
+                    _box_of(xyz[b, 0], xyz[b, 1], xyz[b, 2], lo, offset, cell, margin, box)
+                    _join_cells(points, tol, order, starts, parent, a, b, box)
 
 
 @nb.njit(cache=True, nogil=True)
 def _components(
     points: NDArray[np.float64],
     tol: NDArray[np.float64],
-    order: NDArray[np.int64],
-    keys: NDArray[np.int64],
-    starts: NDArray[np.int64],
     cell: float,
     lo: NDArray[np.float64],
-    offset: int,
-    shells: NDArray[np.int64],
-    gaps: NDArray[np.float64],
-    shell_starts: NDArray[np.int64],
-    cell_tol: NDArray[np.float64],
+    reach: int,
+    tol_max: float,
 ) -> NDArray[np.int64]:
-    """Component labels, numbered by each component's smallest point index; ``shells``:
-    the cell offsets to search, ``gaps`` their closest possible distances; ``cell_tol``:
-    the largest tolerance in each cell.
+    """Component labels, numbered by each component's smallest point index, on cells of
+    ``cell`` from ``lo`` (a border of ``reach + 1`` cells: no key field reaches 0).
 
     Cell pairs are taken shell by shell, the nearest first over all cells: most pairs of a
     far shell are then already joined through nearer ones and cost one lookup each, instead
     of a search of all their point pairs that finds none (components do not depend on the
-    order in which joins are found).
+    order in which joins are found). Where the cells are fewer than twice the offsets
+    searched about each, :func:`_join_close_cells` takes the pairs of cells instead.
     """
     n = points.shape[0]
+    order, keys, starts, cell_tol, per_axis = _cells(points, tol, cell, lo, reach)
+    shells, gaps, shell_starts = _shells(per_axis, cell, tol_max)
     parent = np.arange(n)
     n_cells = keys.shape[0]
     field = np.int64((1 << BITS) - 1)
+    offset = reach + 1
     # The box of a cell, widened by a hair: a point's cell comes from a floor that rounds.
     margin = cell * 1e-6
+    box = np.empty(6)
     # All points of one cell are joined: the cell's diagonal is below the smallest tolerance.
     for c in range(n_cells):
         for t in range(starts[c] + 1, starts[c + 1]):
             parent[order[t]] = order[starts[c]]
+    if n_cells < 2 * shells.shape[0]:
+        grid = (cell, lo, offset, reach)
+        _join_close_cells(points, tol, order, keys, starts, parent, cell_tol, grid)
+        return _numbered(parent)
     for sh in range(shell_starts.shape[0] - 1):
         for a in range(n_cells):
             ka = keys[a]
@@ -91,49 +280,27 @@ def _components(
                 # apart for either cell's largest are never joined by any pair.
                 if gaps[o] > cell_tol[b]:
                     continue
-                ra = _find(parent, order[starts[a]])
-                rb = _find(parent, order[starts[b]])
-                if ra == rb:
-                    continue
-                # Cell b's box: a point of a farther from it than its own tolerance has no
-                # partner there.
-                x0 = lo[0] + (bx - offset) * cell - margin
-                y0 = lo[1] + (by - offset) * cell - margin
-                z0 = lo[2] + (bz - offset) * cell - margin
-                x1, y1, z1 = x0 + cell + 2 * margin, y0 + cell + 2 * margin, z0 + cell + 2 * margin
-                joined = False
-                for s in range(starts[a], starts[a + 1]):
-                    i = order[s]
-                    px, py, pz = points[i, 0], points[i, 1], points[i, 2]
-                    gx = max(x0 - px, 0.0, px - x1)
-                    gy = max(y0 - py, 0.0, py - y1)
-                    gz = max(z0 - pz, 0.0, pz - z1)
-                    if gx * gx + gy * gy + gz * gz > tol[i] * tol[i]:
-                        continue
-                    for u in range(starts[b], starts[b + 1]):
-                        j = order[u]
-                        lo_, hi_ = (i, j) if i < j else (j, i)
-                        # As numpy's norm of p[lo] - p[hi]: ((x² + y²) + z²), then sqrt.
-                        ex = points[lo_, 0] - points[hi_, 0]
-                        ey = points[lo_, 1] - points[hi_, 1]
-                        ez = points[lo_, 2] - points[hi_, 2]
-                        d = np.sqrt(ex * ex + ey * ey + ez * ez)
-                        if d <= min(tol[i], tol[j]):
-                            parent[ra] = rb
-                            joined = True
-                            break
-                    if joined:
-                        break
-    labels = np.full(n, -1, np.int64)
-    root_label = np.full(n, -1, np.int64)
-    n_labels = 0
-    for i in range(n):  # first seen = smallest index: the numbering of scipy's components
-        r = _find(parent, i)
-        if root_label[r] < 0:
-            root_label[r] = n_labels
-            n_labels += 1
-        labels[i] = root_label[r]
-    return labels
+                _box_of(bx, by, bz, lo, offset, cell, margin, box)
+                _join_cells(points, tol, order, starts, parent, a, b, box)
+    return _numbered(parent)
+
+
+@nb.njit(cache=True, nogil=True)
+def _box_of(
+    bx: int,
+    by: int,
+    bz: int,
+    lo: NDArray[np.float64],
+    offset: int,
+    cell: float,
+    margin: float,
+    box: NDArray[np.float64],
+) -> None:
+    box[0] = lo[0] + (bx - offset) * cell - margin
+    box[1] = lo[1] + (by - offset) * cell - margin
+    box[2] = lo[2] + (bz - offset) * cell - margin
+    for a in range(3):
+        box[3 + a] = box[a] + cell + 2 * margin
 
 
 def connected_within(points: NDArray[np.float64], tol: NDArray[np.float64]) -> NDArray[np.int64]:
@@ -155,42 +322,18 @@ def connected_within(points: NDArray[np.float64], tol: NDArray[np.float64]) -> N
     n = p.shape[0]
     if n == 0:
         return np.zeros(0, np.int64)
-    tol_min, tol_max = float(t.min()), float(t.max())
-    if not (np.isfinite(p).all() and np.isfinite(t).all()) or tol_min <= 0:
+    finite, tol_min, tol_max, lo, hi = _extent(p, t)
+    if not finite or tol_min <= 0:
         return connected_within_reference(p, t)
     # A hair below min(tol) / √3: a cell's diagonal stays clearly below every tolerance.
     cell = tol_min / np.sqrt(3.0) * (1.0 - 1e-9)
     reach = int(np.floor(tol_max / cell)) + 1
-    lo = p.min(axis=0)
-    span = np.floor((p.max(axis=0) - lo) / cell) + 2 * reach + 2
+    span = np.floor((hi - lo) / cell) + 2 * reach + 2
     if reach > _MAX_CLUSTER_REACH:
         return _connected_in_bands(p, t)
     if float(span.max()) >= MAX_CELLS_PER_AXIS:
         return connected_within_reference(p, t)
-    c = np.floor((p - lo) / cell).astype(np.int64) + reach + 1
-    keys = (c[:, 0] << 42) | (c[:, 1] << 21) | c[:, 2]
-    order = np.argsort(keys, kind="stable")
-    uniq, first = np.unique(keys[order], return_index=True)
-    starts = np.append(first, n).astype(np.int64)
-    # No cell lies further apart along an axis than the cloud spans: a flat cloud in its
-    # own plane's coordinates (a pane's hits) searches a square of cells, not a cube.
-    per_axis = np.minimum(reach, c.max(axis=0) - c.min(axis=0)).astype(np.int64)
-    cell_tol = np.maximum.reduceat(t[order], first).astype(np.float64)
-    shells, gaps, shell_starts = _shells(per_axis, cell, tol_max)
-    labels: NDArray[np.int64] = _components(
-        p,
-        t,
-        order.astype(np.int64),
-        uniq,
-        starts,
-        cell,
-        lo,
-        reach + 1,
-        shells,
-        gaps,
-        shell_starts,
-        cell_tol,
-    )
+    labels: NDArray[np.int64] = _components(p, t, cell, lo, reach, tol_max)
     return labels
 
 
@@ -203,13 +346,10 @@ def _connected_in_bands(points: NDArray[np.float64], tol: NDArray[np.float64]) -
     tolerances capped at 2 τ_b, give every pair of band b and no false one, on cells sized
     for a ratio of 2. The bands' clusters are joined at the end.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     n = points.shape[0]
     t_min = float(tol.min())
     n_bands = int(np.floor(np.log2(float(tol.max()) / t_min))) + 1
-    heads, members = [], []
+    parent = np.arange(n)
     for b in range(n_bands):
         tau = t_min * 2.0**b
         sel = np.flatnonzero(tol >= tau)
@@ -217,14 +357,17 @@ def _connected_in_bands(points: NDArray[np.float64], tol: NDArray[np.float64]) -
             continue
         labels = connected_within(points[sel], np.minimum(tol[sel], 2.0 * tau))
         _, first = np.unique(labels, return_index=True)
-        heads.append(sel[first[labels]])
-        members.append(sel)
-    lo = np.concatenate(heads) if heads else np.zeros(0, np.int64)
-    hi = np.concatenate(members) if members else np.zeros(0, np.int64)
-    graph = coo_matrix((np.ones(lo.size), (lo, hi)), shape=(n, n))
-    _, out = connected_components(graph, directed=False)
-    result: NDArray[np.int64] = out.astype(np.int64)
-    return result
+        _union(parent, sel[first[labels]], sel)
+    return _numbered(parent)
+
+
+@nb.njit(cache=True, nogil=True)
+def _union(parent: NDArray[np.int64], a: NDArray[np.int64], b: NDArray[np.int64]) -> None:
+    """Join the components of ``a[i]`` and ``b[i]`` for every i."""
+    for i in range(a.shape[0]):
+        ra, rb = _find(parent, a[i]), _find(parent, b[i])
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
 
 
 def connected_within_reference(
