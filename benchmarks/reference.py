@@ -32,6 +32,7 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import BoxFilterConfig, CleanConfig, RangeFilterConfig
 from reflectfilter.errors import MissingExtraError
+from reflectfilter.prefilter.pulses import pair_in_rings_reference
 from reflectfilter.prefilter.reflections import identify_reflections_reference
 from reflectfilter.prefilter.type_cues import crosses_seen_surface_reference
 from reflectfilter.scan import Pose, ScanTuple
@@ -150,7 +151,7 @@ def unoptimised() -> Iterator[None]:
                 "reflectfilter.prefilter.objects.connected_within": connected_within_reference,
                 "reflectfilter.prefilter.continuation.nearest_within": nearest_within_reference,
                 "reflectfilter.prefilter.behind.DirectionGrid": DirectionGridReference,
-                "reflectfilter.prefilter.pulses.nearest_within": nearest_within_reference,
+                "reflectfilter.prefilter.pulses._pair_in_rings": pair_in_rings_reference,
                 "reflectfilter.prefilter.room.voxel_centroids": _voxel_centroids_small_gicp,
                 "reflectfilter.prefilter.room.ReachGrid": ReachGridReference,
                 "reflectfilter.spatial.outline._nearest_along": nearest_along_reference,

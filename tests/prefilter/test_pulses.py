@@ -69,3 +69,34 @@ def test_pairing_follows_a_firing_phase_that_drifts_along_the_ring() -> None:
     ids = pulse_ids(scan)
     assert np.unique(ids[:600]).size == 600  # no two first returns in one pulse
     assert (ids[600:] == ids[later]).all()
+
+
+def test_ring_pairing_and_step_equal_the_kdtree_forms() -> None:
+    # Several rings with jittered firing azimuths across the ±180° seam, second returns near
+    # (and some beyond half a step from) a first return, a ring with no first return, a
+    # non-finite point, and sparse ring numbers; the step from rounded azimuths (ties).
+    from reflectfilter.prefilter.pulses import (
+        _pair_in_rings,
+        azimuth_step_reference,
+        pair_in_rings_reference,
+    )
+
+    rng = np.random.default_rng(3)
+    step = np.deg2rad(0.6)
+    for rings in (np.arange(4), np.array([0, 7, 1000, 5000])):
+        k = np.arange(600)
+        az = np.concatenate([-np.pi + (k + rng.uniform(-0.2, 0.2, 600)) * step for _ in rings])
+        ring = np.repeat(rings, 600)
+        pick = rng.choice(az.size, 500, replace=False)
+        az2 = az[pick] + rng.uniform(-0.7, 0.7, 500) * step
+        ring2 = ring[pick]
+        azimuth = np.arctan2(np.sin(np.r_[az, az2, 0.1]), np.cos(np.r_[az, az2, 0.1]))
+        azimuth[5] = np.nan
+        ring_all = np.r_[ring, ring2, rings[-1] + 3]
+        first = np.r_[np.ones(az.size, bool), np.zeros(501, bool)]
+        got = _pair_in_rings(azimuth, ring_all, first)
+        assert np.array_equal(got, pair_in_rings_reference(azimuth, ring_all, first))
+        paired = got[az.size : az.size + 500] != np.arange(az.size, az.size + 500)
+        assert 200 < paired.sum() < 500  # both paired and unpaired second returns
+        rounded = np.round(azimuth, 3)
+        assert azimuth_step(rounded, ring_all) == azimuth_step_reference(rounded, ring_all)
