@@ -101,6 +101,27 @@ def test_exact_at_the_radius_and_at_cell_boundaries() -> None:
     assert got[1:-1].tolist() == [3] * 15 and got[0] == got[-1] == 2
 
 
+def test_radii_of_one_band_count_at_their_own_radius_across_cells() -> None:
+    # One band (radii 0.1 to 0.19, cells of the largest): lattice neighbours exactly at a
+    # query's radius, in the own cell and in cells beyond a face, edge and corner, count;
+    # those just beyond it do not. Hand count: spacing 0.1, radius 0.1 reaches the 6 axis
+    # neighbours, radius √2·0.1 also the 12 diagonal ones, √3·0.1 the 8 corners too.
+    g = np.arange(-6, 7) * 0.1
+    lattice = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    inner = np.flatnonzero((np.abs(lattice) < 0.45).all(axis=1))
+    radius = np.full(lattice.shape[0], 0.19)
+    picks = np.array_split(inner, 4)
+    for part, r in zip(picks, (0.1, np.sqrt(2) * 0.1, np.sqrt(3) * 0.1, 0.0999), strict=True):
+        radius[part] = r
+    got = count_neighbours(lattice, lattice, radius, 1000)
+    want = count_neighbours_reference(lattice, lattice, radius, 1000)
+    assert np.array_equal(got, want)
+    # The kd-tree and the lattice agree on the hand counts wherever the rounding of the
+    # lattice leaves a neighbour exactly at the radius.
+    assert set(got[picks[3]].tolist()) == {1}
+    assert 7 in got[picks[0]].tolist() and 19 in got[picks[1]].tolist()
+
+
 def test_zero_radius_counts_duplicates_and_non_finite_points_have_none() -> None:
     pts = np.array([[0.0, 0, 0], [0.0, 0, 0], [1.0, 0, 0], [np.nan, 0, 0], [np.inf, 0, 0]])
     radius = np.array([0.0, 0.5, 0.0, 0.5, 0.5])
