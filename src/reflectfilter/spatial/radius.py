@@ -37,7 +37,6 @@ from reflectfilter.spatial.cells import (
     build_grid,
     lookup,
 )
-from reflectfilter.spatial.nearest import cell_gaps
 
 _BLOCK = 16
 #: Fewer queries than this are counted on one thread: waking the others costs more.
@@ -161,20 +160,15 @@ def _count_cells(
     radius: NDArray[np.float64],
     stop_at: int,
     grid: Grid,
-    inv: float,
     out: NDArray[np.int64],
 ) -> None:
-    """Counts of the queries in cells ``c_first`` … ``c_end - 1``, written to ``out``; cells
-    of 1 / ``inv``. A query skips the cells farther than its own radius (a band's radii
-    differ up to twice: the smaller ones need about half the 27 cells)."""
+    """Counts of the queries in cells ``c_first`` … ``c_end - 1``, written to ``out``."""
     table, ids, cell_key, ref_sorted, r_start, q_start, q_order, _ = grid
     field = np.int64((1 << BITS) - 1)
     n_off = NEIGHBOUR_OFFSETS.shape[0]
     rx, ry, rz = ref_sorted[0], ref_sorted[1], ref_sorted[2]
     lo = np.empty(n_off, np.int64)
     hi = np.empty(n_off, np.int64)
-    off = np.empty(n_off, np.int64)
-    gap = np.empty((3, 3))
     for c in range(c_first, c_end):
         if q_start[c + 1] == q_start[c]:
             continue  # a cell of reference points only
@@ -192,20 +186,13 @@ def _count_cells(
             if nid >= 0 and r_start[nid + 1] > r_start[nid]:
                 lo[m] = r_start[nid]
                 hi[m] = r_start[nid + 1]
-                off[m] = k
                 m += 1
         for t in range(q_start[c], q_start[c + 1]):
             i = q_order[t]
             x, y, z = query[i, 0], query[i, 1], query[i, 2]
             r2 = radius[i] * radius[i]
-            cell_gaps(x, y, z, inv, gap)
             count = 0
             for k in range(m):
-                gx = gap[0, NEIGHBOUR_OFFSETS[off[k], 0] + 1]
-                gy = gap[1, NEIGHBOUR_OFFSETS[off[k], 1] + 1]
-                gz = gap[2, NEIGHBOUR_OFFSETS[off[k], 2] + 1]
-                if gx * gx + gy * gy + gz * gz > r2:
-                    continue  # every point there is farther than the radius
                 # Blocks of _BLOCK points without a branch inside (vectorised), the stop
                 # tested between blocks: the count is capped below, so overshoot is harmless.
                 j0 = lo[k]
@@ -229,11 +216,10 @@ def _count_cells_parallel(
     radius: NDArray[np.float64],
     stop_at: int,
     grid: Grid,
-    inv: float,
     out: NDArray[np.int64],
 ) -> None:
     for k in nb.prange(chunks.shape[0] - 1):
-        _count_cells(chunks[k], chunks[k + 1], query, radius, stop_at, grid, inv, out)
+        _count_cells(chunks[k], chunks[k + 1], query, radius, stop_at, grid, out)
 
 
 def _count_band(
@@ -260,9 +246,9 @@ def _count_band(
         want = np.linspace(0, q_start[-1], 4 * threads + 1)
         chunks = np.unique(np.searchsorted(q_start, want).clip(0, n_cells))
         chunks[0], chunks[-1] = 0, n_cells
-        _count_cells_parallel(chunks, query, radius, stop_at, grid, 1.0 / cell, out)
+        _count_cells_parallel(chunks, query, radius, stop_at, grid, out)
     else:
-        _count_cells(0, n_cells, query, radius, stop_at, grid, 1.0 / cell, out)
+        _count_cells(0, n_cells, query, radius, stop_at, grid, out)
 
 
 def _as_inputs(
