@@ -18,27 +18,34 @@ from reflectfilter.spatial.nearest import nearest_within_reference
 
 
 @nb.njit(cache=True, nogil=True)
+def _scatter_by_ring(
+    by_azimuth: NDArray[np.int64], ring: NDArray[np.int64], n_rings: int, m: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The first ``m`` of ``by_azimuth`` (the finite azimuths, sorted) by ring (0 …
+    ``n_rings - 1``), in azimuth order within each: ``order[starts[r]:starts[r + 1]]``."""
+    starts = np.zeros(n_rings + 1, np.int64)
+    for t in range(m):
+        starts[ring[by_azimuth[t]] + 1] += 1
+    for r in range(n_rings):
+        starts[r + 1] += starts[r]
+    fill = starts[:-1].copy()
+    order = np.empty(m, np.int64)
+    for t in range(m):
+        i = by_azimuth[t]
+        order[fill[ring[i]]] = i
+        fill[ring[i]] += 1
+    return order, starts
+
+
 def _by_ring(
     azimuth: NDArray[np.float64], ring: NDArray[np.int64], n_rings: int
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """The points of finite azimuth by ring (0 … ``n_rings - 1``), each ring's sorted by
-    azimuth: ``order[starts[r]:starts[r + 1]]`` is ring r."""
-    starts = np.zeros(n_rings + 1, np.int64)
-    for i in range(azimuth.shape[0]):
-        if np.isfinite(azimuth[i]):
-            starts[ring[i] + 1] += 1
-    for r in range(n_rings):
-        starts[r + 1] += starts[r]
-    fill = starts[:-1].copy()
-    order = np.empty(starts[n_rings], np.int64)
-    for i in range(azimuth.shape[0]):
-        if np.isfinite(azimuth[i]):
-            order[fill[ring[i]]] = i
-            fill[ring[i]] += 1
-    for r in range(n_rings):
-        seg = order[starts[r] : starts[r + 1]]
-        order[starts[r] : starts[r + 1]] = seg[np.argsort(azimuth[seg])]
-    return order, starts
+    azimuth: ``order[starts[r]:starts[r + 1]]`` is ring r. One sort of all the azimuths,
+    then a counting sort by ring that keeps their order."""
+    finite = np.flatnonzero(np.isfinite(azimuth))
+    by_azimuth = finite[np.argsort(azimuth[finite])].astype(np.int64)
+    return _scatter_by_ring(by_azimuth, ring, n_rings, by_azimuth.shape[0])
 
 
 @nb.njit(cache=True, nogil=True)
