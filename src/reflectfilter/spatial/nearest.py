@@ -14,56 +14,8 @@ from reflectfilter.spatial.cells import (
     Grid,
     box_around,
     build_grid,
-    hash_key,
     lookup,
 )
-
-#: Cells packed for queries that each touch scattered cells (one line of memory per cell
-#: instead of one per array): per hash slot the cell's key, id, first and end point; per
-#: point x, y, z and its index (exact as a float below 2^53).
-Packed = tuple[NDArray[np.int64], NDArray[np.float64]]
-
-
-@nb.njit(cache=True, nogil=True)
-def pack_cells(
-    keys: NDArray[np.int64],
-    r_start: NDArray[np.int64],
-    ref_sorted: NDArray[np.float64],
-    r_index: NDArray[np.int64],
-) -> Packed:
-    """A built grid's cells (their keys, starts, sorted points and indices) packed."""
-    n_cells = keys.shape[0]
-    size = 16
-    while size < 8 * n_cells:  # most lookups miss (empty cells): a sparse table ends them soon
-        size *= 2
-    mask = np.int64(size - 1)
-    table = np.full((size, 4), -1, np.int64)
-    for c in range(n_cells):
-        s = hash_key(keys[c], mask)
-        while table[s, 0] != -1:
-            s = (s + 1) & mask
-        table[s, 0], table[s, 1], table[s, 2], table[s, 3] = keys[c], c, r_start[c], r_start[c + 1]
-    points = np.empty((ref_sorted.shape[1], 4))
-    for j in range(ref_sorted.shape[1]):
-        points[j, 0], points[j, 1], points[j, 2] = (
-            ref_sorted[0, j],
-            ref_sorted[1, j],
-            ref_sorted[2, j],
-        )
-        points[j, 3] = r_index[j]
-    return table, points
-
-
-@nb.njit(cache=True, nogil=True)
-def packed_slot(table: NDArray[np.int64], key: np.int64) -> int:
-    """The slot of the cell of ``key`` in a packed table, or -1 where it holds no points."""
-    mask = np.int64(table.shape[0] - 1)
-    s = hash_key(key, mask)
-    while table[s, 0] != key:
-        if table[s, 0] == -1:
-            return -1
-        s = (s + 1) & mask
-    return int(s)
 
 
 @nb.njit(cache=True, nogil=True)

@@ -25,15 +25,13 @@ from reflectfilter.spatial.nearest import (
     _earlier,
     cell_gaps,
     nearest_within_reference,
-    pack_cells,
-    packed_slot,
     sort_found,
     take_cell,
 )
 
 FloatArray = NDArray[np.float64]
 #: A built direction grid: hash table, cell ids, sorted directions (3, n), start per cell,
-#: direction index per sorted entry, the lowest cell of its box, and the cells packed.
+#: direction index per sorted entry, and the lowest cell of its box.
 DirectionCells = tuple[
     NDArray[np.int64],
     NDArray[np.int64],
@@ -41,8 +39,6 @@ DirectionCells = tuple[
     NDArray[np.int64],
     NDArray[np.int64],
     NDArray[np.int64],
-    NDArray[np.int64],
-    FloatArray,
 ]
 
 
@@ -112,7 +108,7 @@ def _knn_one(
     :func:`reflectfilter.spatial.nearest.nearest_within`; how many were found."""
     if not _inside(x, y, z):
         return 0
-    table, ids, ref_sorted, r_start, r_index, base, _, _ = grid
+    table, ids, ref_sorted, r_start, r_index, base = grid
     key = _cell_key(x, y, z, inv, base)
     cell_gaps(x, y, z, inv, gap)
     m = 0
@@ -137,16 +133,20 @@ def _within(
     gap: FloatArray,
 ) -> int:
     """The ``k`` nearest of one query where at most ``k = len(best[0])`` lie closer than the
-    radius: all of those, in ``best`` as found (unsorted); their number. Where more lie
-    within, ``k + 1`` (:func:`_knn_one` chooses). A scan's lines of sight rarely hold more:
-    one pass over the packed cells within the radius is then the whole search."""
+    radius: then they are all of those, put in ``best`` in the order found (not sorted);
+    their number. Where more lie within, ``k + 1`` and :func:`_knn_one` has to choose.
+
+    A scan's lines of sight rarely hold more than ``k`` returns within the radius: one pass
+    that keeps every one found is then the whole search, and cells farther than the radius
+    from the query are not looked up at all."""
     if not _inside(x, y, z):
         return 0
-    base, packed, points = grid[5], grid[6], grid[7]
+    table, ids, ref_sorted, r_start, r_index, base = grid
     best_d, best_r, best_i = best
     k = best_d.shape[0]
     key = _cell_key(x, y, z, inv, base)
     cell_gaps(x, y, z, inv, gap)
+    rx, ry, rz = ref_sorted[0], ref_sorted[1], ref_sorted[2]
     m = 0
     for u in range(27):
         o = visit[u]
@@ -155,19 +155,19 @@ def _within(
         gz = gap[2, NEIGHBOUR_OFFSETS[o, 2] + 1]
         if gx * gx + gy * gy + gz * gz > r2:
             continue  # every direction there is farther than the radius
-        b = packed_slot(packed, key + _OFFSET_KEYS[o])
+        b = lookup(table, ids, key + _OFFSET_KEYS[o])
         if b < 0:
             continue
-        for j in range(packed[b, 2], packed[b, 3]):
-            ex = points[j, 0] - x
-            ey = points[j, 1] - y
-            ez = points[j, 2] - z
+        for j in range(r_start[b], r_start[b + 1]):
+            ex = rx[j] - x
+            ey = ry[j] - y
+            ez = rz[j] - z
             d2 = ex * ex + ey * ey + ez * ez
             if d2 >= r2:
                 continue
             if m == k:
                 return int(k) + 1
-            best_d[m], best_r[m], best_i[m] = d2, o, np.int64(points[j, 3])
+            best_d[m], best_r[m], best_i[m] = d2, o, r_index[j]
             m += 1
     return m
 
@@ -298,9 +298,8 @@ class DirectionGrid:
             raise ValueError("DirectionGrid: the radius is too small for the cell keys")
         base = (np.floor(lo * self.inv) - 1).astype(np.int64)
         none = np.zeros(0, np.int64)
-        table, ids, keys, ref_sorted, r_start, _, _, r_index = build_grid(p, p, none, cell, lo, hi)
-        packed = pack_cells(keys, r_start, ref_sorted, r_index)
-        self._grid = (table, ids, ref_sorted, r_start, r_index, base, *packed)
+        table, ids, _, ref_sorted, r_start, _, _, r_index = build_grid(p, p, none, cell, lo, hi)
+        self._grid = (table, ids, ref_sorted, r_start, r_index, base)
 
     def look(
         self, query: FloatArray, ranges: FloatArray, k: int
