@@ -80,7 +80,7 @@ def sort_found(
         best_d[s], best_r[s], best_i[s] = d, r, i
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def cell_gaps(
     x: float, y: float, z: float, inv: float, gap: NDArray[np.float64]
 ) -> NDArray[np.float64]:
@@ -99,7 +99,7 @@ def cell_gaps(
     return gap
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def take_cell(
     x: float,
     y: float,

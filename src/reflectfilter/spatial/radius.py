@@ -87,7 +87,7 @@ def _bands(
     return order, starts
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _count_within(
     points: NDArray[np.float64], x: float, y: float, z: float, r2: float, first: int, end: int
 ) -> int:
@@ -102,7 +102,7 @@ def _count_within(
     return count
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _scan_order_count(
     i: int, points: NDArray[np.float64], radius: NDArray[np.float64], stop_at: int, window: int
 ) -> int:

@@ -120,7 +120,7 @@ def _knn_one(
     return m
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _within(
     x: float,
     y: float,
@@ -172,7 +172,7 @@ def _within(
     return m
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _nearest(
     x: float,
     y: float,
@@ -436,7 +436,7 @@ class DirectionGridReference:
         return low, high, src, gap[rows, best]
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _sample_depth(
     start: FloatArray,
     end: FloatArray,
