@@ -266,3 +266,16 @@ def test_nearest_within_dense_with_duplicates_equals_brute_force(
         np.testing.assert_array_equal(i[q, : best.size], best)
         np.testing.assert_array_equal(d[q, : best.size], np.sqrt(d2[best]))
         assert (i[q, best.size :] == ref.shape[0]).all()
+
+
+def test_radius_bands_split_at_powers_of_two_of_the_smallest() -> None:
+    from reflectfilter.spatial.radius import _bands
+
+    below = np.nextafter(1.0, 0.0)
+    ratio = np.array([1.0, 2 * below, 2.0, 4 * below, 4.0, 1.5])
+    radius = 0.1 * ratio
+    order, starts = _bands(np.zeros((6, 3)), radius, np.ones(6, bool))
+    band = np.empty(6, np.int64)
+    for b in range(starts.size - 1):
+        band[order[starts[b] : starts[b + 1]]] = b
+    assert band.tolist() == [0, 0, 1, 1, 2, 0]

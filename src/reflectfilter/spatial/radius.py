@@ -23,6 +23,8 @@ compare against.
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 from numpy.typing import NDArray
@@ -70,7 +72,8 @@ def _bands(
     n_bands = 0
     for i in range(n):
         if valid[i]:
-            band[i] = np.int64(np.floor(np.log2(radius[i] / r_min)))
+            # floor(log2(ratio)) from the exponent (exact, and no logarithm per point).
+            band[i] = np.int64(math.frexp(radius[i] / r_min)[1] - 1)
             n_bands = max(n_bands, band[i] + 1)
     starts = np.zeros(n_bands + 1, np.int64)
     for i in range(n):
