@@ -6,7 +6,7 @@ import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.spatial.cells import BITS, MAX_CELLS_PER_AXIS
+from reflectfilter.spatial.cells import BITS, MAX_CELLS_PER_AXIS, lookup, slot
 
 #: Cells searched per axis and side before the k-d tree form is used instead (13³ cells).
 _MAX_CLUSTER_REACH = 6
@@ -223,7 +223,7 @@ def _join_close_cells(
                 gap = cell * np.sqrt(float(gx * gx + gy * gy + gz * gz))
                 if gap <= cell_tol[a] and gap <= cell_tol[b]:
                     _box_of(xyz[b, 0], xyz[b, 1], xyz[b, 2], lo, offset, cell, margin, box)
-                    _join_cells(points, tol, order, starts, parent, a, b, box)
+                    _join_cells(points, tol, order, starts, parent, a, int(b), box)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -262,6 +262,15 @@ def _components(
         grid = (cell, lo, offset, reach)
         _join_close_cells(points, tol, order, keys, starts, parent, cell_tol, grid)
         return _numbered(parent)
+    # The cells by key on a hash table (sparse: most keys looked up hold no cell).
+    size = 16
+    while size < 4 * n_cells:
+        size *= 2
+    table = np.full(size, -1, np.int64)
+    ids = np.empty(size, np.int64)
+    for c in range(n_cells):
+        s = slot(table, keys[c])
+        table[s], ids[s] = keys[c], c
     for sh in range(shell_starts.shape[0] - 1):
         for a in range(n_cells):
             ka = keys[a]
@@ -273,15 +282,15 @@ def _components(
                 kb = (bx << 42) | (by << 21) | bz
                 if kb <= ka:
                     continue  # each pair of cells once (and not a cell with itself)
-                b = np.searchsorted(keys, kb)
-                if b >= n_cells or keys[b] != kb:
+                b = lookup(table, ids, kb)
+                if b < 0:
                     continue
                 # A pair joins within the smaller of its two tolerances: cells too far
                 # apart for either cell's largest are never joined by any pair.
                 if gaps[o] > cell_tol[b]:
                     continue
                 _box_of(bx, by, bz, lo, offset, cell, margin, box)
-                _join_cells(points, tol, order, starts, parent, a, b, box)
+                _join_cells(points, tol, order, starts, parent, a, int(b), box)
     return _numbered(parent)
 
 
