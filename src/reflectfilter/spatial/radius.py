@@ -23,6 +23,8 @@ compare against.
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 from numpy.typing import NDArray
@@ -70,7 +72,8 @@ def _bands(
     n_bands = 0
     for i in range(n):
         if valid[i]:
-            band[i] = np.int64(np.floor(np.log2(radius[i] / r_min)))
+            # floor(log2(ratio)) from the exponent (exact, and no logarithm per point).
+            band[i] = np.int64(math.frexp(radius[i] / r_min)[1] - 1)
             n_bands = max(n_bands, band[i] + 1)
     starts = np.zeros(n_bands + 1, np.int64)
     for i in range(n):
@@ -87,7 +90,7 @@ def _bands(
     return order, starts
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _count_within(
     points: NDArray[np.float64], x: float, y: float, z: float, r2: float, first: int, end: int
 ) -> int:
@@ -102,7 +105,7 @@ def _count_within(
     return count
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def _scan_order_count(
     i: int, points: NDArray[np.float64], radius: NDArray[np.float64], stop_at: int, window: int
 ) -> int:
