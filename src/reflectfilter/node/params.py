@@ -52,6 +52,8 @@ class _NodeParams(BaseModel):
     end_after: float = Field(2.0, gt=0)
     tf_wait: float = Field(0.5, ge=0)
     publish_thread: bool = False
+    workers: int = Field(1, ge=1, le=64)
+    worker_mode: Literal["process", "thread"] = "process"
 
     @field_validator("fixed_frame", "joint", mode="before")
     @classmethod
@@ -96,6 +98,10 @@ NODE_PARAMETERS: dict[str, str] = {
     "publish_thread": "publish from a thread of its own, so that the filter thread starts the "
     "next scan at once (default false: the filter thread publishes each scan itself, which "
     "measured less time per scan on 2 cores, where the filter uses both)",
+    "workers": "scans filtered at once, so that none is dropped when one filter run takes "
+    "longer than the sensor's period; published in the order received (default 1)",
+    "worker_mode": "where the workers filter: `process` (one process each, the scans through "
+    "shared memory) or `thread` (in the node's own threads) (default process)",
 }
 
 
@@ -118,6 +124,8 @@ class NodeOptions:
     end_after: float = 2.0
     tf_wait: float = 0.5
     publish_thread: bool = False
+    workers: int = 1
+    worker_mode: Literal["process", "thread"] = "process"
 
 
 def _merge(base: dict[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
@@ -182,4 +190,6 @@ def node_options(params: Mapping[str, Any], source: str = "ROS parameters") -> N
         node.end_after,
         node.tf_wait,
         node.publish_thread,
+        node.workers,
+        node.worker_mode,
     )

@@ -1,8 +1,8 @@
 """The ROS 1 node: ``reflectfilter node`` (or ``python -m reflectfilter.node.ros1``).
 
-Subscribes to the lidar driver's scans, pre-filters them one at a time in a worker thread
-behind a drop-oldest queue (the driver's callbacks never wait), and publishes from a second
-thread (clouds read and written as their serialized bytes), per scan, with the input's
+Subscribes to the lidar driver's scans, pre-filters them in ``~workers`` threads (or
+processes) behind a drop-oldest queue (the driver's callbacks never wait), and publishes, in
+the order received (clouds read and written as their serialized bytes), per scan, with the input's
 stamp and frame: ``~labelled`` (every point with ``label`` and ``rx ry rz``),
 ``~valid`` (what a map keeps) and ``~objects`` (MarkerArray); ``/diagnostics`` carries
 scans/s, latency per scan and drops. Inputs, as the bag reader's, guessed from the graph
@@ -126,6 +126,8 @@ class ReflectFilterNode:
             window=options.diagnostics_window,
             place=self._place if options.fuse else None,
             pipeline=options.publish_thread,
+            workers=options.workers,
+            mode=options.worker_mode,
         )
         # rospy serialises in publish() and writes from a thread per subscriber (queue_size
         # set), so the filter thread never waits for a slow subscriber's socket.
@@ -417,6 +419,7 @@ class ReflectFilterNode:
     def _diagnostics(self, _event: Any = None) -> None:
         status = self.worker.status()
         values = [*status.values(), ("messages lost before the node", str(self.gaps.lost))]
+        values.append(("filter workers", f"{self.options.workers} ({self.options.worker_mode})"))
         if self.spec.kind == "dual":
             values.append(("clouds unpaired", str(self.pairer.unpaired)))
         if self.post is not None:

@@ -1,14 +1,17 @@
-"""The filter thread of a node: scans in through a drop-oldest queue, results out.
+"""The filter threads of a node: scans in through a drop-oldest queue, results out.
 
 The driver's callbacks only :meth:`FilterWorker.submit` a :class:`Pending` scan (its stamp,
-frame and a function that decodes it): they never wait for the filter. One thread takes
-the oldest waiting scan, decodes it and runs the pre-filter; a second thread builds the
-labelled scan and hands it to the node's ``publish``, in the order filtered, so that the
-filter thread starts on the next scan at once (a two-stage pipeline: when the filter takes
-nearly the sensor's period, the encoding and publishing no longer add to it). What the
-threads saw is summed up in :meth:`FilterWorker.status` for ``/diagnostics``: scans per
-second, latency per scan (stamp to published), drops, and where a scan's time went
-(:data:`STAGES`).
+frame and a function that decodes it): they never wait for the filter. ``workers`` threads
+each take the oldest waiting scan, decode it and run the pre-filter (in the thread, or in a
+process of its own: :mod:`reflectfilter.node.pool`), so that several scans are filtered at
+once when one filter run takes longer than the sensor's period. The filtered scans are
+published strictly in the order they were taken from the queue (the order received, which
+is the order of their stamps for a driver that publishes in stamp order): a scan filtered
+sooner than the one before it waits for it. A second thread may build the labelled scan and
+hand it to the node's ``publish`` (``pipeline``), so that a filter thread starts on the
+next scan at once. What the threads saw is summed up in :meth:`FilterWorker.status` for
+``/diagnostics``: scans per second, latency per scan (stamp to published), drops, and where
+a scan's time went (:data:`STAGES`).
 
 With ``place`` (the post-filter needs every scan in one fixed frame), the scan is moved to
 the pose ``place`` gives before it is filtered, as ``reflectfilter postfilter`` does with
@@ -26,6 +29,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from reflectfilter.errors import ConfigError
+from reflectfilter.node.pool import (
+    MODES,
+    Mode,
+    ProcessFilter,
+    numba_threads,
+    set_numba_threads,
+    warm_up_scan,
+)
 from reflectfilter.node.queue import DropOldestQueue
 from reflectfilter.scan import Pose, ScanTuple
 from reflectfilter.spatial.geometry import FloatArray
@@ -184,14 +196,20 @@ def to_input_frame(points: FloatArray, pose: Pose) -> FloatArray:
 
 
 class FilterWorker:
-    """One pre-filter thread behind a :class:`DropOldestQueue` of ``queue_size`` scans, and
-    one publishing thread behind it that takes the filtered scans in order (without
-    ``pipeline``, the filter thread publishes each scan itself before it takes the next).
+    """``workers`` pre-filter threads behind a :class:`DropOldestQueue` of ``queue_size``
+    scans, and one publishing thread behind them that takes the filtered scans in order
+    (without ``pipeline``, the filter thread that completes the next scan in order publishes
+    it, and those after it that are done, before it takes another). ``mode`` is where the
+    filter runs (:data:`~reflectfilter.node.pool.MODES`): ``thread``, or ``process`` (one
+    child process per worker).
 
-    At most ``out_size`` filtered scans wait for the publishing thread; beyond that the
-    filter thread waits for it (a filtered scan is never dropped; scans are dropped at the
-    input, where none has cost a filter run yet). Publishing takes a few ms against the
-    filter's tens: one waiting scan is enough, and each one more holds a scan's memory.
+    A scan's place in the order is its ticket, given when it is taken from the queue. A
+    filter thread holding a filtered scan waits while ``out_size + workers - 1`` or more
+    scans taken before it are not yet published (with one worker: ``out_size`` filtered
+    scans wait for the publishing thread); the scan next in order never waits. A filtered
+    scan is never dropped: scans are dropped at the input, where none has cost a filter
+    run yet. Publishing takes a few ms against the filter's tens: one waiting scan is
+    enough, and each one more holds a scan's memory.
 
     ``clock`` gives the time the stamps are in (ns; the node's ROS clock). ``on_error`` is
     told about a scan that could not be decoded or filtered (the node logs it and goes on).
@@ -211,8 +229,24 @@ class FilterWorker:
         place: Callable[[Pending], Pose | None] | None = None,
         out_size: int = 1,
         pipeline: bool = True,
+        workers: int = 1,
+        mode: Mode = "thread",
     ) -> None:
+        if workers < 1 or mode not in MODES:
+            raise ConfigError(
+                f"filter workers: need at least 1 thread or process, not {workers} {mode}"
+            )
         self.stream = StreamFilter(config)
+        self.workers, self.mode = workers, mode
+        #: per worker, what filters its scans (``process(scan) -> Result``)
+        self.runners: list[StreamFilter | ProcessFilter]
+        if mode == "process":
+            threads = numba_threads(workers)
+            self.runners = [
+                ProcessFilter(config, threads, f"reflectfilter-filter-{i}") for i in range(workers)
+            ]
+        else:
+            self.runners = [self.stream, *(StreamFilter(config) for _ in range(workers - 1))]
         self.publish = publish
         self.queue: DropOldestQueue[Pending] = DropOldestQueue(queue_size)
         self.clock = clock
@@ -225,37 +259,33 @@ class FilterWorker:
         self._done: deque[tuple[int, int, dict[str, int]]] = deque(maxlen=window)
         self._lock = threading.Lock()
         self._reported = (0, 0)  # drops and errors at the previous status
-        self._thread = threading.Thread(target=self._run, name="reflectfilter", daemon=True)
+        self._threads = [
+            threading.Thread(target=self._run, args=(i,), name=f"reflectfilter-{i}", daemon=True)
+            for i in range(workers)
+        ]
+        self._thread = self._threads[0]
         self._sender = threading.Thread(
             target=self._send, name="reflectfilter-publish", daemon=True
         )
-        self._out: deque[_Result | None] = deque()
-        self._out_size = max(1, out_size)
-        self._out_cond = threading.Condition(threading.Lock())
-        self._previous: threading.Event | None = None  # the last handed-off scan's ``sent``
+        # The order: tickets given (``_issued``), the next to publish (``_next``), the filtered
+        # scans waiting for their turn (None: the scan failed), filter threads running.
+        self._order = threading.Condition(threading.Lock())
+        self._take = threading.Lock()  # a scan taken and its ticket given as one step
+        self._issued = self._next = self._alive = 0
+        self._ready: dict[int, _Result | None] = {}
+        self._delivering = False
+        self._bound = max(1, out_size) + workers - 1
         self.pipeline = pipeline
 
     def warm_up(self) -> None:
-        """Run the filter once on a small made-up scan (a wall with echoes behind a pane), so
-        that the compiled kernels are loaded before the first real scan arrives."""
-        az, el = np.meshgrid(np.linspace(-0.6, 0.6, 60), np.linspace(-0.4, 0.4, 40))
-        dirs = np.column_stack(
-            [
-                np.cos(el.ravel()) * np.cos(az.ravel()),
-                np.cos(el.ravel()) * np.sin(az.ravel()),
-                np.sin(el.ravel()),
-            ]
-        )
-        near, far = 2.0 / dirs[:, 0], 3.0 / dirs[:, 0]
-        xyz = np.vstack([dirs * near[:, None], dirs * far[:, None]])
-        n = dirs.shape[0]
-        scan = ScanTuple.from_arrays(
-            xyz,
-            intensity=np.full(2 * n, 1000.0),
-            echo=np.repeat([1, 2], n),
-            beam=np.tile(np.arange(n), 2),
-        )
-        self.stream.prefilter.process(scan)
+        """Run the filter once on a small made-up scan, so that the compiled kernels are
+        loaded before the first real scan arrives (filter processes: wait until each has)."""
+        if self.mode == "process":
+            for runner in self.runners:
+                assert isinstance(runner, ProcessFilter)
+                runner.wait_ready()
+        else:
+            self.stream.prefilter.process(warm_up_scan())
 
     def submit(self, item: Pending) -> None:
         """Queue a scan; never blocks (the oldest waiting scan is dropped when full)."""
@@ -264,48 +294,93 @@ class FilterWorker:
         self.queue.put(item)
 
     def start(self) -> None:
+        if self.workers > 1 and self.mode == "thread":
+            from threadpoolctl import threadpool_limits
+
+            # One BLAS thread for good, as the pipeline sets it per scan: its limit, entered
+            # and left by several threads at once, could otherwise restore a wrong count.
+            threadpool_limits(limits=1, user_api="blas")
+        self._alive = self.workers
         if self.pipeline:
             self._sender.start()
-        self._thread.start()
+        for t in self._threads:
+            t.start()
 
     def stop(self, timeout: float = 5.0) -> None:
-        """Finish and publish the scan in hand, drop the queued ones, end the threads."""
+        """Finish and publish the scans in hand, drop the queued ones, end the threads and
+        the filter processes."""
         self.queue.close()
-        self._thread.join(timeout)
-        if not self._thread.is_alive() and self._sender.is_alive():
+        with self._order:
+            self._order.notify_all()
+        for t in self._threads:
+            t.join(timeout)
+        if not any(t.is_alive() for t in self._threads) and self._sender.is_alive():
             self._sender.join(timeout)
+        for runner in self.runners:
+            if isinstance(runner, ProcessFilter):
+                runner.close()
 
-    def _run(self) -> None:
+    def _run(self, index: int = 0) -> None:
+        runner = self.runners[index]
+        if self.workers > 1 and self.mode == "thread":
+            set_numba_threads(numba_threads(self.workers))  # the cores shared out
+        previous: threading.Event | None = None  # this thread's last scan's ``sent``
         try:
             while True:
-                item = self.queue.get(timeout=None)
-                if item is None or self.queue.closed:
-                    return
-                out = self.filter(item)
-                if out is not None and not self.pipeline:
-                    self.deliver(out)
-                elif out is not None:
-                    self._hand_off(out)
-                    self._previous = out.sent
+                with self._take:
+                    item = self.queue.get(timeout=None)
+                    if item is None or self.queue.closed:
+                        return
+                    with self._order:
+                        ticket = self._issued
+                        self._issued += 1
+                out = self.filter(item, runner, previous)
+                if out is not None and self.pipeline:
+                    previous = out.sent
+                self._finish(ticket, out)
         finally:
-            self._hand_off(None)  # the publishing thread ends after what it was given
+            with self._order:
+                self._alive -= 1  # the publishing thread ends after the last ticket
+                self._order.notify_all()
 
-    def _hand_off(self, out: _Result | None) -> None:
-        with self._out_cond:
-            if out is not None:
-                self._out_cond.wait_for(lambda: len(self._out) < self._out_size)
-            self._out.append(out)
-            self._out_cond.notify_all()
+    def _finish(self, ticket: int, out: _Result | None) -> None:
+        """Put a filtered scan (None: failed) in its place in the order; without the
+        publishing thread, publish what is next in order, if no other thread does."""
+        with self._order:
+            self._order.wait_for(lambda: ticket - self._next < self._bound)
+            self._ready[ticket] = out
+            self._order.notify_all()
+            if self.pipeline or self._delivering:
+                return
+            self._delivering = True
+        while True:
+            with self._order:
+                if self._next not in self._ready:
+                    self._delivering = False
+                    return
+                done = self._ready.pop(self._next)
+            if done is not None:
+                self.deliver(done)
+            with self._order:
+                self._next += 1
+                self._order.notify_all()
 
     def _send(self) -> None:
         while True:
-            with self._out_cond:
-                self._out_cond.wait_for(lambda: bool(self._out))
-                out = self._out.popleft()
-                self._out_cond.notify_all()
-            if out is None:
-                return
-            self.deliver(out)
+            with self._order:
+                self._order.wait_for(
+                    lambda: (
+                        self._next in self._ready
+                        or (self._alive == 0 and self._next >= self._issued)
+                    )
+                )
+                if self._next not in self._ready:
+                    return
+                out = self._ready.pop(self._next)
+                self._next += 1  # taken: room for one more filtered scan
+                self._order.notify_all()
+            if out is not None:
+                self.deliver(out)
 
     def handle(self, item: Pending) -> Filtered | None:
         """Decode, filter and publish one scan in the calling thread (both stages)."""
@@ -319,8 +394,15 @@ class FilterWorker:
         if self.on_error is not None:
             self.on_error(item, self.last_error)
 
-    def filter(self, item: Pending) -> _Result | None:
-        """Decode and filter one scan (the filter thread's loop body); None if it failed."""
+    def filter(
+        self,
+        item: Pending,
+        runner: StreamFilter | ProcessFilter | None = None,
+        previous: threading.Event | None = None,
+    ) -> _Result | None:
+        """Decode and filter one scan (a filter thread's loop body) with ``runner`` (default:
+        :attr:`stream`), after ``previous`` (that thread's last scan) is out; None if it
+        failed."""
         times: dict[str, int] = {}
         clock, tick = self.clock, time.perf_counter_ns
         start = clock()
@@ -337,13 +419,13 @@ class FilterWorker:
             if self.place is not None:
                 t0, t1 = t1, tick()
                 times["pose"] = t1 - t0
-            if self._previous is not None:
+            if previous is not None:
                 # The filter's compiled kernels hold the interpreter: the previous scan's
                 # labelled cloud (a ms or two of work) goes out before they start.
-                self._previous.wait(YIELD_S)
+                previous.wait(YIELD_S)
                 t0, t1 = t1, tick()
                 times["yield"] = t1 - t0
-            result = self.stream.process(world if world is not None else scan)
+            result = (runner or self.stream).process(world if world is not None else scan)
             times["filter"] = tick() - t1
         except Exception as exc:  # one bad scan must not end a live node
             self._failed(item, exc)
