@@ -141,6 +141,7 @@ class Figures:
     stages: tuple[tuple[str, str, str], ...] = ()
     node_latency: str = "-"
     load: tuple[float, float] = (0.0, 0.0)
+    workers: str = "-"  # the node's filter workers, as its /diagnostics say
 
     def checkpoint(self, rss: int) -> Checkpoint:
         lat = np.asarray(self.latencies_ms)
@@ -160,7 +161,10 @@ class Figures:
         return c
 
     def row(self) -> str:
-        lines = [f"{self.name} (load average {self.load[0]:.1f} before, {self.load[1]:.1f} after):"]
+        lines = [
+            f"{self.name}, filter workers {self.workers} (load average {self.load[0]:.1f} "
+            f"before, {self.load[1]:.1f} after):"
+        ]
         for c in self.checkpoints:
             lines.append(
                 f"  after {c.published} published: {c.received} labelled received; latency per "
@@ -289,6 +293,7 @@ class Stream:
             self.figures.dropped = int(self.status.get("scans dropped", 0))
             self.figures.lost = int(self.status.get("messages lost before the node", 0))
             self.figures.filter_ms = self.status.get("filter median ms", "-")
+            self.figures.workers = self.status.get("filter workers", "-")
             st = self.status
             self.figures.node_latency = (
                 f"{st.get('latency median ms', '-')} / {st.get('latency p95 ms', '-')}"
@@ -394,7 +399,20 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         help="a ROS argument for the node, e.g. _publish_thread:=false (repeatable)",
     )
+    p.add_argument(
+        "--workers", type=int, default=None, help="the node's ~workers (default: the node's)"
+    )
+    p.add_argument(
+        "--worker-mode",
+        choices=("process", "thread"),
+        default=None,
+        help="the node's ~worker_mode (default: the node's)",
+    )
     a = p.parse_args(argv)
+    if a.workers is not None:
+        a.node_arg.append(f"_workers:={a.workers}")
+    if a.worker_mode is not None:
+        a.node_arg.append(f"_worker_mode:={a.worker_mode}")
     missing = [m for m in ("rospy", "sensor_msgs", "diagnostic_msgs") if not _importable(m)]
     if missing or shutil.which("roscore") is None:
         print(f"ROS 1 is absent ({', '.join(missing) or 'no roscore'}): see the README")
@@ -454,6 +472,7 @@ def main(argv: list[str] | None = None) -> int:
                 )
             )
         rospy.signal_shutdown("done")
+    print(f"node arguments: {' '.join(a.node_arg) or '(defaults)'}")
     for fig in results:
         print(fig.row())
     if plys:
