@@ -4,15 +4,17 @@ Publishes the three 3DRef frames cycled at 10 Hz (one PointCloud2 each, the ``re
 field as echo) and simulated Hokuyo scans at the scanner's rate (one cloud per half turn),
 and prints per stream: latency per scan (header stamp to the labelled cloud received here)
 median and 95th percentile, scans dropped (the node's count and messages lost before it),
-node memory (VmRSS) after the first and after the last scan, and whether every labelled
-cloud received equals ``PreFilter(config).process`` of its scan as published (float32
-positions; the 3DRef frames also against their PLY values). A drop is a published cloud
-whose labelled cloud never arrived here. Per stream it also prints where a scan's time went
-in the node (its ``/diagnostics`` over every scan: reception, queue wait, decoding, filter,
-hand-off to the publishing thread, encoding and publishing the labelled cloud, the other
-outputs after it; all but the filter, and of that all but the wait), and the conversions
-of a 3DRef frame timed alone in this process (rospy's message decoding and encoding against
-the node's own reading and writing of the bytes). Needs ROS 1 (README: "Live node (ROS 1)").
+node memory (VmRSS, its filter processes included) after the first and after the last
+scan, and whether every labelled cloud received equals ``PreFilter(config).process`` of its
+scan as published (float32 positions; the 3DRef frames also against their PLY values). A
+drop is a published cloud whose labelled cloud never arrived here. Per stream it also
+prints where a scan's time went in the node (its ``/diagnostics`` over every scan:
+reception, queue wait, decoding, filter, hand-off to the publishing thread, encoding and
+publishing the labelled cloud, the other outputs after it; all but the filter, and of that
+all but the wait), and the conversions of a 3DRef frame timed alone in this process
+(rospy's message decoding and encoding against the node's own reading and writing of the
+bytes). ``--workers`` and ``--worker-mode`` set
+the node's filter workers. Needs ROS 1 (README: "Live node (ROS 1)").
 """
 
 from __future__ import annotations
@@ -100,10 +102,15 @@ def roscore(home: Path) -> Iterator[dict[str, str]]:
 
 
 def rss_kb(pid: int) -> int:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1])
-    return 0
+    """VmRSS of the process and of its children (the node's filter processes)."""
+    total = 0
+    with contextlib.suppress(OSError):
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                total += int(line.split()[1])
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            total += sum(rss_kb(int(c)) for c in (task / "children").read_text().split())
+    return total
 
 
 # --- one stream ------------------------------------------------------------------------------
