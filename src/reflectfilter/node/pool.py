@@ -139,16 +139,22 @@ def _child(conn: Connection) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         config, threads = conn.recv()
+    except (EOFError, OSError):  # the node is gone
+        return
+    try:
         from reflectfilter.prefilter.pipeline import PreFilter
 
         set_numba_threads(threads)
         prefilter = PreFilter(config)
         prefilter.process(warm_up_scan())
-        conn.send(("ready", os.getpid()))
-    except (EOFError, OSError):
-        return
+        reply: tuple[str, Any] = ("ready", os.getpid())
     except Exception as exc:  # reported to the node, which names it
-        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        reply = ("error", f"{type(exc).__name__}: {exc}")
+    try:
+        conn.send(reply)
+    except OSError:
+        return
+    if reply[0] != "ready":
         return
     block: mmap.mmap | None = None
     while True:
@@ -167,7 +173,7 @@ def _child(conn: Connection) -> None:
         scan = None
         try:
             scan = _scan_of(block, slots, viewpoint, aliases)
-            reply: tuple[str, Any] = ("ok", prefilter.process(scan))
+            reply = ("ok", prefilter.process(scan))
         except Exception as exc:  # one bad scan must not end the worker
             reply = ("error", str(exc) or type(exc).__name__)
         del scan  # its views of the block go before the block may be replaced
@@ -201,6 +207,10 @@ class ProcessFilter:
 
     def _start(self) -> None:
         ours, theirs = socket.socketpair()
+        # Blocking whatever socket.setdefaulttimeout says (rospy sets one): a timeout makes
+        # the descriptors non-blocking, for the child too.
+        ours.setblocking(True)
+        theirs.setblocking(True)
         with theirs:
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "reflectfilter.node.pool", str(theirs.fileno())],
