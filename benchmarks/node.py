@@ -4,15 +4,17 @@ Publishes the three 3DRef frames cycled at 10 Hz (one PointCloud2 each, the ``re
 field as echo) and simulated Hokuyo scans at the scanner's rate (one cloud per half turn),
 and prints per stream: latency per scan (header stamp to the labelled cloud received here)
 median and 95th percentile, scans dropped (the node's count and messages lost before it),
-node memory (VmRSS) after the first and after the last scan, and whether every labelled
-cloud received equals ``PreFilter(config).process`` of its scan as published (float32
-positions; the 3DRef frames also against their PLY values). A drop is a published cloud
-whose labelled cloud never arrived here. Per stream it also prints where a scan's time went
-in the node (its ``/diagnostics`` over every scan: reception, queue wait, decoding, filter,
-hand-off to the publishing thread, encoding and publishing the labelled cloud, the other
-outputs after it; all but the filter, and of that all but the wait), and the conversions
-of a 3DRef frame timed alone in this process (rospy's message decoding and encoding against
-the node's own reading and writing of the bytes). Needs ROS 1 (README: "Live node (ROS 1)").
+node memory (VmRSS, its filter processes included) after the first and after the last
+scan, and whether every labelled cloud received equals ``PreFilter(config).process`` of its
+scan as published (float32 positions; the 3DRef frames also against their PLY values). A
+drop is a published cloud whose labelled cloud never arrived here. Per stream it also
+prints where a scan's time went in the node (its ``/diagnostics`` over every scan:
+reception, queue wait, decoding, filter, hand-off to the publishing thread, encoding and
+publishing the labelled cloud, the other outputs after it; all but the filter, and of that
+all but the wait), and the conversions of a 3DRef frame timed alone in this process
+(rospy's message decoding and encoding against the node's own reading and writing of the
+bytes). ``--workers`` and ``--worker-mode`` set
+the node's filter workers. Needs ROS 1 (README: "Live node (ROS 1)").
 """
 
 from __future__ import annotations
@@ -100,10 +102,15 @@ def roscore(home: Path) -> Iterator[dict[str, str]]:
 
 
 def rss_kb(pid: int) -> int:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1])
-    return 0
+    """VmRSS of the process and of its children (the node's filter processes)."""
+    total = 0
+    with contextlib.suppress(OSError):
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                total += int(line.split()[1])
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            total += sum(rss_kb(int(c)) for c in (task / "children").read_text().split())
+    return total
 
 
 # --- one stream ------------------------------------------------------------------------------
@@ -141,6 +148,7 @@ class Figures:
     stages: tuple[tuple[str, str, str], ...] = ()
     node_latency: str = "-"
     load: tuple[float, float] = (0.0, 0.0)
+    workers: str = "-"  # the node's filter workers, as its /diagnostics say
 
     def checkpoint(self, rss: int) -> Checkpoint:
         lat = np.asarray(self.latencies_ms)
@@ -160,7 +168,10 @@ class Figures:
         return c
 
     def row(self) -> str:
-        lines = [f"{self.name} (load average {self.load[0]:.1f} before, {self.load[1]:.1f} after):"]
+        lines = [
+            f"{self.name}, filter workers {self.workers} (load average {self.load[0]:.1f} "
+            f"before, {self.load[1]:.1f} after):"
+        ]
         for c in self.checkpoints:
             lines.append(
                 f"  after {c.published} published: {c.received} labelled received; latency per "
@@ -289,6 +300,7 @@ class Stream:
             self.figures.dropped = int(self.status.get("scans dropped", 0))
             self.figures.lost = int(self.status.get("messages lost before the node", 0))
             self.figures.filter_ms = self.status.get("filter median ms", "-")
+            self.figures.workers = self.status.get("filter workers", "-")
             st = self.status
             self.figures.node_latency = (
                 f"{st.get('latency median ms', '-')} / {st.get('latency p95 ms', '-')}"
@@ -394,7 +406,20 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         help="a ROS argument for the node, e.g. _publish_thread:=false (repeatable)",
     )
+    p.add_argument(
+        "--workers", type=int, default=None, help="the node's ~workers (default: the node's)"
+    )
+    p.add_argument(
+        "--worker-mode",
+        choices=("process", "thread"),
+        default=None,
+        help="the node's ~worker_mode (default: the node's)",
+    )
     a = p.parse_args(argv)
+    if a.workers is not None:
+        a.node_arg.append(f"_workers:={a.workers}")
+    if a.worker_mode is not None:
+        a.node_arg.append(f"_worker_mode:={a.worker_mode}")
     missing = [m for m in ("rospy", "sensor_msgs", "diagnostic_msgs") if not _importable(m)]
     if missing or shutil.which("roscore") is None:
         print(f"ROS 1 is absent ({', '.join(missing) or 'no roscore'}): see the README")
@@ -454,6 +479,7 @@ def main(argv: list[str] | None = None) -> int:
                 )
             )
         rospy.signal_shutdown("done")
+    print(f"node arguments: {' '.join(a.node_arg) or '(defaults)'}")
     for fig in results:
         print(fig.row())
     if plys:
