@@ -52,7 +52,7 @@ class _NodeParams(BaseModel):
     end_after: float = Field(2.0, gt=0)
     tf_wait: float = Field(0.5, ge=0)
     publish_thread: bool = False
-    workers: int = Field(2, ge=1, le=64)
+    workers: int = Field(1, ge=1, le=64)
     worker_mode: Literal["process", "thread"] = "thread"
 
     @field_validator("fixed_frame", "joint", mode="before")
@@ -99,9 +99,9 @@ NODE_PARAMETERS: dict[str, str] = {
     "next scan at once (default false: the filter thread publishes each scan itself, which "
     "measured less time per scan on 2 cores, where the filter uses both)",
     "workers": "scans filtered at once, so that none is dropped when one filter run takes "
-    "longer than the sensor's period; published in the order received (default 2: on 2 "
-    "cores at load 1 it dropped no 3DRef frame of 300 at 10 Hz where 1 worker dropped 5; "
-    "on cores busy with other work 1 worker drops fewer)",
+    "longer than the sensor's period; published in the order received (default 1: the "
+    "3DRef frames filter in ~70 ms, within the 100 ms of 10 Hz, and one worker has every "
+    "core; 2 dropped none of 300 where 1 dropped 5-37 when a run took ~110 ms)",
     "worker_mode": "where the workers filter: `thread` (the node's own threads) or `process` "
     "(one process each, the scans through shared memory; a crash takes only that process) "
     "(default thread: as few drops and 5 ms more latency than processes, a third of the "
@@ -128,7 +128,7 @@ class NodeOptions:
     end_after: float = 2.0
     tf_wait: float = 0.5
     publish_thread: bool = False
-    workers: int = 2
+    workers: int = 1
     worker_mode: Literal["process", "thread"] = "thread"
 
 

@@ -10,7 +10,7 @@
   <arg name="config" default="" doc="YAML config file (reflectfilter config prints one)"/>
   <arg name="profile" default="" doc="sensor profile (reflectfilter profiles)"/>
   <arg name="queue_size" default="1" doc="scans waiting; when full the oldest is dropped"/>
-  <arg name="workers" default="2" doc="scans filtered at once (one filter run may take longer than the sensor's period); published in the order received"/>
+  <arg name="workers" default="1" doc="scans filtered at once (one filter run may take longer than the sensor's period); published in the order received"/>
   <arg name="worker_mode" default="thread" doc="where the workers filter: thread (the node's own) or process (one each)"/>
   <arg name="postfilter" default="false" doc="also fuse the scans: ~final and ~map"/>
   <arg name="fixed_frame" default="" doc="post-filter: the frame scans are fused in (poses from /tf); empty: as if taken from one place"/>
