@@ -35,8 +35,10 @@ def coordinate_order(points: FloatArray) -> NDArray[np.intp]:
     """The order of the points by their first coordinate, then the second, ... (ties in
     all kept in input order): ``np.lexsort`` of the columns, last key first.
 
-    Measured points rarely share a first coordinate, and where none do, the order by it
-    alone is the same; one key sorts several times faster than all of them.
+    Measured points rarely share a first coordinate: the order by it alone is the same but
+    within the runs of equal ones, which are ordered by the other columns and then by
+    index. One key sorts several times faster than all of them (113k points of a room:
+    2.7 ms against 25 ms).
 
     >>> coordinate_order(np.array([[1.0, 2], [0.0, 5], [1.0, 1]])).tolist()
     [1, 2, 0]
@@ -44,9 +46,20 @@ def coordinate_order(points: FloatArray) -> NDArray[np.intp]:
     first = points[:, 0]
     order = np.argsort(first)
     ranked = first[order]
-    if points.shape[1] == 1 or not (ranked[1:] == ranked[:-1]).any():
+    same = ranked[1:] == ranked[:-1]
+    if points.shape[1] == 1 and same.any():
+        return np.argsort(first, kind="stable")
+    if not same.any():
         return order
-    return np.lexsort(points.T[::-1])
+    tied = np.zeros(first.shape[0], np.bool_)
+    tied[1:] |= same
+    tied[:-1] |= same
+    at = np.flatnonzero(tied)
+    run = np.cumsum(np.concatenate([[True], ~same]))[at]  # which run of equal firsts
+    sub = order[at]
+    keys = (sub, *(points[sub, c] for c in range(points.shape[1] - 1, 0, -1)), run)
+    order[at] = sub[np.lexsort(keys)]
+    return order
 
 
 def spacing_queries(uv: FloatArray) -> NDArray[np.int64]:
