@@ -1,8 +1,13 @@
-"""PointCloud2 messages as the node tests publish them (rospy imported on use)."""
+"""PointCloud2 messages as the node tests publish them (rospy imported on use), and the wait
+for a live node to show something."""
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from typing import Any
+
+import pytest
 
 from reflectfilter.io.ros import CloudData, as_published
 from reflectfilter.scan import ScanTuple
@@ -29,3 +34,21 @@ def to_msg(parts: CloudData, stamp: int, frame: str) -> Any:
         data=parts.data.tobytes(),
         is_dense=False,
     )
+
+
+def wait_for(
+    what: Callable[[], Any], message: str, node: Any, timeout: float, fail: bool = True
+) -> Any:
+    """``what()`` once it is true, polled until ``timeout`` s; the test fails with the node's
+    log if the node exits or time runs out (or, with ``fail=False``, None is returned)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = what()
+        if value:
+            return value
+        if node.proc.poll() is not None:
+            pytest.fail(f"node exited ({node.proc.returncode}): {node.output()[-2000:]}")
+        time.sleep(0.05)
+    if not fail:
+        return None
+    pytest.fail(f"timed out waiting for {message}; node log: {node.output()[-3000:]}")

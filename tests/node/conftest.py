@@ -173,6 +173,24 @@ def start_node(roscore: Master) -> Iterator[Any]:
 
 
 @pytest.fixture
+def publisher() -> Iterator[Any]:
+    """Makes PointCloud2 publishers on topics (``publisher(topic)``), unregistered after."""
+    import rospy
+    from sensor_msgs.msg import PointCloud2
+
+    made: list[Any] = []
+
+    def make(topic: str) -> Any:
+        pub = rospy.Publisher(topic, PointCloud2, queue_size=1000)
+        made.append(pub)
+        return pub
+
+    yield make
+    for p in made:
+        p.unregister()
+
+
+@pytest.fixture
 def ros_msgs() -> None:
     """rospy's message classes, without a master (skip or fail as above when absent)."""
     _need_ros()

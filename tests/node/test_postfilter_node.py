@@ -11,18 +11,17 @@ their stamps and the same poses as a pose file (the 3DRef layout).
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pytest
 
 from reflectfilter.config import Config
 from reflectfilter.io.ros import cloud_arrays, encode_cloud
 from reflectfilter.node.convert import cloud_view, stamp_ns
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import ros_messages
 from ros_messages import as_sent, to_msg
 
 TIMEOUT = 300.0  # s: a loaded 2-core machine; never a figure the test asserts
@@ -58,15 +57,7 @@ class _Kept:
 
 
 def _wait(what: Any, message: str, node: Any) -> Any:
-    deadline = time.monotonic() + TIMEOUT
-    while time.monotonic() < deadline:
-        value = what()
-        if value:
-            return value
-        if node.proc.poll() is not None:
-            pytest.fail(f"node exited ({node.proc.returncode}): {node.output()[-2000:]}")
-        time.sleep(0.05)
-    pytest.fail(f"timed out waiting for {message}; node log: {node.output()[-3000:]}")
+    return ros_messages.wait_for(what, message, node, TIMEOUT)
 
 
 def test_final_scans_equal_the_file_based_postfilter_and_the_map_is_latched(

@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -26,6 +26,7 @@ from reflectfilter.prefilter.pipeline import PreFilter
 from reflectfilter.scan import ScanTuple
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import ros_messages
 from ros_messages import as_sent, to_msg
 
 TIMEOUT = 180.0  # s: a loaded 2-core machine; never a figure the test asserts
@@ -76,17 +77,7 @@ class Collector:
 def wait_for(
     what: Callable[[], Any], message: str, node: Any, timeout: float = TIMEOUT, fail: bool = True
 ) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = what()
-        if value:
-            return value
-        if node.proc.poll() is not None:
-            pytest.fail(f"node exited ({node.proc.returncode}): {node.output()[-2000:]}")
-        time.sleep(0.05)
-    if not fail:
-        return None
-    pytest.fail(f"timed out waiting for {message}; node log: {node.output()[-2000:]}")
+    return ros_messages.wait_for(what, message, node, timeout, fail)
 
 
 class Outputs:
@@ -114,23 +105,6 @@ class Outputs:
     def close(self) -> None:
         for c in (self.labelled, self.valid, self.objects, self.diag):
             c.close()
-
-
-@pytest.fixture
-def publisher() -> Iterator[Callable[[str], Any]]:
-    import rospy
-    from sensor_msgs.msg import PointCloud2
-
-    made: list[Any] = []
-
-    def make(topic: str) -> Any:
-        pub = rospy.Publisher(topic, PointCloud2, queue_size=1000)
-        made.append(pub)
-        return pub
-
-    yield make
-    for p in made:
-        p.unregister()
 
 
 def connected(pub: Any, out: Outputs) -> bool:

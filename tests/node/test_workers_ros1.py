@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +25,7 @@ from reflectfilter.prefilter.pipeline import PreFilter
 from reflectfilter.scan import ScanTuple
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import ros_messages
 from ros_messages import as_sent, to_msg
 
 TIMEOUT = 240.0  # s: a loaded 2-core machine; never a figure the test asserts
@@ -86,33 +87,8 @@ class Labelled:
         self.diag.unregister()
 
 
-@pytest.fixture
-def publisher() -> Iterator[Callable[[str], Any]]:
-    import rospy
-    from sensor_msgs.msg import PointCloud2
-
-    made: list[Any] = []
-
-    def make(topic: str) -> Any:
-        pub = rospy.Publisher(topic, PointCloud2, queue_size=1000)
-        made.append(pub)
-        return pub
-
-    yield make
-    for p in made:
-        p.unregister()
-
-
 def wait_for(what: Callable[[], Any], message: str, node: Any) -> Any:
-    deadline = time.monotonic() + TIMEOUT
-    while time.monotonic() < deadline:
-        value = what()
-        if value:
-            return value
-        if node.proc.poll() is not None:
-            pytest.fail(f"node exited ({node.proc.returncode}): {node.output()[-2000:]}")
-        time.sleep(0.05)
-    pytest.fail(f"timed out waiting for {message}; node log: {node.output()[-2000:]}")
+    return ros_messages.wait_for(what, message, node, TIMEOUT)
 
 
 def children(pid: int) -> list[int]:
