@@ -91,11 +91,49 @@ def relabel(
     claimed = np.zeros(len(xyz), np.bool_)
     origin = entry.origin
     counts: dict[int, tuple[int, int]] = {}
+    # Built once per scan, on first use, and shared by its objects.
     sight: SightLines | None = None
     own_room: IcpTarget | None = None
+    valid_sight: RoomSight | None = None
 
     def distance(o: FusedObject) -> float:
         return float(np.linalg.norm(o.rectangle.centre - origin))
+
+    def lines() -> SightLines:
+        nonlocal sight
+        if sight is None:
+            sight = SightLines(xyz[measured], entry.scan.intensity[measured], origin, cfg.sensor)
+        return sight
+
+    def room_of(obj: FusedObject) -> IcpTarget:
+        nonlocal own_room
+        room = (rooms or {}).get(obj.id)
+        if room is None:
+            if own_room is None:
+                own_room = _own_room(xyz, before, cfg)
+            room = own_room
+        return room
+
+    def valid_returns() -> RoomSight:
+        nonlocal valid_sight
+        if valid_sight is None:
+            valid = before == Label.VALID
+            valid_sight = RoomSight.of(xyz[valid], entry.scan.intensity[valid], origin)
+        return valid_sight
+
+    def decided_behind(
+        obj: FusedObject, kind: ObjectType, behind: NDArray[np.intp]
+    ) -> NDArray[np.bool_]:
+        """Which of ``behind`` this scan's pre-filter decided one by one behind its own parts
+        of ``obj`` typed ``kind``."""
+        mask = np.zeros(behind.size, np.bool_)
+        for d in obj.detections:
+            if d.scan == entry.index and d.object.type is kind:
+                mask |= on_and_behind(d.rectangle, origin, xyz, behind, cfg.clean)[1]
+        out: NDArray[np.bool_] = mask & np.isin(
+            before[behind], (Label.MIRRORED, Label.BEHIND_GLASS)
+        )
+        return out
 
     for obj in sorted(objects, key=distance):
         rect = obj.rectangle
@@ -120,25 +158,11 @@ def relabel(
         # The points this scan's pre-filter decided one by one behind its own part of obj.
         own = np.zeros(behind.size, np.bool_)
         if cfg.behind.per_point and obj.type is not ObjectType.UNRESOLVED:
-            for d in obj.detections:
-                if d.scan == entry.index and d.object.type is obj.type:
-                    own |= on_and_behind(d.rectangle, origin, xyz, behind, cfg.clean)[1]
-            own &= np.isin(before[behind], (Label.MIRRORED, Label.BEHIND_GLASS))
+            own = decided_behind(obj, obj.type, behind)
             labels[behind[own]] = before[behind[own]]
         if cfg.behind.per_point and obj.type is ObjectType.GLASS:
-            other = np.zeros(behind.size, np.bool_)
-            for d in obj.detections:
-                if d.scan == entry.index and d.object.type is ObjectType.MIRROR:
-                    other |= on_and_behind(d.rectangle, origin, xyz, behind, cfg.clean)[1]
-            other &= ~own & np.isin(before[behind], (Label.MIRRORED, Label.BEHIND_GLASS))
+            other = decided_behind(obj, ObjectType.MIRROR, behind) & ~own
             if other.any():
-                if own_room is None:
-                    own_room = _own_room(xyz, before, cfg)
-                if sight is None:
-                    sight = SightLines(
-                        xyz[measured], entry.scan.intensity[measured], origin, cfg.sensor
-                    )
-                valid = before == Label.VALID
                 again = behind[other]
                 decision = decide_behind(
                     rect.plane,
@@ -146,27 +170,18 @@ def relabel(
                     xyz[again],
                     entry.scan.intensity[again],
                     entry.pulse()[again],
-                    (rooms or {}).get(obj.id, own_room),
-                    sight,
+                    room_of(obj),
+                    lines(),
                     cfg.behind,
                     cfg.sensor,
                     obj.type,
-                    RoomSight.of(xyz[valid], entry.scan.intensity[valid], origin),
+                    valid_returns(),
                     cfg.checks,
                 )
                 labels[again[decision.phantom]] = Label.MIRRORED
                 own |= other
         rest = behind[~own]
         if obj.type is ObjectType.MIRROR and cfg.behind.per_point and rest.size:
-            if sight is None:
-                sight = SightLines(
-                    xyz[measured], entry.scan.intensity[measured], origin, cfg.sensor
-                )
-            room = (rooms or {}).get(obj.id)
-            if room is None:
-                if own_room is None:
-                    own_room = _own_room(xyz, before, cfg)
-                room = own_room
             pulse = entry.pulse()
             decision = decide_behind(
                 plane=rect.plane,
@@ -174,8 +189,8 @@ def relabel(
                 xyz=xyz[behind],
                 intensity=entry.scan.intensity[behind],
                 pulse=pulse[behind],
-                target=room,
-                sight=sight,
+                target=room_of(obj),
+                sight=lines(),
                 cfg=cfg.behind,
                 sensor=cfg.sensor,
                 kind=obj.type,
