@@ -100,6 +100,16 @@ def cell_gaps(
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
+def offset_gap2(gap: NDArray[np.float64], o: int) -> float:
+    """The squared lower bound of the distance from the query to the cell at offset ``o`` of
+    ``NEIGHBOUR_OFFSETS``, from its :func:`cell_gaps`."""
+    gx = gap[0, NEIGHBOUR_OFFSETS[o, 0] + 1]
+    gy = gap[1, NEIGHBOUR_OFFSETS[o, 1] + 1]
+    gz = gap[2, NEIGHBOUR_OFFSETS[o, 2] + 1]
+    return float(gx * gx + gy * gy + gz * gz)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
 def take_cell(
     x: float,
     y: float,
@@ -119,12 +129,8 @@ def take_cell(
     cell ranks, indices; sorted, at most k), with the ties of :func:`_earlier`; the new ``m``."""
     best_d, best_r, best_i = best
     k = best_d.shape[0]
-    if m == k:
-        gx = gap[0, NEIGHBOUR_OFFSETS[o, 0] + 1]
-        gy = gap[1, NEIGHBOUR_OFFSETS[o, 1] + 1]
-        gz = gap[2, NEIGHBOUR_OFFSETS[o, 2] + 1]
-        if gx * gx + gy * gy + gz * gz > best_d[k - 1]:
-            return m  # every point there is farther than the k-th found
+    if m == k and offset_gap2(gap, o) > best_d[k - 1]:
+        return m  # every point there is farther than the k-th found
     rx, ry, rz = ref_sorted[0], ref_sorted[1], ref_sorted[2]
     for j in range(r_start[b], r_start[b + 1]):
         ex = rx[j] - x

@@ -25,6 +25,7 @@ from reflectfilter.spatial.nearest import (
     _earlier,
     cell_gaps,
     nearest_within_reference,
+    offset_gap2,
     sort_found,
     take_cell,
 )
@@ -150,10 +151,7 @@ def _within(
     m = 0
     for u in range(27):
         o = visit[u]
-        gx = gap[0, NEIGHBOUR_OFFSETS[o, 0] + 1]
-        gy = gap[1, NEIGHBOUR_OFFSETS[o, 1] + 1]
-        gz = gap[2, NEIGHBOUR_OFFSETS[o, 2] + 1]
-        if gx * gx + gy * gy + gz * gz > r2:
+        if offset_gap2(gap, o) > r2:
             continue  # every direction there is farther than the radius
         b = lookup(table, ids, key + _OFFSET_KEYS[o])
         if b < 0:
