@@ -12,6 +12,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -67,6 +68,15 @@ class Labelled:
             if st.name.startswith(f"/{self.name}:"):
                 with self.lock:
                     self.status = {kv.key: kv.value for kv in st.values}
+
+    def taken_in(self, sent: int) -> bool:
+        """The node has received, or counted lost, every scan sent."""
+        with self.lock:
+            st = dict(self.status)
+        return (
+            bool(st)
+            and int(st["scans received"]) + int(st["messages lost before the node"]) == sent
+        )
 
     def settled(self, sent: int) -> bool:
         """Every scan sent is accounted for by the node and its labelled clouds are here."""
@@ -143,9 +153,18 @@ def test_two_workers_labels_headers_order_and_a_failed_scan(
         )
         for k in range(12):
             which = -1 if k == 5 else k % 2
+            if which < 0:
+                # The node's input queue holds two messages and drops the oldest: the empty
+                # one is sent into a drained queue and the burst goes on once it is taken in,
+                # so that it cannot be the one lost. (A lost last message shows only in the
+                # seq of a later one, hence a bounded wait here.)
+                drained = partial(out.taken_in, len(sent))
+                ros_messages.wait_for(drained, "", node, 10.0, fail=False)
             stamp, frame = (1_700_000_000 + k) * 10**9 + 1000 * k, f"laser_{k}"
             pub.publish(to_msg(_empty() if which < 0 else clouds[which], stamp, frame))
             sent.append((stamp, frame, which))
+            if which < 0:
+                wait_for(lambda: out.taken_in(len(sent)), "the node to take in the empty", node)
             time.sleep(0.004)
         wait_for(lambda: out.settled(len(sent)), "the node to account for every scan", node)
         st = dict(out.status)
