@@ -186,7 +186,8 @@ class SensorModel(BaseModel):
 
     def intensity_curve(self, d: FloatArray) -> FloatArray:
         """Device intensity of a white diffuse target at normal incidence at range ``d``."""
-        return self.intensity_a / np.maximum(d, 1e-3) ** 2 + self.intensity_b
+        out: FloatArray = self.intensity_a / np.maximum(d, 1e-3) ** 2 + self.intensity_b
+        return out
 
     def range_sigma(self, d: FloatArray) -> FloatArray:
         span = max(self.max_range - self.range_noise_near_limit, 1e-9)

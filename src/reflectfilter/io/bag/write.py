@@ -155,10 +155,11 @@ class _Writer:
         self.writer.write(conn, t, data)
 
     def serialize(self, msg: Any) -> bytes | memoryview:
-        if self.fmt.is2:
-            out: memoryview = self.store.serialize_cdr(msg, msg.__msgtype__)
-            return out
-        out = self.store.serialize_ros1(msg, msg.__msgtype__)
+        out: bytes | memoryview = (
+            self.store.serialize_cdr(msg, msg.__msgtype__)
+            if self.fmt.is2
+            else self.store.serialize_ros1(msg, msg.__msgtype__)
+        )
         return out
 
 
