@@ -91,7 +91,16 @@ def test_another_frame_gives_the_same_labels(sims, results) -> None:  # type: ig
     sim, res = sims["paper-mirror"], results["paper-mirror"]
     pose = Pose(np.array([10.0, -3.0, 1.5]), np.array([0.9, 0.1, -0.2, 0.35]))
     moved = PreFilter().process(sim.scan.transformed(pose))
-    assert np.array_equal(moved.labels, res.labels)
+    # The work is done in the sensor frame, which the moved scan reaches only up to round-off
+    # (1e-15 m): a point exactly at a tolerance's edge may flip, and with it one point of a
+    # rectangle's outline. Anything more than such a flip is a frame-dependent result.
+    assert [o.type for o in moved.objects] == [o.type for o in res.objects]
+    rot, trans = pose.rotation_matrix(), pose.translation
+    for a, b in zip(res.objects, moved.objects, strict=True):
+        back = (b.rectangle.corners() - trans) @ rot  # in any order: axes may flip
+        gaps = np.linalg.norm(back[:, None] - a.rectangle.corners()[None], axis=2)
+        assert gaps.min(axis=0).max() < 2e-3
+    assert np.count_nonzero(moved.labels != res.labels) <= 1e-4 * len(res.labels)
 
 
 @settings(
