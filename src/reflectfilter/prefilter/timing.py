@@ -7,9 +7,11 @@ which both take, is counted as ``warm_up``, and each stage's figure is its own w
 
 The peak memory of a stage is the process's resident set high-water mark (``VmHWM``) over
 the stage: the kernel's mark is reset to the current resident set when the stage starts
-(``/proc/self/clear_refs``, value 5) and read when it ends. That costs two small proc-file
-accesses per stage and sees every allocation (numpy, numba, native libraries), unlike
-tracemalloc, which is slow and sees Python's allocations only. Where the mark cannot be
+(``/proc/self/clear_refs``, value 5) and read when it ends (``getrusage``, whose
+``ru_maxrss`` is that mark). That costs a few microseconds per stage (reading
+``/proc/self/status`` instead took 0.1-0.3 ms in a process with numba's threads) and sees
+every allocation (numpy, numba, native libraries), unlike tracemalloc, which is slow and
+sees Python's allocations only. Where the mark cannot be
 reset (not Linux, or a kernel that refuses), a stage's peak is known only when the
 process's mark rose during it; otherwise it is left out. The mark belongs to the process:
 two scans filtered in threads of one process at once see each other's memory.
@@ -38,22 +40,20 @@ from numba.core import event as numba_event
 #: The key of the time spent loading or compiling kernels, over all stages.
 WARM_UP = "warm_up"
 
-_STATUS = "/proc/self/status"
 _CLEAR_REFS = "/proc/self/clear_refs"
 
 
 def high_water_mb() -> float | None:
-    """The process's resident set high-water mark (MB), None where unknown."""
+    """The process's resident set high-water mark (MB), None where unknown.
+
+    On Linux ``ru_maxrss`` (kB) is the larger of the mark and that of the image the process
+    replaced at exec (a shell's few MB), so it follows the mark's reset.
+    """
     if not sys.platform.startswith("linux"):
         return None
-    try:
-        with open(_STATUS, encoding="ascii") as f:
-            for line in f:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024.0
-    except (OSError, ValueError, IndexError):
-        return None
-    return None
+    import resource  # POSIX only
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def reset_high_water() -> bool:
