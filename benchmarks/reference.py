@@ -39,7 +39,7 @@ from reflectfilter.scan import Pose, ScanTuple
 from reflectfilter.spatial.clusters import connected_within_reference
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.nearest import nearest_within_reference
-from reflectfilter.spatial.outline import nearest_along_reference
+from reflectfilter.spatial.outline import nearest_along_reference, rectangle_in_plane_reference
 from reflectfilter.spatial.radius import count_neighbours_reference
 from reflectfilter.spatial.registration import ReachGridReference
 from reflectfilter.spatial.sight import DirectionGridReference, unit_rays_reference
@@ -156,6 +156,7 @@ def unoptimised() -> Iterator[None]:
                 "reflectfilter.prefilter.room.ReachGrid": ReachGridReference,
                 "reflectfilter.spatial.outline._nearest_along": nearest_along_reference,
                 "reflectfilter.spatial.outline.convex_hull_2d": _convex_hull_qhull,
+                "reflectfilter.spatial.geometry.rectangle_in_plane": rectangle_in_plane_reference,
                 "reflectfilter.prefilter.type_cues.unit_rays": unit_rays_reference,
                 "reflectfilter.prefilter.type_cues.DirectionGrid": DirectionGridReference,
                 "reflectfilter.prefilter.type_cues.crosses_seen_surface": (

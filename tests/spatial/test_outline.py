@@ -7,7 +7,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial import ConvexHull
 
-from reflectfilter.spatial.outline import convex_hull_2d, coordinate_order, even_sample
+from reflectfilter.spatial.outline import (
+    convex_hull_2d,
+    coordinate_order,
+    even_sample,
+    rectangle_in_plane,
+    rectangle_in_plane_reference,
+    sample_spacing,
+)
 
 
 @settings(max_examples=60, deadline=None)
@@ -45,3 +52,72 @@ def test_coordinate_order_is_lexsort_and_samples_do_not_depend_on_order(
     a = p[even_sample(p, 50)]
     b = p[shuffled][even_sample(p[shuffled], 50)]
     assert np.array_equal(a, b)
+
+
+def _tilted_frame(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float]:
+    """A random plane: its unit normal, two in-plane unit axes (rows) and offset."""
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    return q[:, 2], q[:, :2].T, float(rng.uniform(-5, 5))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 100_000), st.integers(4, 3000))
+def test_rectangle_of_a_rotated_pane_is_the_pane(seed: int, n: int) -> None:
+    """Hits spread over a w × h pane at an angle in a tilted plane, with its four corners
+    among them: the rectangle is the pane (centre, axes up to sign, half extents), whatever
+    the frame, the points' order and their noise across the plane."""
+    rng = np.random.default_rng(seed)
+    normal, axes, d = _tilted_frame(rng)
+    w, h = rng.uniform(0.3, 3.0), rng.uniform(0.3, 3.0)
+    uv = rng.uniform(-0.5, 0.5, (n, 2)) * [w, h]
+    uv[:4] = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [w / 2, h / 2]
+    centre = -d * normal + rng.uniform(-3, 3, 2) @ axes
+    pts = centre + uv @ axes + rng.normal(0, 0.01, n)[:, None] * normal
+    got_c, got_axes, got_half = rectangle_in_plane(pts[rng.permutation(n)], normal, d, False)
+    np.testing.assert_allclose(got_c, centre, atol=1e-9)
+    major, minor = (0, 1) if w >= h else (1, 0)
+    np.testing.assert_allclose(np.abs(got_axes @ axes[major]), [1, 0], atol=1e-9)
+    np.testing.assert_allclose(np.abs(got_axes @ axes[minor]), [0, 1], atol=1e-9)
+    np.testing.assert_allclose(got_half, sorted([w / 2, h / 2], reverse=True), atol=1e-9)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 100_000), st.integers(2, 2048), st.sampled_from(["scan", "line", "blob"]))
+def test_rectangle_equals_the_numpy_outline(seed: int, n: int, kind: str) -> None:
+    """The compiled outline and the numpy one from the principal axes give one rectangle
+    (up to rounding), widened by the same sample spacing: on scan-like grids, on points
+    along a line (no area: the principal axes) and on a blob. (Up to the number of points
+    whose spacing is measured: beyond it, which are measured depends on the axes' signs.)"""
+    rng = np.random.default_rng(seed)
+    normal, axes, d = _tilted_frame(rng)
+    if kind == "scan":
+        cols = max(2, int(np.sqrt(n)))
+        g = np.stack(np.meshgrid(np.arange(cols) * 0.01, np.arange(n // cols + 1) * 0.03), -1)
+        uv = g.reshape(-1, 2)[:n] + rng.normal(0, 1e-4, (n, 2))
+    elif kind == "line":
+        uv = np.outer(rng.uniform(0, 2, n), [np.cos(1.0), np.sin(1.0)])
+    else:
+        uv = rng.normal(size=(n, 2))
+    pts = -d * normal + uv @ axes + rng.normal(0, 0.005, n)[:, None] * normal
+    for sampled in (False, True):
+        c, ax, half = rectangle_in_plane(pts, normal, d, sampled)
+        rc, rax, rhalf = rectangle_in_plane_reference(pts, normal, d, sampled)
+        np.testing.assert_allclose(c, rc, atol=1e-7)
+        np.testing.assert_allclose(np.abs(ax @ rax.T), np.eye(2), atol=1e-7)
+        np.testing.assert_allclose(half, rhalf, atol=1e-7)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 100_000), st.integers(2049, 20_000))
+def test_rectangle_of_many_points_is_widened_by_their_sample_spacing(seed: int, n: int) -> None:
+    """Beyond the points measured, the widening is half the spacing that
+    :func:`sample_spacing` measures on the points in the rectangle's own axes."""
+    rng = np.random.default_rng(seed)
+    normal, axes, d = _tilted_frame(rng)
+    uv = rng.uniform(0, 1, (n, 2)) * [3.0, 1.0]
+    pts = -d * normal + uv @ axes
+    _, ax, half = rectangle_in_plane(pts, normal, d, True)
+    _, _, bare = rectangle_in_plane(pts, normal, d, False)
+    on = pts - (pts @ normal + d)[:, None] * normal
+    local = (on - on.mean(axis=0)) @ ax.T
+    np.testing.assert_allclose(half - bare, 0.5 * sample_spacing(local), rtol=1e-9, atol=1e-12)

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import CleanConfig
 from reflectfilter.spatial.outline import FloatArray as FloatArray
-from reflectfilter.spatial.outline import min_area_axes, sample_spacing
+from reflectfilter.spatial.outline import rectangle_in_plane
 
 
 @dataclass(frozen=True, slots=True)
@@ -147,22 +147,8 @@ class Rectangle:
         extent is widened by half the typical sample spacing along each axis at each side,
         the expected distance from the outermost hit to the true edge.
         """
-        on = plane.project(points)
-        mean = on.mean(axis=0)
-        cov = np.cov((on - mean).T) if on.shape[0] > 1 else np.eye(3)
-        w, v = np.linalg.eigh(cov)
-        major = v[:, int(np.argmax(w))]
-        major = major - (major @ plane.normal) * plane.normal
-        major /= np.linalg.norm(major)
-        minor = np.cross(plane.normal, major)
-        axes = min_area_axes(np.stack([major, minor]), (on - mean) @ np.stack([major, minor]).T)
-        uv = (on - mean) @ axes.T
-        lo, hi = uv.min(axis=0), uv.max(axis=0)
-        if sampled:
-            pad = 0.5 * sample_spacing(uv)
-            lo, hi = lo - pad, hi + pad
-        centre = mean + ((lo + hi) / 2) @ axes
-        return cls(plane, centre, axes, (hi - lo) / 2)
+        centre, axes, half = rectangle_in_plane(points, plane.normal, plane.d, sampled)
+        return cls(plane, centre, axes, half)
 
     def transformed(self, rotation: FloatArray, translation: FloatArray) -> Rectangle:
         """The rectangle moved by the rigid motion x ↦ R x + t."""

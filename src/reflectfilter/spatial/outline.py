@@ -283,3 +283,164 @@ def min_area_axes(axes: FloatArray, uv: FloatArray) -> FloatArray:
     a = np.array([c[best], s[best]]) @ axes
     b = np.array([-s[best], c[best]]) @ axes
     return np.stack([a, b]) if width[best] >= height[best] else np.stack([b, a])
+
+
+def rectangle_in_plane(
+    points: FloatArray, normal: FloatArray, d: float, sampled: bool, k: int = 8
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The centre, axes (major first) and half extents of the minimum-area rectangle around
+    the points' feet on the plane n·x + d = 0; with ``sampled``, widened at each side by half
+    the sample spacing along each axis (:func:`sample_spacing`).
+
+    What :func:`min_area_axes` and :func:`sample_spacing` do on the projected points, in one
+    pass of compiled code: objects are outlined a dozen times a scan, mostly from a few
+    hundred points, where numpy's per-call overhead was 1-2 ms a rectangle. The hull's edge
+    directions are measured in a fixed basis of the plane instead of the points' principal
+    axes (the same rectangle, up to rounding); the principal axes are kept where the points
+    have no area (all on a line).
+
+    >>> p = np.array([[0.0, 0, 5], [2, 0, 5], [2, 1, 5], [0, 1, 5], [1, 0.5, 5]])
+    >>> c, axes, half = rectangle_in_plane(p, np.array([0.0, 0, 1]), -5.0, False)
+    >>> c.round(6).tolist(), np.abs(axes).round(6).tolist(), half.round(6).tolist()
+    ([1.0, 0.5, 5.0], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], [1.0, 0.5])
+    """
+    p = np.ascontiguousarray(points, dtype=np.float64)
+    if p.shape[0] < 2 or not np.isfinite(p).all():
+        return rectangle_in_plane_reference(p, normal, d, sampled, k)
+    out: tuple[FloatArray, FloatArray, FloatArray] = _rectangle_in_plane(
+        p, np.ascontiguousarray(normal, dtype=np.float64), float(d), sampled, k, SPACING_QUERIES
+    )
+    return out
+
+
+def rectangle_in_plane_reference(
+    points: FloatArray, normal: FloatArray, d: float, sampled: bool, k: int = 8
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`rectangle_in_plane` in numpy, from the points' principal axes (also for the
+    degenerate inputs: fewer than two points, or coordinates not finite)."""
+    on = points - (points @ normal + d)[:, None] * normal
+    mean = on.mean(axis=0)
+    cov = np.cov((on - mean).T) if on.shape[0] > 1 else np.eye(3)
+    w, v = np.linalg.eigh(cov)
+    major = v[:, int(np.argmax(w))]
+    major = major - (major @ normal) * normal
+    major /= np.linalg.norm(major)
+    minor = np.cross(normal, major)
+    axes = min_area_axes(np.stack([major, minor]), (on - mean) @ np.stack([major, minor]).T)
+    uv = (on - mean) @ axes.T
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    if sampled:
+        pad = 0.5 * sample_spacing(uv, k)
+        lo, hi = lo - pad, hi + pad
+    centre: FloatArray = mean + ((lo + hi) / 2) @ axes
+    return centre, axes, (hi - lo) / 2
+
+
+@nb.njit(cache=True, nogil=True)
+def _lexicographic(p: FloatArray) -> NDArray[np.int64]:
+    """The order of 2D points by x, then y, then index (:func:`coordinate_order`)."""
+    order = np.argsort(p[:, 0], kind="mergesort")
+    n = order.shape[0]
+    start = 0
+    while start < n:
+        end = start + 1
+        while end < n and p[order[end], 0] == p[order[start], 0]:
+            end += 1
+        for t in range(start + 1, end):  # a run of equal x (short): insertion sort by y
+            j = order[t]
+            s = t - 1
+            while s >= start and p[order[s], 1] > p[j, 1]:
+                order[s + 1] = order[s]
+                s -= 1
+            order[s + 1] = j
+        start = end
+    return order
+
+
+@nb.njit(cache=True, nogil=True)
+def _rectangle_in_plane(
+    points: FloatArray, normal: FloatArray, d: float, sampled: bool, k: int, max_queries: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    n = points.shape[0]
+    on = np.empty((n, 3))
+    mean = np.zeros(3)
+    for i in range(n):
+        s = points[i, 0] * normal[0] + points[i, 1] * normal[1] + points[i, 2] * normal[2] + d
+        for c in range(3):
+            on[i, c] = points[i, c] - s * normal[c]
+            mean[c] += on[i, c]
+    mean /= n
+    # A basis of the plane: the coordinate axis least along the normal, made orthogonal.
+    a = np.zeros(3)
+    a[np.argmin(np.abs(normal))] = 1.0
+    e1 = a - (a @ normal) * normal
+    e1 /= np.sqrt(e1 @ e1)
+    e2 = np.cross(normal, e1)
+    flat = np.empty((n, 2))
+    sxx = syy = sxy = 0.0
+    for i in range(n):
+        q = on[i] - mean
+        flat[i, 0] = q @ e1
+        flat[i, 1] = q @ e2
+        sxx += flat[i, 0] * flat[i, 0]
+        syy += flat[i, 1] * flat[i, 1]
+        sxy += flat[i, 0] * flat[i, 1]
+    # The principal axes in the plane: the fallback where the points have no area.
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    ax = np.array([[np.cos(theta), np.sin(theta)], [-np.sin(theta), np.cos(theta)]])
+    cand = flat
+    if n > 64:
+        cand = flat[_outside_extremes(flat)]
+    hull = cand[_monotone_chain(cand, _lexicographic(cand))]
+    m = hull.shape[0]
+    if n >= 3 and m >= 3:
+        angles = np.empty(m)
+        for e in range(m):
+            nxt = (e + 1) % m
+            angles[e] = np.arctan2(hull[nxt, 1] - hull[e, 1], hull[nxt, 0] - hull[e, 0])
+            angles[e] = angles[e] % (0.5 * np.pi)
+        angles.sort()
+        best, best_area, best_w, best_h = 0.0, np.inf, 0.0, 0.0
+        for e in range(m):
+            co, si = np.cos(angles[e]), np.sin(angles[e])
+            ulo = vlo = np.inf
+            uhi = vhi = -np.inf
+            for t in range(m):
+                u = hull[t, 0] * co + hull[t, 1] * si
+                v = -hull[t, 0] * si + hull[t, 1] * co
+                ulo, uhi = min(ulo, u), max(uhi, u)
+                vlo, vhi = min(vlo, v), max(vhi, v)
+            area = (uhi - ulo) * (vhi - vlo)
+            if area < best_area:
+                best, best_area, best_w, best_h = angles[e], area, uhi - ulo, vhi - vlo
+        co, si = np.cos(best), np.sin(best)
+        if best_w >= best_h:
+            ax = np.array([[co, si], [-si, co]])
+        else:
+            ax = np.array([[-si, co], [co, si]])
+    axes = np.empty((2, 3))
+    for r in range(2):
+        axes[r] = ax[r, 0] * e1 + ax[r, 1] * e2
+    uv = np.empty((n, 2))
+    lo = np.full(2, np.inf)
+    hi = np.full(2, -np.inf)
+    for i in range(n):
+        for r in range(2):
+            uv[i, r] = flat[i, 0] * ax[r, 0] + flat[i, 1] * ax[r, 1]
+            lo[r] = min(lo[r], uv[i, r])
+            hi[r] = max(hi[r], uv[i, r])
+    if sampled and n >= 2:
+        if n <= max_queries:
+            ask = np.arange(n)
+        else:
+            ask = _lexicographic(uv)[:: -(-n // max_queries)].copy()
+        nearest = _nearest_along(uv, min(k, n - 1), ask)
+        for r in range(2):
+            col = nearest[:, r]
+            col = col[np.isfinite(col)]
+            pad = 0.5 * np.median(col) if col.size else 0.0
+            lo[r] -= pad
+            hi[r] += pad
+    mid = 0.5 * (lo + hi)
+    centre = mean + mid[0] * axes[0] + mid[1] * axes[1]
+    return centre, axes, 0.5 * (hi - lo)
