@@ -112,6 +112,24 @@ def test_scores_from_a_hand_made_truth() -> None:
     assert (nothing["objects_found"], nothing["type_right"], nothing["no_object"]) == (0, 0, 1)
 
 
+def test_a_pane_seen_only_through_is_not_asked_for() -> None:
+    """A pane that returned no echo of its own (clear glass hit obliquely) with 80 real points
+    seen through it: nothing places it, so no type is asked of the scene; with 50 echoes of
+    its surface it is asked for, and not finding it counts."""
+    n_real, n_behind = 100, 80
+    cls = np.array([TruthClass.REAL] * n_real + [TruthClass.BEHIND_GLASS] * n_behind, np.uint8)
+    oid = np.array([-1] * n_real + [0] * n_behind, np.int32)
+    pane = TrueObject(0, "glass", "g0", _mirror(0, 3.0).corners, 1.0, 1.0, _mirror(0, 3.0).plane)
+    xyz = np.zeros((cls.size, 3))
+    labels = np.zeros(cls.size, np.uint8)
+    m = score_scene(GroundTruth(cls, xyz, oid, [pane]), labels, xyz, [])
+    assert np.isnan(m["type_right"]) and np.isnan(m["objects_found"])
+    assert m["behind_glass_kept"] == 1.0
+    cls[n_real : n_real + 50] = TruthClass.ON_GLASS
+    m = score_scene(GroundTruth(cls, xyz, oid, [pane]), labels, xyz, [])
+    assert (m["type_right"], m["objects_found"]) == (0.0, 0.0)
+
+
 def test_plane_match_of_pieces_and_of_a_merged_object() -> None:
     true = _mirror(0, 3.0).to_dict()
     assert plane_matches(true, _mirror(0, 3.1).to_dict())

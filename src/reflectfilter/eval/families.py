@@ -33,13 +33,18 @@ from reflectfilter.eval.simulated import truth_labels
 from reflectfilter.prefilter.pipeline import PreFilter
 from reflectfilter.profiles import apply_profile
 from reflectfilter.sim.families import FamilyScene, draw, family_names
-from reflectfilter.sim.truth import GroundTruth
+from reflectfilter.sim.truth import GroundTruth, TruthClass
 
 #: First seed of each split.
 SPLIT_BASE = {"dev": 0, "test": 1_000_000}
-#: A true object counts as observable (its type can be asked for) with this many points of its
-#: own: echoes of its surface, phantoms it made, points seen through it.
+#: A true object counts as observable (its type can be asked for) with this many points that
+#: the sensor returned from it: echoes of its surface and phantoms it made. Points seen
+#: through a pane are not evidence of it: clear glass hit obliquely returns no echo of its own
+#: (its Fresnel reflection goes on specularly), and its real points behind are then simply
+#: kept, which the kept figure scores. Nothing in the scan places such a pane.
 MIN_OBJECT_POINTS = 50
+#: The truth classes of the points an object's observability counts.
+EVIDENCE = (TruthClass.ON_MIRROR, TruthClass.ON_GLASS, TruthClass.PHANTOM)
 
 
 def split_seeds(split: str, n: int) -> list[int]:
@@ -160,8 +165,10 @@ class SceneScore:
 
 
 def observable_objects(truth: GroundTruth) -> list[int]:
-    """Ids of the true objects with at least :data:`MIN_OBJECT_POINTS` points of their own."""
-    counts = np.bincount(truth.object_id[truth.object_id >= 0], minlength=len(truth.objects))
+    """Ids of the true objects with at least :data:`MIN_OBJECT_POINTS` points of their own
+    surface or phantoms (:data:`EVIDENCE`)."""
+    own = (truth.object_id >= 0) & np.isin(truth.cls, np.asarray(EVIDENCE, np.uint8))
+    counts = np.bincount(truth.object_id[own], minlength=len(truth.objects))
     return [o.id for o in truth.objects if counts[o.id] >= MIN_OBJECT_POINTS]
 
 
