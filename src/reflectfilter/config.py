@@ -355,7 +355,8 @@ class BehindConfig(_Section):
     #: 0.796, 0.790.
     miss_factor: float = Field(2.0, ge=1)
     #: Calibrated intensities only: a phantom is the reflection of a room surface and cannot
-    #: be brighter than it; brighter than ``brighter_factor`` × its source is evidence of a
+    #: be brighter than it (behind a mirror: than it seen at the phantom's incidence, where
+    #: that is squarer); brighter than ``brighter_factor`` × its source is evidence of a
     #: real surface.
     brighter_factor: float = Field(1.0, gt=0)
     #: Behind glass (any sensor): a point that lands but is brighter than this times its

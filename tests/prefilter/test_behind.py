@@ -168,6 +168,48 @@ def test_brighter_than_its_source_is_real_with_calibrated_intensities() -> None:
     assert _decide(behind, intensity, kind=ObjectType.MIRROR).intensity.tolist() == [0, 0, 0]
 
 
+def test_behind_a_mirror_the_source_is_carried_to_the_phantoms_incidence() -> None:
+    """A calibrated reflectivity is ρ cos θ. The wall x = -1 behind the sensor (reflectivity
+    100) is seen at q = (-1, 0.9, 0) obliquely, cos θ = 1 / √1.81 = 0.743; the beam that
+    makes the phantom at (11, 0.9, 0) comes from the sensor's image (10, 0, 0) and meets it
+    at cos θ' = 11 / √121.81 = 0.997. So a mirror of R = 0.9 returns 0.81 × 100 × 1.341 =
+    108.6 there: brighter than its source, and still a phantom; 250 is more than any
+    phantom of it can be."""
+    cos_direct, cos_image = 1 / np.sqrt(1.81), 11 / np.sqrt(121.81)
+    phantom = 0.81 * 100.0 * cos_image / cos_direct
+    assert phantom == pytest.approx(108.6, abs=0.05)
+    behind = np.array([[11.0, 0.9, 0.0], [11.0, 0.9, 0.02]])
+    d = _decide(behind, np.array([phantom, 250.0]), sensor=CALIBRATED, kind=ObjectType.MIRROR)
+    assert d.geometry.tolist() == [PHANTOM, PHANTOM]
+    assert d.intensity.tolist() == [0, REAL]
+    # The wall x = 2 ahead at (2, 0.9, 0): cos θ = 2 / √4.81 = 0.912, cos θ' = 8 / √64.81 =
+    # 0.994, so up to 109 × the source's 100.
+    ahead = np.array([[8.0, 0.9, 0.0], [8.0, 0.9, 0.02]])
+    d = _decide(ahead, np.array([105.0, 120.0]), sensor=CALIBRATED, kind=ObjectType.MIRROR)
+    assert d.intensity.tolist() == [0, REAL]
+
+
+def test_behind_a_mirror_a_source_seen_more_squarely_stays_the_bound() -> None:
+    """A side wall y = 2 seen at q = (3, 2, 0): directly cos θ = 2 / √13 = 0.555, via the
+    mirror x = 5 from the sensor's image (10, 0, 0) cos θ' = 2 / √53 = 0.275. Its phantom is
+    dimmer than its source, but the bound stays the source (100): only brighter is real."""
+    g = np.arange(-1.0, 4.0 + 1e-9, 0.02)
+    xx, zz = np.meshgrid(g, np.arange(-1.0, 1.0 + 1e-9, 0.02))
+    side = np.c_[xx.ravel(), np.full(xx.size, 2.0), zz.ravel()]
+    room = np.vstack([ROOM, side])
+    behind = np.array([[7.0, 2.0, 0.0], [7.0, 2.0, 0.02]])
+    d = _decide(
+        behind,
+        np.array([90.0, 110.0]),
+        sensor=CALIBRATED,
+        kind=ObjectType.MIRROR,
+        room=room,
+        room_i=np.full(len(room), 100.0, np.float32),
+    )
+    assert d.geometry.tolist() == [PHANTOM, PHANTOM]
+    assert d.intensity.tolist() == [0, REAL]
+
+
 def test_behind_glass_a_landing_as_bright_as_its_source_is_real() -> None:
     """Raw amplitudes with the range taken out by the sensor's curve a / d² + b: the wall at
     x = 2 measures 100 at 2 m, i.e. 100 / (5270 / 4 + 2020) of a white target. A phantom via

@@ -38,8 +38,10 @@ Each point behind the plane is decided here on its own evidence:
   source's brightness measured directly, ranges taken out (a calibrated reflectivity as it
   is, a raw amplitude by the sensor's curve). Behind glass (R ≤ 0.35) a landing point as
   bright as ``glass_brighter_factor`` × its source is real; behind a mirror (R² ≈ 0.8) only
-  a calibrated one brighter than its source is. On a raw sensor a point behind glass
-  brighter than R² of a white target is real whatever its source
+  a calibrated one brighter than its source is, the source carried to the incidence at which
+  the phantom's beam meets it where that is squarer (:func:`source_at_phantom_incidence`).
+  On a raw sensor a point behind glass brighter than R² of a white target is real whatever
+  its source
   (:func:`~reflectfilter.prefilter.pulse_cues.brighter_than_glass_reflects`). Fails
   where the return matched as the source is not the true one (another surface in the same
   direction) or where the two are seen at very different incidences; a dark real surface
@@ -243,6 +245,52 @@ def brighter_limit(kind: ObjectType, cfg: BehindConfig, sensor: SensorProfile) -
     return None
 
 
+def source_at_phantom_incidence(
+    plane: Plane,
+    origin: FloatArray,
+    q: FloatArray,
+    source: FloatArray,
+    tol: FloatArray,
+    room: FloatArray,
+    cfg: BehindConfig,
+) -> FloatArray:
+    """How bright a phantom of the room at each reflected point ``q`` can be at most, from the
+    brightness ``source`` the sensor measured there directly.
+
+    A calibrated reflectivity takes the range out but not the incidence: a diffuse surface
+    returns ρ cos θ. The direct beam meets the source at ``q`` from the sensor, the one
+    reflected by the plane from the sensor's mirror image ``o'`` (the origin reflected across
+    the plane), so a phantom returns R² ρ cos θ' (R ≤ 1) where the direct view returns
+    ρ cos θ: seen squarely via the mirror and obliquely directly, a phantom is brighter than
+    its source. Where the phantom's beam meets the source more obliquely, the source itself
+    stays the bound: near grazing incidence a normal fitted a degree or two off (to the room
+    points within ``continue_tolerances`` landing tolerances of ``q``,
+    :func:`surface_normals`) moves cos θ' by tens of per cent, and the sensor's own noise
+    and rounding of a faint return too. So does it where the room gives no normal at ``q``.
+
+    >>> plane = Plane(np.array([-1.0, 0, 0]), 5.0)  # x = 5; the sensor's image at x = 10
+    >>> g = np.arange(-1.0, 1.01, 0.05)
+    >>> wall = np.array([[-1.0, y, z] for y in g for z in g])  # a wall x = -1 behind it
+    >>> q = np.array([[-1.0, 0.9, 0.0]])  # seen at cos θ = 0.743 directly, 0.997 via the plane
+    >>> out = source_at_phantom_incidence(plane, np.zeros(3), q, np.array([100.0]),
+    ...                                   np.array([0.1]), wall, BehindConfig())
+    >>> round(float(out[0]), 1)
+    134.1
+    """
+    out = np.array(source, np.float64)
+    if q.shape[0] == 0:
+        return out
+    normal, planar = surface_normals(
+        q, cfg.continue_tolerances * tol, room, cfg.continue_min_points
+    )
+    image = plane.reflect(origin[None, :])[0]
+    cos_direct = np.abs(np.sum(normal * _unit(q - origin), axis=1))
+    cos_image = np.abs(np.sum(normal * _unit(q - image), axis=1))
+    ok = planar & (cos_direct > 1e-3)
+    out[ok] = source[ok] * np.maximum(cos_image[ok] / cos_direct[ok], 1.0)
+    return out
+
+
 def _type_sign(kind: ObjectType) -> float:
     return {ObjectType.MIRROR: 1.0, ObjectType.GLASS: -1.0}.get(kind, 0.0)
 
@@ -397,6 +445,14 @@ def decide_behind(
         known = lands[ask] & (src_gap <= tol[ask]) & np.isfinite(src_i)
         own = range_free(intensity[ask], np.linalg.norm(xyz[ask] - origin, axis=1), sensor)
         source = range_free(src_i, nbr_r[rows, best], sensor)
+        if kind is ObjectType.MIRROR:
+            # Glass's limit leaves room for the incidence (R² ≤ 0.12 against 0.35); a
+            # mirror's phantom returns R² ≥ 0.64 of its source, so there the incidence at
+            # which the phantom's beam meets the source must be taken out.
+            k = np.flatnonzero(known)
+            source[k] = source_at_phantom_incidence(
+                plane, origin, q[ask[k]], source[k], tol[ask[k]], target.points, cfg
+            )
         brighter = known & (own > limit * np.nan_to_num(source, nan=np.inf))
         intensity_cue[ask[brighter]] = REAL
     too_bright = brighter_than_glass_reflects(intensity, xyz, origin, kind, cfg, sensor)
