@@ -160,14 +160,20 @@ def _assemble(
     )
 
 
-def mirror_scene(pose: Pose | None = None, seed: int = 0) -> AnalyticScan:
-    """A 60 × 80 cm mirror 1 cm in front of the room's +x wall, seen from ``pose``."""
+def mirror_scene(
+    pose: Pose | None = None,
+    seed: int = 0,
+    mirror: Rect | None = None,
+    el_deg: tuple[float, float] = (-30.0, 90.0),
+) -> AnalyticScan:
+    """A mirror 1 cm in front of the room's +x wall (default 60 × 80 cm), seen from ``pose``
+    by a sensor whose lines span the elevations ``el_deg``."""
     pose = pose or yaw_pose((0.3, -0.2, 0.8), 15.0)
     rng = np.random.default_rng(seed)
-    dirs_s, beam = grid((-180.0, 178.5), (-30.0, 90.0))
+    dirs_s, beam = grid((-180.0, 178.5), el_deg)
     dirs = dirs_s @ pose.rotation_matrix().T
     o = pose.translation
-    mirror = Rect(
+    mirror = mirror or Rect(
         np.array([ROOM_HI[0] - 0.01, 0.1, 1.0]),
         np.array([0.0, 1.0, 0.0]),
         np.array([0.0, 0.0, 1.0]),

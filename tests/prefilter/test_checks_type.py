@@ -33,6 +33,8 @@ from reflectfilter.prefilter.type_cues import (
     reflection_geometry,
     registered_plane,
 )
+from reflectfilter.prefilter.type_cues import tested_geometry as geometry_of
+from reflectfilter.prefilter.walls import Wall, room_walls
 from reflectfilter.spatial.geometry import Plane, Rectangle
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -308,3 +310,86 @@ def test_the_surface_echo_reading_of_the_intensity_factor() -> None:
     paper = Config().updated(checks={"vote": "majority"})
     res = PreFilter(paper).process(scene.scan)
     assert res.objects and res.objects[0].checks.mean_intensity_factor.vote is Vote.GLASS
+
+
+def _ceiling_mirror() -> tuple[analytic.AnalyticScan, Rectangle, IcpTarget]:
+    """A 0.8 × 0.4 m mirror high on the +x wall (z 1.6–2.0 m, the ceiling at 2.4 m), the
+    sensor 1.6 m before it at 0.6 m, its lines ending at ±52° as a QT64's rings do: the
+    reflected beams climb at 29–41° back over the sensor onto the ceiling above it."""
+    mirror = analytic.Rect(
+        np.array([analytic.ROOM_HI[0] - 0.01, 0.0, 1.8]),
+        np.array([0.0, 1.0, 0.0]),
+        np.array([0.0, 0.0, 1.0]),
+        0.4,
+        0.2,
+    )
+    pose = analytic.yaw_pose((0.9, 0.0, 0.6), 0.0)
+    scene = analytic.mirror_scene(pose, mirror=mirror, el_deg=(-52.0, 52.0))
+    plane = Plane(mirror.normal, -float(mirror.normal @ mirror.centre)).facing(pose.translation)
+    corners = mirror.centre + np.array(
+        [s * 0.4 * mirror.u + t * 0.2 * mirror.v for s, t in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    )
+    target = IcpTarget(scene.scan.xyz, 0.05, scene.label == Label.VALID, 0.5)
+    return scene, Rectangle.from_points(plane, corners), target
+
+
+def test_a_mirror_imaging_the_ceiling_the_sensor_never_saw_fits_the_rooms_planes() -> None:
+    scene, rect, target = _ceiling_mirror()
+    o = scene.scan.origin
+    sources = scene.true_xyz[scene.label == Label.MIRRORED]
+    v = sources - o
+    elevation = np.degrees(np.arctan2(v[:, 2], np.linalg.norm(v[:, :2], axis=1)))
+    # Truth by geometry: every phantom images the ceiling, above the sensor's view.
+    assert sources.shape[0] > 500
+    assert np.allclose(sources[:, 2], analytic.ROOM_HI[2]) and (elevation > 52.5).all()
+    behind = scene.scan.xyz[scene.label == Label.MIRRORED]
+    sight = RoomSight.of(target.points, np.ones(target.points.shape[0], np.float32), o)
+    cfg, sensor = CheckConfig(), SensorProfile()
+    args = (rect, behind, sight, target.nearest_distance, target.register_on_surfaces, cfg, sensor)
+    # Nothing the sensor saw lands or contradicts: the test cannot decide.
+    _, g = geometry_of(*args)
+    assert g.decided < cfg.cue_min_points
+    # The ceiling, measured all around the place it images, holds the image.
+    walls = room_walls(target.points, o, Config(), np.random.default_rng(0))
+    ceiling = [w for w in walls if abs(w.plane.normal[2]) > 0.99 and w.on[:, 2].mean() > 2.0]
+    assert len(ceiling) == 1
+    _, g = geometry_of(*args, lambda: walls)
+    assert g.decided == behind.shape[0] and g.contradicted == 0.0 and g.lands == 1.0
+    # And so in the checks, which fit the planes themselves.
+    geo, _ = reflection_checks(
+        scene.scan, rect, np.flatnonzero(scene.label == Label.MIRRORED), target, Config()
+    )
+    assert geo.vote is Vote.MIRROR and geo.value == 0.0
+
+
+def test_the_rooms_planes_are_not_asked_where_the_sensor_saw_the_image() -> None:
+    """A mirror whose image the sensor saw is tested on what it saw: a surface continuing
+    through glass lands on the room's planes as well as a mirror's image of it."""
+    scene = analytic.mirror_scene()
+    room = scene.label == Label.VALID
+    target = IcpTarget(scene.scan.xyz, 0.05, room, 0.5)
+    r = scene.rect
+    plane = Plane(r.normal, -float(r.normal @ r.centre)).facing(scene.scan.origin)
+    corners = r.centre + np.array(
+        [s * r.half_u * r.u + t * r.half_v * r.v for s, t in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    )
+    rect = Rectangle.from_points(plane, corners)
+    behind = scene.scan.xyz[scene.label == Label.MIRRORED]
+    sight = RoomSight.of(
+        target.points, np.ones(target.points.shape[0], np.float32), scene.scan.origin
+    )
+
+    def never() -> list[Wall]:
+        raise AssertionError("the room's planes were asked")
+
+    _, g = geometry_of(
+        rect,
+        behind,
+        sight,
+        target.nearest_distance,
+        target.register_on_surfaces,
+        CheckConfig(),
+        SensorProfile(),
+        never,
+    )
+    assert g.decided >= CheckConfig().cue_min_points and g.contradicted < 0.05

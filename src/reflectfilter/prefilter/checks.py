@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig, Config, SensorProfile, VoteMode
 from reflectfilter.labels import ObjectType, Vote
-from reflectfilter.prefilter.room import IcpTarget, room_sight
+from reflectfilter.prefilter.room import IcpTarget, room_planes, room_sight
 from reflectfilter.prefilter.type_cues import (
     echo_vote,
     reflection_brightness,
@@ -393,7 +393,14 @@ def reflection_checks(
     sight = room_sight(scan, target)
     xyz = scan.xyz[idx]
     r, g = tested_geometry(
-        rect, xyz, sight, target.nearest_distance, target.register_on_surfaces, c, cfg.sensor
+        rect,
+        xyz,
+        sight,
+        target.nearest_distance,
+        target.register_on_surfaces,
+        c,
+        cfg.sensor,
+        lambda: room_planes(scan, target, cfg),
     )
     if g.decided < c.cue_min_points:
         geo: CheckResult = GeometryResult(None, Vote.ABSTAIN, 0.0, g.lands, g.decided, g.n)

@@ -58,28 +58,12 @@ from reflectfilter.prefilter.checks import (
 )
 from reflectfilter.prefilter.decision import BehindRule, behind_rule
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
-from reflectfilter.prefilter.room import IcpTarget
+from reflectfilter.prefilter.room import IcpTarget, room_planes
+from reflectfilter.prefilter.walls import MIN_WALL_SAMPLES, Wall, room_walls
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.outline import even_sample
 from reflectfilter.spatial.voxels import voxel_centroids
 
-#: A box room has six faces; two more planes cover an inner wall or the largest furniture.
-MAX_WALLS = 8
-#: Room points the RANSAC scores (every k-th voxel centroid): a wall of a few square metres
-#: still holds hundreds of them, and the scores of every hypothesis stay one small matrix.
-SAMPLE_POINTS = 2000
-#: Plane hypotheses drawn once; the walls are taken from them largest first.
-HYPOTHESES = 128
-#: Sample triples are drawn within one cell of this edge (m): three points so close mostly
-#: lie on one surface (but at the room's edges), and far enough apart that range noise of a
-#: few centimetres tilts their normal by a few degrees only (the refit on the inliers then
-#: places the wall).
-TRIPLE_CELL = 1.0
-#: A triple spanning less than this area (m²) gives no normal worth scoring.
-MIN_TRIPLE_AREA = 0.01
-#: A plane holding fewer sample points is a piece of furniture or a sliver of wall, too
-#: small to hold a mirror with its wall all around it.
-MIN_WALL_SAMPLES = 30
 #: A region must lie this far (m), or one beam spacing at its range if more, inside its
 #: wall's measured extent: a doorway's region reaches down to the floor line (the rays to
 #: the floor just behind the wall cross its plane a few centimetres above it, ``grow_depth``
@@ -89,9 +73,6 @@ ENCLOSED_BY = 0.15
 #: The wall around a region (m) its plane is fitted again on: wide enough for hundreds of
 #: the room's points at any range, narrow enough that the wall is flat there.
 WALL_AROUND = 1.0
-#: Cells (m) in which a wall's solid and open area are counted: about the spacing of the
-#: room sample on a wall a few metres away, so that a solid wall fills its cells.
-AREA_CELL = 0.2
 #: A mirror's frame, if any, lies within this distance (m) of the region seen through it.
 FRAME_WIDTH = 0.1
 #: Points behind a wall taken into a region's tests (every k-th beyond): its shape and its
@@ -133,6 +114,14 @@ class RoomContext:
             return self._built[0].points
         return voxel_centroids(self.cands.scan.xyz, self.cfg.checks.icp_target_voxel, self.room)
 
+    def walls(self) -> list[Wall]:
+        """The room's largest planes (:func:`walls.room_walls`), the type checks' own where
+        Algorithm 2 built the target (the same points, origin and seed)."""
+        if self._built is not None:
+            return room_planes(self.cands.scan, self._built[0], self.cfg)
+        origin = self.cands.scan.origin
+        return room_walls(self.points, origin, self.cfg, np.random.default_rng(self.cfg.seed))
+
     def built(self) -> tuple[IcpTarget, BehindRule]:
         if self._built is None:
             c = self.cfg.checks
@@ -151,7 +140,7 @@ def find_echoless_mirrors(
     cands, cfg = context.cands, context.cfg
     xyz, origin = cands.scan.xyz, cands.scan.origin
     obj = cfg.objects
-    walls = room_walls(context.points, origin, cfg, np.random.default_rng(cfg.seed))
+    walls = context.walls()
     out: list[DetectedObject] = []
     pool = np.flatnonzero(cands.claimable & ~claimed)
     for wall in walls:
@@ -289,124 +278,3 @@ def enclosed(region: Rectangle, extent: Rectangle, margin: float) -> bool:
     signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
     ring = region.centre + (signs * (region.half + margin)) @ region.axes
     return bool(extent.contains(ring).all())
-
-
-class Wall:
-    """A plane of the room, facing the sensor, and the sample points on it; its measured
-    extent (the rectangle of those points) is computed when first asked for."""
-
-    def __init__(
-        self, plane: Plane, on: FloatArray, sample: FloatArray, room: FloatArray, band: float
-    ) -> None:
-        self.plane = plane
-        self.on = on  #: the sample points on the plane
-        self.sample = sample  #: the room sample it was fitted in
-        self.room = room  #: every room point, for the extent
-        self.band = band  #: how near the plane a point is on it
-
-    @functools.cached_property
-    def outline(self) -> Rectangle:
-        """The rectangle of its sample points: where its plane is a measured wall."""
-        return Rectangle.from_points(self.plane, self.on, sampled=True)
-
-    @functools.cached_property
-    def extent(self) -> Rectangle:
-        """The outline's rectangle bounding every room point on the plane: the sample's
-        ends lie up to a sample spacing short of the wall's."""
-        out = self.outline
-        on = self.room[np.abs(self.plane.signed_distance(self.room)) <= self.band]
-        uv = (on - out.centre) @ out.axes.T
-        lo, hi = uv.min(axis=0), uv.max(axis=0)
-        return Rectangle(
-            self.plane, out.centre + ((lo + hi) / 2) @ out.axes, out.axes, (hi - lo) / 2
-        )
-
-    def opaque(self, depth: float, origin: FloatArray) -> bool:
-        """Whether the wall bounds the room: less of its plane is seen through than is
-        solid. Counted in cells of :data:`AREA_CELL` on the plane: those the rays to the
-        room sample more than ``depth`` behind it cross, anywhere, against those its own
-        points hold.
-
-        A wall of the room hides what lies beyond it but where it is open (a doorway and a
-        mirror are small parts of a wall). A plane through which more is seen than lies on
-        it is no wall but a cut through the room (the strips where it crosses the room's
-        own surfaces, furniture fronts that happen to line up); and a room is often nearly
-        symmetric about such a cut, so that what lies beyond it reflects onto the room.
-        """
-        behind = self.sample[self.plane.signed_distance(self.sample) < -depth]
-        if behind.shape[0] == 0:
-            return True
-        crossings = self.plane.ray_crossings(origin, behind)
-        return _cells(self.outline, crossings) <= _cells(self.outline, self.on)
-
-
-def _cells(rect: Rectangle, points: FloatArray) -> int:
-    """The number of :data:`AREA_CELL` cells of the rectangle's plane that hold points."""
-    if points.shape[0] == 0:
-        return 0
-    uv = np.floor((points - rect.centre) @ rect.axes.T / AREA_CELL).astype(np.int64)
-    return int(np.unique((uv[:, 0] << 32) + uv[:, 1]).size)
-
-
-def room_walls(
-    points: FloatArray, origin: FloatArray, cfg: Config, rng: np.random.Generator
-) -> list[Wall]:
-    """The largest planes of the room ``points``, largest first, each facing ``origin``.
-
-    A point within ``clean.plane_distance`` of a plane is on it; each point belongs to one
-    plane at most.
-    """
-    n = points.shape[0]
-    if n < MIN_WALL_SAMPLES:
-        return []
-    sample = np.ascontiguousarray(points[even_sample(points, SAMPLE_POINTS)])
-    band = cfg.clean.plane_distance
-    close = _hypotheses(sample, rng, band)
-    if close is None:
-        return []
-    free = np.ones(sample.shape[0], np.bool_)
-    score = np.count_nonzero(close, axis=0)
-    walls: list[Wall] = []
-    while len(walls) < MAX_WALLS:
-        best = int(np.argmax(score))
-        if score[best] < MIN_WALL_SAMPLES:
-            break
-        plane = Plane.fit(sample[free & close[:, best]]).facing(origin)
-        on = free & (np.abs(plane.signed_distance(sample)) <= band)
-        free &= ~on
-        score -= np.count_nonzero(close[on], axis=0)  # a point belongs to one wall
-        score[best] = 0
-        if int(on.sum()) >= MIN_WALL_SAMPLES:
-            walls.append(Wall(plane, sample[on], sample, points, band))
-    return walls
-
-
-def _hypotheses(
-    sample: FloatArray, rng: np.random.Generator, band: float
-) -> NDArray[np.bool_] | None:
-    """Per sample point and plane hypothesis, whether the point lies within ``band`` of it.
-
-    Each hypothesis is the plane of three sample points of one :data:`TRIPLE_CELL` cell,
-    the first drawn over all points (so a plane is drawn as often as it holds points).
-    """
-    m = sample.shape[0]
-    cell = np.floor((sample - sample.min(axis=0)) / TRIPLE_CELL).astype(np.int64)
-    key = (cell[:, 0] << 42) | (cell[:, 1] << 21) | cell[:, 2]
-    order = np.argsort(key, kind="stable")
-    _, starts, counts = np.unique(key[order], return_index=True, return_counts=True)
-    cell_of = np.empty(m, np.int64)
-    cell_of[order] = np.repeat(np.arange(starts.size), counts)
-    first = rng.integers(0, m, HYPOTHESES)
-    c = cell_of[first]
-    second = order[starts[c] + rng.integers(0, counts[c])]
-    third = order[starts[c] + rng.integers(0, counts[c])]
-    a = sample[first]
-    normals = np.cross(sample[second] - a, sample[third] - a)
-    length = np.linalg.norm(normals, axis=1)
-    good = length >= 2.0 * MIN_TRIPLE_AREA
-    if not good.any():
-        return None
-    normals = normals[good] / length[good, None]
-    offsets = -np.einsum("ij,ij->i", normals, a[good])
-    out: NDArray[np.bool_] = np.abs(sample @ normals.T + offsets) <= band
-    return out

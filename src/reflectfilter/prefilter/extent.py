@@ -53,12 +53,15 @@ def refine_on_surfaces(
     The phantoms ``deep`` behind the plane (more than ``objects.grow_depth``) whose
     reflection lands on the room are registered onto the room's surfaces; T ∘ reflection is
     the reflection across the measured plane. Kept only when it stays within the refinement
-    limits of the plane it started from.
+    limits of the plane it started from, and measured only from as many landing phantoms as
+    the reflection tests need (``checks.cue_min_points``): a mirror that images mostly what
+    the sensor did not see (the ceiling above a QT64) lands a few dozen, bunched on one
+    surface, whose noise turns the plane more than its echoes' fit is off.
     """
     c = cfg.checks
     image = plane.reflect(deep)
     image = image[target.nearest_distance(image, c.icp_inlier_distance) <= c.icp_inlier_distance]
-    if image.shape[0] < c.icp_min_points:
+    if image.shape[0] < c.cue_min_points:
         return plane
     t = target.register_on_surfaces(image, 2 * c.icp_inlier_distance, c.icp_max_iterations)
     return plane if t is None else _measured_plane(plane, t, centre, cfg)

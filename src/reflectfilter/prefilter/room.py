@@ -15,7 +15,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from reflectfilter.config import Config
 from reflectfilter.prefilter.type_cues import RoomSight
+from reflectfilter.prefilter.walls import Wall, room_walls
 from reflectfilter.scan import ScanTuple
 from reflectfilter.spatial.cells import in_box
 from reflectfilter.spatial.geometry import FloatArray
@@ -47,6 +49,8 @@ class IcpTarget:
         self.voxel = voxel
         #: The room's returns by direction, built on first use for the scan they belong to.
         self.sight: tuple[int, RoomSight] | None = None
+        #: The room's largest planes, built on first use for the scan they belong to.
+        self.walls: tuple[int, list[Wall]] | None = None
         self.points: FloatArray = voxel_centroids(points, voxel, select)
         # The questions asked of the room are bounded ("is a valid point this close?"): the
         # grid answers them without a k-d tree's long walk for points far from the room.
@@ -167,3 +171,12 @@ def room_sight(scan: ScanTuple, target: IcpTarget) -> RoomSight:
         sight = RoomSight.of(scan.xyz[sel], scan.intensity[sel], scan.origin)
         target.sight = (id(scan), sight)
     return target.sight[1]
+
+
+def room_planes(scan: ScanTuple, target: IcpTarget, cfg: Config) -> list[Wall]:
+    """The room's largest planes (walls, floor, ceiling) fitted on the target's points, seen
+    from the scan's origin; once per scan."""
+    if target.walls is None or target.walls[0] != id(scan):
+        rng = np.random.default_rng(cfg.seed)
+        target.walls = (id(scan), room_walls(target.points, scan.origin, cfg, rng))
+    return target.walls[1]

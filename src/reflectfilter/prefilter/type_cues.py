@@ -34,7 +34,7 @@ the plane. What the scan shows about ``q`` is evidence:
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,10 +42,13 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig, SensorProfile
 from reflectfilter.labels import Vote
+from reflectfilter.prefilter.walls import Wall, on_walls
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.outline import even_sample
 from reflectfilter.spatial.sight import DirectionGrid, unit_rays
 
+#: The room's largest planes, asked for only when a reflected point needs them.
+Walls = Callable[[], Sequence[Wall]]
 #: A point-to-plane registration onto the room: ``(points, max_distance, iterations)`` → the
 #: 4×4 T (room ← points), or None if it did not converge.
 Register = Callable[[FloatArray, float, int], "FloatArray | None"]
@@ -126,12 +129,18 @@ def reflect_and_look(
     cfg: CheckConfig,
     sensor: SensorProfile,
     landing: FloatArray | None = None,
+    walls: Walls | None = None,
 ) -> ReflectedPoints:
     """Reflect ``behind`` across ``plane`` and test each reflected point against the room.
 
     ``nearest_distance(points, upper)``: the distance to the nearest valid point, exact up to
     ``upper``. ``landing``: those distances of the reflected points, if the caller has asked
-    them already, exact up to at least ``miss_factor`` × the landing tolerance.
+    them already, exact up to at least ``miss_factor`` × the landing tolerance. ``walls``:
+    the room's largest planes (asked only if needed); a reflected point where the sensor
+    did not look at all lands when it lies on one of them, inside its measured extent: a
+    mirror's image fits the room it mirrors also where the sensor's view ends (a mirror high
+    on a wall images the ceiling above a lidar whose rings end at ±52°, which it measured
+    all around that place).
     """
     q = plane.reflect(behind)
     step = sensor.beam_step
@@ -144,6 +153,10 @@ def reflect_and_look(
         landing = nearest_distance(q, bound)
     lands = landing <= tol
     seen = np.isfinite(nearest)
+    if walls is not None:
+        unseen = np.flatnonzero(~seen & ~lands)
+        if unseen.size:
+            lands[unseen] = on_walls(q[unseen], tol[unseen], walls())
     free = seen & (rng < nearest - tol)
     hidden = seen & (rng > farthest + bound) & ~(landing <= bound)
     # Hidden from the sensor is not yet hidden from the plane: the reflected ray may pass
@@ -281,16 +294,31 @@ def tested_geometry(
     register: Register,
     cfg: CheckConfig,
     sensor: SensorProfile,
+    walls: Walls | None = None,
 ) -> tuple[ReflectedPoints, GeometryFigures]:
     """:func:`reflection_geometry` on the fitted plane, or on the plane the reflected points
     measure (:func:`registered_plane`) where that contradicts less and the fitted one leaves
     the test undecided or voting glass with at most ``cue_plane_contradicted`` contradicted,
     on an object no wider than ``cue_plane_max_extent`` on its smaller side: a small
     mirror's few echoes tilt the fitted plane by degrees, and its image then misses the
-    room."""
+    room.
+
+    ``walls``: the room's largest planes, asked only where the sensor saw too little of the
+    image to decide the test (fewer than ``cue_min_points`` points landing or contradicted):
+    then the reflected points where it did not look at all land on those planes
+    (:func:`reflect_and_look`). Only then: a surface that continues through glass lands on
+    them as well as a mirror's image of it (the ceiling beyond a partition is at the
+    ceiling's height, as the ceiling's image in a wall mirror), and where the sensor saw
+    enough of the image, what it saw decides."""
     r = reflect_and_look(rect.plane, behind, sight, nearest_distance, cfg, sensor)
     g = reflection_geometry(r)
     enough = g.decided >= cfg.cue_min_points
+    if not enough and walls is not None:
+        r = reflect_and_look(rect.plane, behind, sight, nearest_distance, cfg, sensor, walls=walls)
+        g = reflection_geometry(r)
+        enough = g.decided >= cfg.cue_min_points
+    else:
+        walls = None
     if (
         not cfg.cue_registered_plane
         or min(rect.width, rect.height) > cfg.cue_plane_max_extent
@@ -302,7 +330,7 @@ def tested_geometry(
     plane = registered_plane(rect.plane, rect.centre, behind, register, cfg)
     if plane is None:
         return r, g
-    r2 = reflect_and_look(plane, behind, sight, nearest_distance, cfg, sensor)
+    r2 = reflect_and_look(plane, behind, sight, nearest_distance, cfg, sensor, walls=walls)
     g2 = reflection_geometry(r2)
     if g2.decided >= cfg.cue_min_points and (not enough or g2.contradicted < g.contradicted):
         return r2, g2
