@@ -393,3 +393,38 @@ def test_the_rooms_planes_are_not_asked_where_the_sensor_saw_the_image() -> None
         never,
     )
     assert g.decided >= CheckConfig().cue_min_points and g.contradicted < 0.05
+
+
+def test_a_mirror_imaging_another_mirror_is_tested_where_the_second_reflection_puts_it() -> None:
+    """The sensor at the origin, a mirror A on x = 2 and a mirror B on the wall y = 2
+    (x in [-1, 1], z in [-0.5, 0.5]); the room's wall x = -4 behind the sensor. A beam to
+    (2, 1, 0) on A goes on to (0, 2, 0) on B and from there to (-4, 0, 0) on the wall: a
+    path of 4 √5, so the phantom lies at (8, 4, 0). Reflected across A alone it is
+    (-4, 4, 0), behind the wall y = 2 the sensor saw: contradicted. Reflected across B as
+    well, it is the wall point it images."""
+    origin = np.zeros(3)
+    a = Plane(np.array([-1.0, 0.0, 0.0]), 2.0)
+    b = Rectangle(
+        Plane(np.array([0.0, -1.0, 0.0]), 2.0),
+        np.array([0.0, 2.0, 0.0]),
+        np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]),
+        np.array([1.0, 0.5]),
+    )
+    back = _wall(-4.0, (-3.0, 3.0), (-1.0, 1.0), 0.05)
+    g = np.arange(-4.0, 4.0, 0.05)
+    side = np.array([[x, 2.0, z] for x in g for z in np.arange(-1.0, 1.0, 0.05)])
+    side = side[~((np.abs(side[:, 0]) <= 1.0) & (np.abs(side[:, 2]) <= 0.5))]  # B's place
+    room = np.vstack([back, side])
+    # Sources on the wall x = -4 near (-4, 0, 0); each one's phantom: A(B(source)).
+    ys, zs = np.meshgrid(np.linspace(-0.3, 0.3, 7), np.linspace(-0.2, 0.2, 5))
+    sources = np.c_[np.full(ys.size, -4.0), ys.ravel(), zs.ravel()]
+    behind = a.reflect(b.plane.reflect(sources))
+    assert np.allclose(behind[(ys.ravel() == 0) & (zs.ravel() == 0)], [[8.0, 4.0, 0.0]])
+    sight = RoomSight.of(room, np.ones(len(room), np.float32), origin)
+    target = IcpTarget(room, 0.02)
+    cfg, sensor = CheckConfig(), SensorProfile()
+    once = reflect_and_look(a, behind, sight, target.nearest_distance, cfg, sensor)
+    assert not once.lands.any() and once.hidden.all()
+    twice = reflect_and_look(a, behind, sight, target.nearest_distance, cfg, sensor, mirrors=[b])
+    assert np.allclose(twice.q, sources)
+    assert twice.lands.all() and not (twice.free | twice.hidden).any()

@@ -12,6 +12,7 @@ out.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -356,14 +357,16 @@ def analyze_object_type(
     behind_idx: NDArray[np.intp],
     target: IcpTarget,
     cfg: Config,
+    mirrors: Sequence[Rectangle] = (),
 ) -> TypeChecks:
-    """Algorithm 3: the checks of the points on the object and behind it, and their vote."""
+    """Algorithm 3: the checks of the points on the object and behind it, and their vote.
+    ``mirrors``: the mirrors found before, which may reflect its image once more."""
     c = cfg.checks
     mif = mean_intensity_factor(scan.intensity[on_idx], scan.intensity[behind_idx], c)
     if c.vote is VoteMode.WEIGHTED and c.echo_reading:
         mif = surface_echo_reading(mif, c, cfg.sensor)
     var = intensity_variation(scan.intensity[behind_idx], c)
-    geo, bright = reflection_checks(scan, rect, behind_idx, target, cfg)
+    geo, bright = reflection_checks(scan, rect, behind_idx, target, cfg, mirrors)
     weights = check_weights(c)
     trans = TransformationResult(None, Vote.ABSTAIN)  # not run
     if weights[1] > 0:
@@ -383,8 +386,10 @@ def reflection_checks(
     behind_idx: NDArray[np.intp],
     target: IcpTarget,
     cfg: Config,
+    mirrors: Sequence[Rectangle] = (),
 ) -> tuple[CheckResult, CheckResult]:
-    """The reflection geometry and brightness tests (:mod:`type_cues`) and their votes."""
+    """The reflection geometry and brightness tests (:mod:`type_cues`) and their votes;
+    ``mirrors``: the mirrors found before."""
     c = cfg.checks
     if behind_idx.size < c.cue_min_points or target.n_points < c.icp_min_points:
         return _abstain(), _abstain()
@@ -401,6 +406,7 @@ def reflection_checks(
         c,
         cfg.sensor,
         lambda: room_planes(scan, target, cfg),
+        mirrors,
     )
     if g.decided < c.cue_min_points:
         geo: CheckResult = GeometryResult(None, Vote.ABSTAIN, 0.0, g.lands, g.decided, g.n)

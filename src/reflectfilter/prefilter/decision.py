@@ -342,8 +342,9 @@ class PerPointRule:
                 # The cheaper sample first: a mirror's decision has no type test to run.
                 if screen.real_as(ObjectType.MIRROR) and screen.real_as(ObjectType.GLASS):
                     continue
+                mirrors = [o.rectangle for o in (*found, *out) if o.type is ObjectType.MIRROR]
                 checks = analyze_object_type(
-                    scan, rect, split.surface, split.behind_measured, self.target, cfg
+                    scan, rect, split.surface, split.behind_measured, self.target, cfg, mirrors
                 )
                 if checks.type is ObjectType.UNRESOLVED or screen.real_as(checks.type):
                     continue

@@ -152,7 +152,8 @@ def find_echoless_mirrors(
             inside = wall.outline.contains(crossings)
             if int(inside.sum()) < obj.n_object:
                 break
-            mirror = _mirror_on(context, wall, deep[inside], crossings[inside], pool)
+            mirrors = [o.rectangle for o in (*found, *out) if o.type is ObjectType.MIRROR]
+            mirror = _mirror_on(context, wall, deep[inside], crossings[inside], pool, mirrors)
             if mirror is None:
                 break
             claimed[mirror.surface] = True
@@ -168,8 +169,10 @@ def _mirror_on(
     deep: NDArray[np.intp],
     crossings: FloatArray,
     pool: NDArray[np.intp],
+    mirrors: list[Rectangle],
 ) -> DetectedObject | None:
-    """The largest region of ``crossings`` on ``wall`` that is a mirror (module text, 2–5)."""
+    """The largest region of ``crossings`` on ``wall`` that is a mirror (module text, 2–5);
+    ``mirrors``: those found before, which may reflect its image once more."""
     cands, cfg = context.cands, context.cfg
     scan, obj = cands.scan, cfg.objects
     origin = scan.origin
@@ -207,14 +210,16 @@ def _mirror_on(
         if transmits(cands.pulse[split.behind]):
             continue
         # The reflection geometry first: it decides most regions, without a registration.
-        geo, _ = reflection_checks(scan, rect, split.behind_measured, target, cfg)
+        geo, _ = reflection_checks(scan, rect, split.behind_measured, target, cfg, mirrors)
         if not (
             isinstance(geo, GeometryResult)
             and geo.vote is Vote.MIRROR
             and geo.lands >= MIN_LANDING_SHARE
         ):
             continue
-        checks = analyze_object_type(scan, rect, split.surface, split.behind_measured, target, cfg)
+        checks = analyze_object_type(
+            scan, rect, split.surface, split.behind_measured, target, cfg, mirrors
+        )
         if checks.type is not ObjectType.MIRROR:
             continue
         phantom = rule.decide(rect, split.surface, split.behind, ObjectType.MIRROR)

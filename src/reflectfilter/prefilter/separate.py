@@ -69,8 +69,9 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
             split = Split(rect, scan, pool, measured, cfg.clean)
             if not affected[split.behind].any():
                 continue
+            mirrors = [o.rectangle for o in found if o.type is ObjectType.MIRROR]
             checks = analyze_object_type(
-                scan, rect, split.surface, split.behind_measured, target, cfg
+                scan, rect, split.surface, split.behind_measured, target, cfg, mirrors
             )
             if rule.grows(checks.type):
                 seeds = xyz[surface[cand.inliers]]

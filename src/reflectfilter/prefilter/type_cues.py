@@ -130,6 +130,7 @@ def reflect_and_look(
     sensor: SensorProfile,
     landing: FloatArray | None = None,
     walls: Walls | None = None,
+    mirrors: Sequence[Rectangle] = (),
 ) -> ReflectedPoints:
     """Reflect ``behind`` across ``plane`` and test each reflected point against the room.
 
@@ -140,9 +141,16 @@ def reflect_and_look(
     did not look at all lands when it lies on one of them, inside its measured extent: a
     mirror's image fits the room it mirrors also where the sensor's view ends (a mirror high
     on a wall images the ceiling above a lidar whose rings end at ±52°, which it measured
-    all around that place).
+    all around that place). ``mirrors``: mirrors found before; a reflected ray that meets
+    one of them inside its rectangle is reflected again there, and its point is tested
+    where that second reflection puts it (a mirror that images another images what that
+    one images; the sensor's returns where it looked at the other are phantoms, no free
+    space).
     """
     q = plane.reflect(behind)
+    start = plane.ray_crossings(sight.origin, behind)
+    if mirrors and landing is None:
+        q, start = reflect_again(q, start, mirrors)
     step = sensor.beam_step
     rng, nearest, farthest, src, gap = sight.summary(
         q, cfg.sight_spacings * step, cfg.sight_neighbours
@@ -164,10 +172,43 @@ def reflect_and_look(
     # that stands before the sensor). It counts when the ray from the plane crosses it.
     h = np.flatnonzero(hidden)
     if h.size:
-        c = plane.ray_crossings(sight.origin, behind[h])
-        hidden[h] = crosses_seen_surface(c, q[h], sight, cfg, sensor)
+        hidden[h] = crosses_seen_surface(start[h], q[h], sight, cfg, sensor)
     source = np.where(gap <= tol, src, -1).astype(np.int64)
     return ReflectedPoints(q, rng, tol, lands, free, hidden, source)
+
+
+def reflect_again(
+    q: FloatArray, start: FloatArray, mirrors: Sequence[Rectangle]
+) -> tuple[FloatArray, FloatArray]:
+    """The reflected points ``q`` (reached from ``start``, on the first plane) where a second
+    mirror puts them: a segment from ``start`` to ``q`` that crosses one of ``mirrors`` from
+    its front, inside its rectangle, goes on from the crossing reflected across its plane.
+    Returned with the start of each point's last leg. One more reflection only: a third
+    carries R³ of the light and is rare.
+
+    >>> m = Rectangle(Plane(np.array([0.0, -1, 0]), 3.0), np.array([0.0, 3, 1]),
+    ...               np.array([[1.0, 0, 0], [0, 0, 1]]), np.array([1.0, 1.0]))  # y = 3
+    >>> q, start = reflect_again(np.array([[0.0, 4, 1], [5.0, 4, 1]]),
+    ...                          np.array([[0.0, 1, 1], [5.0, 1, 1]]), [m])
+    >>> q.tolist(), start.tolist()  # the first crosses the mirror at y = 3, the second beside it
+    ([[0.0, 2.0, 1.0], [5.0, 4.0, 1.0]], [[0.0, 3.0, 1.0], [5.0, 1.0, 1.0]])
+    """
+    q, start = q.copy(), start.copy()
+    done = np.zeros(q.shape[0], np.bool_)
+    for m in mirrors:  # a few found mirrors: all points at once on each
+        d_start = m.plane.signed_distance(start)
+        d_end = m.plane.signed_distance(q)
+        cross = np.flatnonzero(~done & (d_start > 0) & (d_end < 0))
+        if cross.size == 0:
+            continue
+        f = d_start[cross] / (d_start[cross] - d_end[cross])
+        at = start[cross] + f[:, None] * (q[cross] - start[cross])
+        inside = m.contains(m.plane.project(at))
+        k = cross[inside]
+        q[k] = m.plane.reflect(q[k])
+        start[k] = at[inside]
+        done[k] = True
+    return q, start
 
 
 def crosses_seen_surface(
@@ -295,13 +336,14 @@ def tested_geometry(
     cfg: CheckConfig,
     sensor: SensorProfile,
     walls: Walls | None = None,
+    mirrors: Sequence[Rectangle] = (),
 ) -> tuple[ReflectedPoints, GeometryFigures]:
     """:func:`reflection_geometry` on the fitted plane, or on the plane the reflected points
     measure (:func:`registered_plane`) where that contradicts less and the fitted one leaves
     the test undecided or voting glass with at most ``cue_plane_contradicted`` contradicted,
     on an object no wider than ``cue_plane_max_extent`` on its smaller side: a small
     mirror's few echoes tilt the fitted plane by degrees, and its image then misses the
-    room.
+    room. ``mirrors``: the mirrors found before (:func:`reflect_and_look`).
 
     ``walls``: the room's largest planes, asked only where the sensor saw too little of the
     image to decide the test (fewer than ``cue_min_points`` points landing or contradicted):
@@ -310,11 +352,13 @@ def tested_geometry(
     them as well as a mirror's image of it (the ceiling beyond a partition is at the
     ceiling's height, as the ceiling's image in a wall mirror), and where the sensor saw
     enough of the image, what it saw decides."""
-    r = reflect_and_look(rect.plane, behind, sight, nearest_distance, cfg, sensor)
+    r = reflect_and_look(rect.plane, behind, sight, nearest_distance, cfg, sensor, mirrors=mirrors)
     g = reflection_geometry(r)
     enough = g.decided >= cfg.cue_min_points
     if not enough and walls is not None:
-        r = reflect_and_look(rect.plane, behind, sight, nearest_distance, cfg, sensor, walls=walls)
+        r = reflect_and_look(
+            rect.plane, behind, sight, nearest_distance, cfg, sensor, walls=walls, mirrors=mirrors
+        )
         g = reflection_geometry(r)
         enough = g.decided >= cfg.cue_min_points
     else:
@@ -330,7 +374,9 @@ def tested_geometry(
     plane = registered_plane(rect.plane, rect.centre, behind, register, cfg)
     if plane is None:
         return r, g
-    r2 = reflect_and_look(plane, behind, sight, nearest_distance, cfg, sensor, walls=walls)
+    r2 = reflect_and_look(
+        plane, behind, sight, nearest_distance, cfg, sensor, walls=walls, mirrors=mirrors
+    )
     g2 = reflection_geometry(r2)
     if g2.decided >= cfg.cue_min_points and (not enough or g2.contradicted < g.contradicted):
         return r2, g2
