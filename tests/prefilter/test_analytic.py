@@ -256,3 +256,26 @@ def test_paper_rule_on_the_mirror() -> None:
         res.labels == Label.MIRRORED, scene.label == Label.MIRRORED
     )
     assert recall >= 0.95 and precision >= 0.95, (recall, precision)
+
+
+def test_a_mirror_leaning_on_its_wall_leaves_the_wall_beside_it_valid() -> None:
+    """A 0.6 × 1 m mirror leaning on the +x wall, its foot on the floor 0.2 m off the wall
+    (tilted back by asin 0.2 = 11.5°). Beside it, its plane continued passes up to 0.2 m
+    before the wall's foot and the floor there, which lie behind the plane and reflect onto
+    themselves continued; no phantom lies there (what stands before the mirror's foot is the
+    floor, whose image falls below it). Every phantom is found, no real point is labelled
+    mirrored, and the mirror keeps its size."""
+    t = np.arcsin(0.2)
+    v = np.array([np.sin(t), 0.0, np.cos(t)])  # up the mirror, towards the wall
+    n = np.array([-np.cos(t), 0.0, np.sin(t)])  # its face, towards the room and up
+    foot = np.array([analytic.ROOM_HI[0] - 0.2, 0.1, 0.0])
+    mirror = analytic.Rect(foot + 0.5 * v + 0.003 * n, np.array([0.0, 1.0, 0.0]), v, 0.3, 0.5)
+    scene = analytic.mirror_scene(mirror=mirror)
+    res = PreFilter().process(scene.scan)
+    assert [o.type for o in res.objects] == [ObjectType.MIRROR]
+    rect = res.objects[0].rectangle
+    assert sorted([rect.width, rect.height]) == pytest.approx([0.6, 1.0], abs=0.1)
+    recall, precision = _recall_precision(
+        res.labels == Label.MIRRORED, scene.label == Label.MIRRORED
+    )
+    assert recall > 0.99 and precision == 1.0

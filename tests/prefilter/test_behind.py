@@ -210,6 +210,31 @@ def test_behind_a_mirror_a_source_seen_more_squarely_stays_the_bound() -> None:
     assert d.intensity.tolist() == [0, REAL]
 
 
+def test_behind_a_mirror_the_room_beside_it_is_real_though_it_lands() -> None:
+    """Two points whose reflections land on the wall x = 2 (by hand: x = 8 reflects to 2);
+    the second is inside the room, before the wall the mirror stands against (as the foot of
+    the wall beside a leaning mirror is): no image, real."""
+    behind = np.array([[8.0, 0.1, 0.0], [8.0, -0.2, 0.1]])
+    beside = np.array([False, True])
+    d = decide_behind(
+        PLANE,
+        ORIGIN,
+        behind,
+        np.full(2, 10.0, np.float32),
+        np.arange(2),
+        IcpTarget(ROOM, 0.01),
+        SightLines(ROOM, ROOM_I, ORIGIN, SENSOR),
+        CFG,
+        SENSOR,
+        ObjectType.MIRROR,
+        beside=beside,
+    )
+    assert (d.landing_distance < 0.02).all()
+    # It says nothing of the mirror's image (the prior is the first point's alone).
+    assert d.geometry.tolist() == [PHANTOM, NONE] and d.phantom_share == 1.0
+    assert d.phantom.tolist() == [True, False]
+
+
 def test_behind_glass_a_landing_as_bright_as_its_source_is_real() -> None:
     """Raw amplitudes with the range taken out by the sensor's curve a / d² + b: the wall at
     x = 2 measures 100 at 2 m, i.e. 100 / (5270 / 4 + 2020) of a white target. A phantom via

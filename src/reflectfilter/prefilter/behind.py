@@ -368,6 +368,7 @@ def decide_behind(
     room: RoomSight | None = None,
     checks: CheckConfig | None = None,
     alone: NDArray[np.bool_] | None = None,
+    beside: NDArray[np.bool_] | None = None,
 ) -> BehindDecision:
     """Decide, for each point ``xyz`` behind ``plane``, phantom or real surface.
 
@@ -379,7 +380,8 @@ def decide_behind(
     given, the geometry behind glass is the type test's (see the module text);
     ``alone``: per point, whether no other echo of its pulse lies behind the plane (of all
     the scan's echoes), given only for a sensor that reports the nearest echoes of a pulse
-    (:func:`transmitted_evidence`).
+    (:func:`transmitted_evidence`); ``beside``: per point, whether it is the room seen beside
+    a mirror, inside the wall it stands against (:func:`walls.beside_on_its_wall`): real.
     """
     n = xyz.shape[0]
     if n == 0:
@@ -430,6 +432,10 @@ def decide_behind(
         # Seen free beats landing: a valid point may lie near the place the sensor saw
         # through (beside an edge), but nothing stood where the beam passed.
         geometry[free | (hidden & ~lands)] = REAL
+        if beside is not None:
+            # Inside the room, not beyond the wall the mirror stands against: no image, so
+            # no evidence of what the mirror's image is either (decided real below).
+            geometry[beside] = NONE
 
     pulse_cue = pulse_evidence(pulse, geometry)
 
@@ -498,6 +504,8 @@ def decide_behind(
     phantom = score > 0
     if prior == 0.0:
         phantom |= (score == 0) & (kind is ObjectType.MIRROR)
+    if beside is not None:
+        phantom &= ~beside
     return BehindDecision(
         phantom, score, landing, geometry, pulse_cue, intensity_cue, share, transmitted
     )

@@ -36,7 +36,8 @@ from reflectfilter.prefilter.extent import (
 )
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
 from reflectfilter.prefilter.pulse_cues import alone_behind
-from reflectfilter.prefilter.room import IcpTarget, room_sight
+from reflectfilter.prefilter.room import IcpTarget, room_planes, room_sight
+from reflectfilter.prefilter.walls import beside_on_its_wall
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
 
@@ -49,6 +50,10 @@ class BehindRule(Protocol):
 
     def explained(self, plane: Plane, deep: FloatArray) -> NDArray[np.bool_]:
         """Which points deep behind the plane are phantoms the growth may follow."""
+        ...
+
+    def beside(self, rect: Rectangle, points: FloatArray) -> NDArray[np.bool_]:
+        """Which points behind a mirror are the room seen beside it, no phantoms."""
         ...
 
     def grow(
@@ -176,6 +181,9 @@ class PaperRule:
         )
         return near
 
+    def beside(self, rect: Rectangle, points: FloatArray) -> NDArray[np.bool_]:
+        return np.zeros(points.shape[0], np.bool_)  # the paper's: every point takes the type
+
     def grow(
         self, rect: Rectangle, seeds: FloatArray, crossings: FloatArray, keep: Keep | None = None
     ) -> Rectangle:
@@ -266,7 +274,9 @@ class PerPointRule:
             self._sight = SightLines(
                 scan.xyz, scan.intensity, scan.origin, cfg.sensor, select=self.cands.measured
             )
-        alone = None
+        alone = beside = None
+        if kind is ObjectType.MIRROR:
+            beside = self.beside(rect, scan.xyz[behind])
         if kind is ObjectType.GLASS and cfg.sensor.max_echoes >= cfg.behind.alone_min_echoes:
             # The sensor reports a pulse's nearest echoes: the pane's own, the transmitted
             # and the reflected part all fit (see ``behind.transmitted_evidence``).
@@ -286,7 +296,15 @@ class PerPointRule:
             room_sight(scan, self.target),
             cfg.checks,
             alone,
+            beside,
         )
+
+    def beside(self, rect: Rectangle, points: FloatArray) -> NDArray[np.bool_]:
+        """Which points behind a mirror are the room seen beside it
+        (:func:`walls.beside_on_its_wall`)."""
+        cfg, scan = self.cfg, self.cands.scan
+        walls = room_planes(scan, self.target, cfg)
+        return beside_on_its_wall(rect, points, walls, cfg.clean.plane_distance, scan.origin)
 
     def further_panes(
         self, found: list[DetectedObject], claimed: NDArray[np.bool_]

@@ -125,4 +125,11 @@ def _grow(
         return rect
     deep = xyz[plane.behind(xyz, pool, depth)]
     crossings = plane.ray_crossings(origin, deep)
-    return rule.grow(rect, seeds, crossings, lambda ask: rule.explained(plane, deep[ask]))
+    if checks.type is not ObjectType.MIRROR:
+        return rule.grow(rect, seeds, crossings, lambda ask: rule.explained(plane, deep[ask]))
+    # Beside a mirror leaning on its wall, the wall's foot and the floor before it lie behind
+    # its plane, and their reflections land on themselves continued: no phantoms to follow.
+    beside = rule.beside(rect, deep)
+    return rule.grow(
+        rect, seeds, crossings, lambda ask: rule.explained(plane, deep[ask]) & ~beside[ask]
+    )

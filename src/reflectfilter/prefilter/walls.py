@@ -183,3 +183,57 @@ def on_walls(points: FloatArray, tol: FloatArray, walls: Sequence[Wall]) -> NDAr
         if near.size:
             out[near] = wall.extent.contains(wall.plane.project(points[near]))
     return out
+
+
+def beside_on_its_wall(
+    rect: Rectangle, points: FloatArray, walls: Sequence[Wall], band: float, origin: FloatArray
+) -> NDArray[np.bool_]:
+    """Which ``points`` behind a mirror's plane are the room seen beside it: on the sensor's
+    side (within ``band``) of the wall the mirror stands against and of every other wall.
+
+    A mirror stands against a wall of the room when its rectangle touches that wall's plane
+    (a corner within ``band`` of it) and no corner lies behind it. Its phantoms then lie
+    beyond that wall, or beyond the floor: a phantom is as far behind the mirror as what it
+    images is in front, and before a mirror leaning on a wall (tilted back by its foot's
+    gap) stands only the floor, whose image falls below the floor. So a point behind the
+    mirror's plane but inside the room is a real surface: the foot of the wall and the
+    floor between a leaning mirror's plane, continued beside it, and the wall. Walls a
+    sensor sees through more than they are solid (:meth:`Wall.opaque`) bound nothing and
+    are not asked. None of a mirror on no wall (free-standing, on furniture): its images
+    lie inside the room.
+
+    >>> up, along = np.array([0.0, 0, 1]), np.array([0, 1.0, 0])
+    >>> wall = Plane(np.array([-1.0, 0, 0]), 3.0)  # x = 3, the sensor at the origin
+    >>> floor = Plane(np.array([0.0, 0, 1]), 0.0)  # z = 0
+    >>> g = np.arange(-2.0, 2.01, 0.1)
+    >>> w = np.array([[3.0, y, z] for y in g for z in g + 2.0])
+    >>> f = np.array([[x, y, 0.0] for x in g + 1.0 for y in g])
+    >>> walls = [Wall(wall, w, w, w, 0.05), Wall(floor, f, f, f, 0.05)]
+    >>> t = 0.2  # a 1 m mirror leaning back on it, its top on the wall, its foot 0.2 m off
+    >>> n, v = np.array([-np.cos(t), 0, np.sin(t)]), np.array([np.sin(t), 0, np.cos(t)])
+    >>> top = np.array([3.0, 0.0, 1.0])
+    >>> lean = Plane(n, -float(n @ top))
+    >>> mirror = Rectangle(lean, top - 0.5 * v, np.array([along, v]), np.array([0.5, 0.5]))
+    >>> # Beside it on the wall's foot, on the floor before the wall, beyond the wall, below
+    >>> # the floor: all behind its plane.
+    >>> pts = np.array([[2.95, 1.0, 0.05], [2.9, 1.0, 0.0], [3.5, 0.0, 0.5], [2.95, 0.0, -0.1]])
+    >>> bool((lean.signed_distance(pts) < -0.1).all())
+    True
+    >>> beside_on_its_wall(mirror, pts, walls, 0.05, np.zeros(3)).tolist()
+    [True, True, False, False]
+    """
+    out = np.zeros(points.shape[0], np.bool_)
+    corners = rect.corners()
+    against = False
+    for wall in walls:
+        d = wall.plane.signed_distance(corners)
+        if float(wall.plane.normal @ rect.plane.normal) > 0 and -band <= d.min() <= band:
+            against = True
+            break
+    if not against or points.shape[0] == 0:
+        return out
+    out[:] = True
+    for wall in walls:
+        if wall.opaque(band, origin):
+            out &= wall.plane.signed_distance(points) >= -band
+    return out
