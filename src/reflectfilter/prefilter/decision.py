@@ -37,7 +37,7 @@ from reflectfilter.prefilter.extent import (
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
 from reflectfilter.prefilter.pulse_cues import alone_behind
 from reflectfilter.prefilter.room import IcpTarget, room_planes, room_sight
-from reflectfilter.prefilter.walls import beside_on_its_wall
+from reflectfilter.prefilter.walls import beside_on_its_wall, stands_against_a_wall
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
 
@@ -54,6 +54,11 @@ class BehindRule(Protocol):
 
     def beside(self, rect: Rectangle, points: FloatArray) -> NDArray[np.bool_]:
         """Which points behind a mirror are the room seen beside it, no phantoms."""
+        ...
+
+    def on_a_wall(self, rect: Rectangle) -> bool:
+        """Whether the rule tells the room beside a mirror on this rectangle: it stands
+        against a wall of the room."""
         ...
 
     def grow(
@@ -184,6 +189,9 @@ class PaperRule:
     def beside(self, rect: Rectangle, points: FloatArray) -> NDArray[np.bool_]:
         return np.zeros(points.shape[0], np.bool_)  # the paper's: every point takes the type
 
+    def on_a_wall(self, rect: Rectangle) -> bool:
+        return False
+
     def grow(
         self, rect: Rectangle, seeds: FloatArray, crossings: FloatArray, keep: Keep | None = None
     ) -> Rectangle:
@@ -305,6 +313,10 @@ class PerPointRule:
         cfg, scan = self.cfg, self.cands.scan
         walls = room_planes(scan, self.target, cfg)
         return beside_on_its_wall(rect, points, walls, cfg.clean.plane_distance, scan.origin)
+
+    def on_a_wall(self, rect: Rectangle) -> bool:
+        walls = room_planes(self.cands.scan, self.target, self.cfg)
+        return stands_against_a_wall(rect, walls, self.cfg.clean.plane_distance)
 
     def further_panes(
         self, found: list[DetectedObject], claimed: NDArray[np.bool_]

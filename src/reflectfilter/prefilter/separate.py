@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.config import Config
+from reflectfilter.config import CleanConfig, Config
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.checks import TypeChecks, analyze_object_type
 from reflectfilter.prefilter.decision import BehindRule, behind_rule
@@ -77,6 +77,8 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
                 seeds = xyz[surface[cand.inliers]]
                 rect = _grow(rect, cands, pool, seeds, checks, target, cfg, rule)
                 split = Split(rect, scan, pool, measured, cfg.clean)
+            if checks.type is ObjectType.MIRROR and rule.on_a_wall(rect):
+                split = Split(rect, scan, pool, measured, mirror_band(cfg.clean))
             obj_surface = rule.pane_surface(split.surface, split.behind, checks.type)
             phantom = rule.decide(rect, obj_surface, split.behind, checks.type)
             claimed[obj_surface] = True
@@ -93,6 +95,21 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
             context = RoomContext(cands, room, cfg, (target, rule))
             found.extend(find_echoless_mirrors(context, found, claimed))
     return found
+
+
+def mirror_band(clean: CleanConfig) -> CleanConfig:
+    """The bands of a mirror standing against a wall of the room, decided point by point:
+    everything beyond its surface band is behind it. A phantom lies as far behind a mirror
+    as what it images stands in front (a cabinet 10 cm before it); the margin
+    ``behind_distance`` leaves is for the wall a leaning mirror stands against, which the
+    room's walls tell there (``BehindRule.beside``). Behind glass it keeps the QT64's echoes
+    of the pane, spread up to 9 cm behind its plane, and of a mirror on no wall the rule
+    cannot tell the wall.
+
+    >>> mirror_band(CleanConfig()).behind_distance == CleanConfig().plane_distance
+    True
+    """
+    return clean.model_copy(update={"behind_distance": clean.plane_distance})
 
 
 def _grow(

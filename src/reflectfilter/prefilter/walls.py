@@ -185,6 +185,18 @@ def on_walls(points: FloatArray, tol: FloatArray, walls: Sequence[Wall]) -> NDAr
     return out
 
 
+def stands_against_a_wall(rect: Rectangle, walls: Sequence[Wall], band: float) -> bool:
+    """Whether the rectangle touches the plane of one of the ``walls`` facing its way (a
+    corner within ``band`` of it) with no corner behind it: a mirror hung on the wall or
+    leaning on it."""
+    corners = rect.corners()
+    for wall in walls:
+        d = wall.plane.signed_distance(corners)
+        if float(wall.plane.normal @ rect.plane.normal) > 0 and -band <= d.min() <= band:
+            return True
+    return False
+
+
 def beside_on_its_wall(
     rect: Rectangle, points: FloatArray, walls: Sequence[Wall], band: float, origin: FloatArray
 ) -> NDArray[np.bool_]:
@@ -192,7 +204,7 @@ def beside_on_its_wall(
     side (within ``band``) of the wall the mirror stands against and of every other wall.
 
     A mirror stands against a wall of the room when its rectangle touches that wall's plane
-    (a corner within ``band`` of it) and no corner lies behind it. Its phantoms then lie
+    (:func:`stands_against_a_wall`). Its phantoms then lie
     beyond that wall, or beyond the floor: a phantom is as far behind the mirror as what it
     images is in front, and before a mirror leaning on a wall (tilted back by its foot's
     gap) stands only the floor, whose image falls below the floor. So a point behind the
@@ -223,14 +235,7 @@ def beside_on_its_wall(
     [True, True, False, False]
     """
     out = np.zeros(points.shape[0], np.bool_)
-    corners = rect.corners()
-    against = False
-    for wall in walls:
-        d = wall.plane.signed_distance(corners)
-        if float(wall.plane.normal @ rect.plane.normal) > 0 and -band <= d.min() <= band:
-            against = True
-            break
-    if not against or points.shape[0] == 0:
+    if points.shape[0] == 0 or not stands_against_a_wall(rect, walls, band):
         return out
     out[:] = True
     for wall in walls:
