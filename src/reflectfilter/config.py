@@ -227,6 +227,12 @@ class CheckConfig(_Section):
     cue_plane_max_extent: float = Field(2.0, gt=0)
     #: Then once more, point-to-plane, with the phantoms whose reflection lands on the room.
     refine_on_surfaces: bool = True
+    #: Steps of the point-to-plane registrations that measure a mirror's plane from its
+    #: image (the one above and ``cue_registered_plane``'s): turned by a plane fitted 3° off,
+    #: the image lies up to 0.5 m off the room 5 m behind the mirror, which correspondences
+    #: within 0.2 m close in more steps than a registration that starts on the room needs
+    #: (``icp_max_iterations``; dev split, a QT64 mirror fitted 2.7° off: 31–60).
+    plane_icp_iterations: int = Field(60, ge=1)
     #: Voxel size of the ICP target (the valid points), for speed.
     icp_target_voxel: float = Field(0.05, gt=0)
     similar: float = Field(0.2, gt=0, le=1)

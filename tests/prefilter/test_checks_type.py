@@ -20,12 +20,15 @@ from reflectfilter.config import CheckConfig, SensorProfile, VoteMode
 from reflectfilter.labels import ObjectType, Vote
 from reflectfilter.prefilter.checks import (
     CheckResult,
+    GeometryResult,
+    analyze_object_type,
     check_weights,
     mean_intensity_factor,
     reflection_checks,
     surface_echo_reading,
     vote,
 )
+from reflectfilter.prefilter.extent import refine_mirror_plane
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import (
     RoomSight,
@@ -428,3 +431,24 @@ def test_a_mirror_imaging_another_mirror_is_tested_where_the_second_reflection_p
     twice = reflect_and_look(a, behind, sight, target.nearest_distance, cfg, sensor, mirrors=[b])
     assert np.allclose(twice.q, sources)
     assert twice.lands.all() and not (twice.free | twice.hidden).any()
+
+
+def test_the_plane_the_image_measures_becomes_the_mirrors_plane() -> None:
+    """On the plane 6° off, over a fifth of the reflected points are contradicted (a decided
+    glass vote); on the plane the points measure, none: that plane is the mirror's, within
+    half a degree of the true one, and the extent starts from it."""
+    scene, true, tilted, target = _tilted_mirror(6.0)
+    corners = scene.rect.centre + np.array(
+        [
+            s * scene.rect.half_u * scene.rect.u + t * scene.rect.half_v * scene.rect.v
+            for s, t in ((-1, -1), (1, -1), (1, 1), (-1, 1))
+        ]
+    )
+    rect = Rectangle.from_points(tilted, corners)
+    behind = np.flatnonzero(scene.label == Label.MIRRORED)
+    checks = analyze_object_type(scene.scan, rect, np.zeros(0, np.intp), behind, target, Config())
+    geo = checks.reflection_geometry
+    assert isinstance(geo, GeometryResult) and geo.plane is not None
+    assert geo.plane.angle_to(true) < 0.5
+    assert checks.type is ObjectType.MIRROR
+    assert refine_mirror_plane(rect, checks, Config()) is geo.plane

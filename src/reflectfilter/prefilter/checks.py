@@ -71,6 +71,8 @@ class GeometryResult(CheckResult):
     lands: float = 0.0  #: share of the tested points that land on the room
     decided: int = 0  #: points landing or contradicted
     n: int = 0  #: points tested
+    #: The plane the reflected points measured, where the test ran on it (not reported).
+    plane: Plane | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -116,8 +118,15 @@ class TypeChecks:
         ]
 
     def transformed(self, rotation: FloatArray, translation: FloatArray) -> TypeChecks:
-        """The checks with the registration in the frame x ↦ R x + t."""
-        return replace(self, transformation=self.transformation.transformed(rotation, translation))
+        """The checks with the registration (and a measured plane) in the frame x ↦ R x + t."""
+        geo = self.reflection_geometry
+        if isinstance(geo, GeometryResult) and geo.plane is not None:
+            geo = replace(geo, plane=geo.plane.transformed(rotation, translation))
+        return replace(
+            self,
+            transformation=self.transformation.transformed(rotation, translation),
+            reflection_geometry=geo,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         t = self.transformation
@@ -415,7 +424,7 @@ def reflection_checks(
         is_glass = g.contradicted > thr
         margin = abs(g.contradicted - thr) / ((1.0 - thr) if is_glass else thr)
         says = Vote.GLASS if is_glass else Vote.MIRROR
-        geo = GeometryResult(g.contradicted, says, margin, g.lands, g.decided, g.n)
+        geo = GeometryResult(g.contradicted, says, margin, g.lands, g.decided, g.n, g.plane)
     if not (cfg.sensor.intensity_calibrated or c.brightness_raw):
         return geo, _abstain()
     own_rng = np.linalg.norm(xyz - scan.origin, axis=1)

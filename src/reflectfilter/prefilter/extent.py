@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import Config, ObjectConfig, SensorProfile
 from reflectfilter.labels import ObjectType
-from reflectfilter.prefilter.checks import TypeChecks
+from reflectfilter.prefilter.checks import GeometryResult, TypeChecks
 from reflectfilter.prefilter.objects import cluster
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
@@ -29,7 +29,14 @@ def refine_mirror_plane(rect: Rectangle, checks: TypeChecks, cfg: Config) -> Pla
     plane."""
     plane = rect.plane
     t = checks.transformation
-    if not cfg.checks.refine_plane or checks.type is not ObjectType.MIRROR or not t.converged:
+    if not cfg.checks.refine_plane or checks.type is not ObjectType.MIRROR:
+        return plane
+    geo = checks.reflection_geometry
+    if isinstance(geo, GeometryResult) and geo.plane is not None:
+        # The type test measured the plane from the image (the fitted one was degrees off)
+        # and found the image fits the room on it: the mirror's plane.
+        return geo.plane
+    if not t.converged:
         return plane
     return _measured_plane(plane, t.matrix, rect.centre, cfg)
 

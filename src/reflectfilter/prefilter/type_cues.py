@@ -35,7 +35,7 @@ the plane. What the scan shows about ``q`` is evidence:
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -271,6 +271,9 @@ class GeometryFigures:
     lands: float  #: share that lands on the room
     contradicted: float  #: share, among those landing or contradicted, that is contradicted
     decided: int  #: points landing or contradicted
+    #: The plane the reflected points measured (:func:`registered_plane`), where the test
+    #: ran on it and it contradicted less than the fitted one, decided on it.
+    plane: Plane | None = None
 
 
 def reflection_geometry(r: ReflectedPoints) -> GeometryFigures:
@@ -314,7 +317,7 @@ def registered_plane(
     # of a mirror), then the registration's own: either may fail to settle on a room's
     # corner, where the other does.
     for reach in (2 * c.icp_inlier_distance, c.icp_max_correspondence):
-        t = register(image, reach, c.icp_max_iterations)
+        t = register(image, reach, c.plane_icp_iterations)
         if t is None:
             continue
         # Only the normal is taken: the echoes fix where the plane passes (their centre,
@@ -379,7 +382,9 @@ def tested_geometry(
     )
     g2 = reflection_geometry(r2)
     if g2.decided >= cfg.cue_min_points and (not enough or g2.contradicted < g.contradicted):
-        return r2, g2
+        # Measured, where the image on it contradicts less than on a decided fitted plane;
+        # where the fitted plane left the test undecided, it only decides the type.
+        return r2, replace(g2, plane=plane if enough else None)
     return r, g
 
 
