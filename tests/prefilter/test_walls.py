@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from reflectfilter.config import CleanConfig
+from reflectfilter.config import CleanConfig, Config
 from reflectfilter.prefilter.separate import mirror_band
-from reflectfilter.prefilter.walls import Wall, on_walls, stands_against_a_wall
+from reflectfilter.prefilter.walls import Wall, on_walls, room_walls, stands_against_a_wall
 from reflectfilter.spatial.geometry import Plane, Rectangle, on_and_behind
 
 #: A wall x = 3 facing the sensor at the origin, sampled on a 0.1 m grid over y, z in [-2, 2].
@@ -43,3 +43,43 @@ def test_behind_a_mirror_everything_beyond_its_surface_band_is_behind() -> None:
     assert on.tolist() == [False, False, True] and behind.tolist() == [False, True, False]
     on, behind = on_and_behind(rect, np.zeros(3), pts, np.arange(3), mirror_band(CleanConfig()))
     assert on.tolist() == [False, False, True] and behind.tolist() == [True, True, False]
+
+
+def _box_room_sample(rng: np.random.Generator, origin: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """What a sensor at ``origin`` samples of a box room ``[0, size]``: rays in directions
+    uniform on the sphere to the face they meet, on a 5 cm voxel grid (as the room's
+    registration target is). Faces far away hold few samples: they are seen under a small
+    solid angle."""
+    d = rng.normal(size=(40000, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(d < 0, -origin / d, (size - origin) / d)
+    t = np.where(d == 0, np.inf, t).min(axis=1)
+    cells = np.unique(np.floor((origin + t[:, None] * d) / 0.05).astype(np.int64), axis=0)
+    out: np.ndarray = (cells + 0.5) * 0.05
+    return out
+
+
+def test_the_far_end_wall_of_a_long_room_is_among_its_walls() -> None:
+    """A 7 × 3 × 2.5 m room seen from 6.2 m along it: the end wall x = 0 holds about 2 % of
+    the sample (3 × 2.5 m at 6 m), and must be found as a wall whatever the draw."""
+    size, origin = np.array([7.0, 3.0, 2.5]), np.array([6.2, 1.5, 0.6])
+    for seed in range(20):
+        points = _box_room_sample(np.random.default_rng(seed), origin, size)
+        walls = room_walls(points, origin, Config(), np.random.default_rng(seed))
+        end = [w for w in walls if abs(w.plane.normal[0]) > 0.99 and abs(w.on[:, 0].mean()) < 0.1]
+        assert len(end) == 1, seed
+
+
+def test_a_pane_standing_on_the_floor_does_not_stand_against_it() -> None:
+    """A vertical 1 × 1 m rectangle whose lower edge is on the floor z = 0 touches the
+    floor's plane, 90° from its own: no wall it stands against (it would make everything
+    beyond it that no wall bounds "inside the room")."""
+    floor_points = np.array([[x, y, 0.0] for x in G + 2.0 for y in G])
+    floor = Wall(
+        Plane(np.array([0.0, 0.0, 1.0]), 0.0), floor_points, floor_points, floor_points, 0.05
+    )
+    on_floor = Rectangle(
+        Plane(np.array([-1.0, 0.0, 0.0]), 2.0), np.array([2.0, 0.0, 0.5]), AXES, np.full(2, 0.5)
+    )
+    assert not stands_against_a_wall(on_floor, [floor], 0.05)

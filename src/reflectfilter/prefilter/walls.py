@@ -28,8 +28,12 @@ MAX_WALLS = 8
 #: Room points the RANSAC scores (every k-th voxel centroid): a wall of a few square metres
 #: still holds hundreds of them, and the scores of every hypothesis stay one small matrix.
 SAMPLE_POINTS = 2000
-#: Plane hypotheses drawn once; the walls are taken from them largest first.
-HYPOTHESES = 128
+#: Plane hypotheses drawn once; the walls are taken from them largest first. The end wall
+#: of a long room seen from its other end holds 2 % of the sample (3 × 2.5 m at 6 m) and
+#: about half the triples drawn on it give its plane: 128 draws missed it in 9 of 40 such
+#: rooms (with it a mirror without an echo on it), 512 in none; the scores stay a
+#: 2000 × 512 matrix.
+HYPOTHESES = 512
 #: Sample triples are drawn within one cell of this edge (m): three points so close mostly
 #: lie on one surface (but at the room's edges), and far enough apart that range noise of a
 #: few centimetres tilts their normal by a few degrees only (the refit on the inliers then
@@ -185,16 +189,28 @@ def on_walls(points: FloatArray, tol: FloatArray, walls: Sequence[Wall]) -> NDAr
     return out
 
 
-def stands_against_a_wall(rect: Rectangle, walls: Sequence[Wall], band: float) -> bool:
-    """Whether the rectangle touches the plane of one of the ``walls`` facing its way (a
-    corner within ``band`` of it) with no corner behind it: a mirror hung on the wall or
-    leaning on it."""
+#: A mirror leaning on a wall is tilted from it by asin(foot gap / height), at most 30° (the
+#: gap half its height); a plane turned further from it is no wall it stands against (the
+#: floor a pane stands on is 90° off).
+MAX_LEAN_DEG = 45.0
+
+
+def wall_against(rect: Rectangle, walls: Sequence[Wall], band: float) -> Wall | None:
+    """The wall of ``walls`` the rectangle stands against: turned from it by at most
+    :data:`MAX_LEAN_DEG`, touching its plane (a corner within ``band`` of it) with no corner
+    behind it (a mirror hung on the wall or leaning on it); None if there is none."""
     corners = rect.corners()
+    cos_lean = np.cos(np.deg2rad(MAX_LEAN_DEG))
     for wall in walls:
         d = wall.plane.signed_distance(corners)
-        if float(wall.plane.normal @ rect.plane.normal) > 0 and -band <= d.min() <= band:
-            return True
-    return False
+        if float(wall.plane.normal @ rect.plane.normal) >= cos_lean and -band <= d.min() <= band:
+            return wall
+    return None
+
+
+def stands_against_a_wall(rect: Rectangle, walls: Sequence[Wall], band: float) -> bool:
+    """Whether the rectangle stands against one of the ``walls`` (:func:`wall_against`)."""
+    return wall_against(rect, walls, band) is not None
 
 
 def beside_on_its_wall(
@@ -204,7 +220,7 @@ def beside_on_its_wall(
     side (within ``band``) of the wall the mirror stands against and of every other wall.
 
     A mirror stands against a wall of the room when its rectangle touches that wall's plane
-    (:func:`stands_against_a_wall`). Its phantoms then lie
+    (:func:`wall_against`). Its phantoms then lie
     beyond that wall, or beyond the floor: a phantom is as far behind the mirror as what it
     images is in front, and before a mirror leaning on a wall (tilted back by its foot's
     gap) stands only the floor, whose image falls below the floor. So a point behind the
@@ -235,10 +251,11 @@ def beside_on_its_wall(
     [True, True, False, False]
     """
     out = np.zeros(points.shape[0], np.bool_)
-    if points.shape[0] == 0 or not stands_against_a_wall(rect, walls, band):
+    against = wall_against(rect, walls, band) if points.shape[0] else None
+    if against is None:
         return out
-    out[:] = True
+    out[:] = against.plane.signed_distance(points) >= -band
     for wall in walls:
-        if wall.opaque(band, origin):
+        if wall is not against and wall.opaque(band, origin):
             out &= wall.plane.signed_distance(points) >= -band
     return out
