@@ -12,6 +12,7 @@ out.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -20,7 +21,7 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig, Config, SensorProfile, VoteMode
 from reflectfilter.labels import ObjectType, Vote
-from reflectfilter.prefilter.room import IcpTarget, room_sight
+from reflectfilter.prefilter.room import IcpTarget, room_planes, room_sight
 from reflectfilter.prefilter.type_cues import (
     echo_vote,
     reflection_brightness,
@@ -70,6 +71,8 @@ class GeometryResult(CheckResult):
     lands: float = 0.0  #: share of the tested points that land on the room
     decided: int = 0  #: points landing or contradicted
     n: int = 0  #: points tested
+    #: The plane the reflected points measured, where the test ran on it (not reported).
+    plane: Plane | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,8 +118,15 @@ class TypeChecks:
         ]
 
     def transformed(self, rotation: FloatArray, translation: FloatArray) -> TypeChecks:
-        """The checks with the registration in the frame x ↦ R x + t."""
-        return replace(self, transformation=self.transformation.transformed(rotation, translation))
+        """The checks with the registration (and a measured plane) in the frame x ↦ R x + t."""
+        geo = self.reflection_geometry
+        if isinstance(geo, GeometryResult) and geo.plane is not None:
+            geo = replace(geo, plane=geo.plane.transformed(rotation, translation))
+        return replace(
+            self,
+            transformation=self.transformation.transformed(rotation, translation),
+            reflection_geometry=geo,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         t = self.transformation
@@ -356,14 +366,16 @@ def analyze_object_type(
     behind_idx: NDArray[np.intp],
     target: IcpTarget,
     cfg: Config,
+    mirrors: Sequence[Rectangle] = (),
 ) -> TypeChecks:
-    """Algorithm 3: the checks of the points on the object and behind it, and their vote."""
+    """Algorithm 3: the checks of the points on the object and behind it, and their vote.
+    ``mirrors``: the mirrors found before, which may reflect its image once more."""
     c = cfg.checks
     mif = mean_intensity_factor(scan.intensity[on_idx], scan.intensity[behind_idx], c)
     if c.vote is VoteMode.WEIGHTED and c.echo_reading:
         mif = surface_echo_reading(mif, c, cfg.sensor)
     var = intensity_variation(scan.intensity[behind_idx], c)
-    geo, bright = reflection_checks(scan, rect, behind_idx, target, cfg)
+    geo, bright = reflection_checks(scan, rect, behind_idx, target, cfg, mirrors)
     weights = check_weights(c)
     trans = TransformationResult(None, Vote.ABSTAIN)  # not run
     if weights[1] > 0:
@@ -383,8 +395,10 @@ def reflection_checks(
     behind_idx: NDArray[np.intp],
     target: IcpTarget,
     cfg: Config,
+    mirrors: Sequence[Rectangle] = (),
 ) -> tuple[CheckResult, CheckResult]:
-    """The reflection geometry and brightness tests (:mod:`type_cues`) and their votes."""
+    """The reflection geometry and brightness tests (:mod:`type_cues`) and their votes;
+    ``mirrors``: the mirrors found before."""
     c = cfg.checks
     if behind_idx.size < c.cue_min_points or target.n_points < c.icp_min_points:
         return _abstain(), _abstain()
@@ -393,7 +407,15 @@ def reflection_checks(
     sight = room_sight(scan, target)
     xyz = scan.xyz[idx]
     r, g = tested_geometry(
-        rect, xyz, sight, target.nearest_distance, target.register_on_surfaces, c, cfg.sensor
+        rect,
+        xyz,
+        sight,
+        target.nearest_distance,
+        target.register_on_surfaces,
+        c,
+        cfg.sensor,
+        lambda: room_planes(scan, target, cfg),
+        mirrors,
     )
     if g.decided < c.cue_min_points:
         geo: CheckResult = GeometryResult(None, Vote.ABSTAIN, 0.0, g.lands, g.decided, g.n)
@@ -402,7 +424,7 @@ def reflection_checks(
         is_glass = g.contradicted > thr
         margin = abs(g.contradicted - thr) / ((1.0 - thr) if is_glass else thr)
         says = Vote.GLASS if is_glass else Vote.MIRROR
-        geo = GeometryResult(g.contradicted, says, margin, g.lands, g.decided, g.n)
+        geo = GeometryResult(g.contradicted, says, margin, g.lands, g.decided, g.n, g.plane)
     if not (cfg.sensor.intensity_calibrated or c.brightness_raw):
         return geo, _abstain()
     own_rng = np.linalg.norm(xyz - scan.origin, axis=1)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.config import Config
+from reflectfilter.config import CleanConfig, Config
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.checks import TypeChecks, analyze_object_type
 from reflectfilter.prefilter.decision import BehindRule, behind_rule
@@ -69,13 +69,16 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
             split = Split(rect, scan, pool, measured, cfg.clean)
             if not affected[split.behind].any():
                 continue
+            mirrors = [o.rectangle for o in found if o.type is ObjectType.MIRROR]
             checks = analyze_object_type(
-                scan, rect, split.surface, split.behind_measured, target, cfg
+                scan, rect, split.surface, split.behind_measured, target, cfg, mirrors
             )
             if rule.grows(checks.type):
                 seeds = xyz[surface[cand.inliers]]
                 rect = _grow(rect, cands, pool, seeds, checks, target, cfg, rule)
                 split = Split(rect, scan, pool, measured, cfg.clean)
+            if checks.type is ObjectType.MIRROR and rule.on_a_wall(rect):
+                split = Split(rect, scan, pool, measured, mirror_band(cfg.clean))
             obj_surface = rule.pane_surface(split.surface, split.behind, checks.type)
             phantom = rule.decide(rect, obj_surface, split.behind, checks.type)
             claimed[obj_surface] = True
@@ -92,6 +95,21 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
             context = RoomContext(cands, room, cfg, (target, rule))
             found.extend(find_echoless_mirrors(context, found, claimed))
     return found
+
+
+def mirror_band(clean: CleanConfig) -> CleanConfig:
+    """The bands of a mirror standing against a wall of the room, decided point by point:
+    everything beyond its surface band is behind it. A phantom lies as far behind a mirror
+    as what it images stands in front (a cabinet 10 cm before it); the margin
+    ``behind_distance`` leaves is for the wall a leaning mirror stands against, which the
+    room's walls tell there (``BehindRule.beside``). Behind glass it keeps the QT64's echoes
+    of the pane, spread up to 9 cm behind its plane, and of a mirror on no wall the rule
+    cannot tell the wall.
+
+    >>> mirror_band(CleanConfig()).behind_distance == CleanConfig().plane_distance
+    True
+    """
+    return clean.model_copy(update={"behind_distance": clean.plane_distance})
 
 
 def _grow(
@@ -124,4 +142,11 @@ def _grow(
         return rect
     deep = xyz[plane.behind(xyz, pool, depth)]
     crossings = plane.ray_crossings(origin, deep)
-    return rule.grow(rect, seeds, crossings, lambda ask: rule.explained(plane, deep[ask]))
+    if checks.type is not ObjectType.MIRROR:
+        return rule.grow(rect, seeds, crossings, lambda ask: rule.explained(plane, deep[ask]))
+    # Beside a mirror leaning on its wall, the wall's foot and the floor before it lie behind
+    # its plane, and their reflections land on themselves continued: no phantoms to follow.
+    beside = rule.beside(rect, deep)
+    return rule.grow(
+        rect, seeds, crossings, lambda ask: rule.explained(plane, deep[ask]) & ~beside[ask]
+    )

@@ -34,18 +34,21 @@ the plane. What the scan shows about ``q`` is evidence:
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig, SensorProfile
 from reflectfilter.labels import Vote
+from reflectfilter.prefilter.walls import Wall, on_walls
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.outline import even_sample
 from reflectfilter.spatial.sight import DirectionGrid, unit_rays
 
+#: The room's largest planes, asked for only when a reflected point needs them.
+Walls = Callable[[], Sequence[Wall]]
 #: A point-to-plane registration onto the room: ``(points, max_distance, iterations)`` → the
 #: 4×4 T (room ← points), or None if it did not converge.
 Register = Callable[[FloatArray, float, int], "FloatArray | None"]
@@ -126,14 +129,28 @@ def reflect_and_look(
     cfg: CheckConfig,
     sensor: SensorProfile,
     landing: FloatArray | None = None,
+    walls: Walls | None = None,
+    mirrors: Sequence[Rectangle] = (),
 ) -> ReflectedPoints:
     """Reflect ``behind`` across ``plane`` and test each reflected point against the room.
 
     ``nearest_distance(points, upper)``: the distance to the nearest valid point, exact up to
     ``upper``. ``landing``: those distances of the reflected points, if the caller has asked
-    them already, exact up to at least ``miss_factor`` × the landing tolerance.
+    them already, exact up to at least ``miss_factor`` × the landing tolerance. ``walls``:
+    the room's largest planes (asked only if needed); a reflected point where the sensor
+    did not look at all lands when it lies on one of them, inside its measured extent: a
+    mirror's image fits the room it mirrors also where the sensor's view ends (a mirror high
+    on a wall images the ceiling above a lidar whose rings end at ±52°, which it measured
+    all around that place). ``mirrors``: mirrors found before; a reflected ray that meets
+    one of them inside its rectangle is reflected again there, and its point is tested
+    where that second reflection puts it (a mirror that images another images what that
+    one images; the sensor's returns where it looked at the other are phantoms, no free
+    space).
     """
     q = plane.reflect(behind)
+    start = plane.ray_crossings(sight.origin, behind)
+    if mirrors and landing is None:
+        q, start = reflect_again(q, start, mirrors)
     step = sensor.beam_step
     rng, nearest, farthest, src, gap = sight.summary(
         q, cfg.sight_spacings * step, cfg.sight_neighbours
@@ -144,6 +161,10 @@ def reflect_and_look(
         landing = nearest_distance(q, bound)
     lands = landing <= tol
     seen = np.isfinite(nearest)
+    if walls is not None:
+        unseen = np.flatnonzero(~seen & ~lands)
+        if unseen.size:
+            lands[unseen] = on_walls(q[unseen], tol[unseen], walls())
     free = seen & (rng < nearest - tol)
     hidden = seen & (rng > farthest + bound) & ~(landing <= bound)
     # Hidden from the sensor is not yet hidden from the plane: the reflected ray may pass
@@ -151,10 +172,43 @@ def reflect_and_look(
     # that stands before the sensor). It counts when the ray from the plane crosses it.
     h = np.flatnonzero(hidden)
     if h.size:
-        c = plane.ray_crossings(sight.origin, behind[h])
-        hidden[h] = crosses_seen_surface(c, q[h], sight, cfg, sensor)
+        hidden[h] = crosses_seen_surface(start[h], q[h], sight, cfg, sensor)
     source = np.where(gap <= tol, src, -1).astype(np.int64)
     return ReflectedPoints(q, rng, tol, lands, free, hidden, source)
+
+
+def reflect_again(
+    q: FloatArray, start: FloatArray, mirrors: Sequence[Rectangle]
+) -> tuple[FloatArray, FloatArray]:
+    """The reflected points ``q`` (reached from ``start``, on the first plane) where a second
+    mirror puts them: a segment from ``start`` to ``q`` that crosses one of ``mirrors`` from
+    its front, inside its rectangle, goes on from the crossing reflected across its plane.
+    Returned with the start of each point's last leg. One more reflection only: a third
+    carries R³ of the light and is rare.
+
+    >>> m = Rectangle(Plane(np.array([0.0, -1, 0]), 3.0), np.array([0.0, 3, 1]),
+    ...               np.array([[1.0, 0, 0], [0, 0, 1]]), np.array([1.0, 1.0]))  # y = 3
+    >>> q, start = reflect_again(np.array([[0.0, 4, 1], [5.0, 4, 1]]),
+    ...                          np.array([[0.0, 1, 1], [5.0, 1, 1]]), [m])
+    >>> q.tolist(), start.tolist()  # the first crosses the mirror at y = 3, the second beside it
+    ([[0.0, 2.0, 1.0], [5.0, 4.0, 1.0]], [[0.0, 3.0, 1.0], [5.0, 1.0, 1.0]])
+    """
+    q, start = q.copy(), start.copy()
+    done = np.zeros(q.shape[0], np.bool_)
+    for m in mirrors:  # a few found mirrors: all points at once on each
+        d_start = m.plane.signed_distance(start)
+        d_end = m.plane.signed_distance(q)
+        cross = np.flatnonzero(~done & (d_start > 0) & (d_end < 0))
+        if cross.size == 0:
+            continue
+        f = d_start[cross] / (d_start[cross] - d_end[cross])
+        at = start[cross] + f[:, None] * (q[cross] - start[cross])
+        inside = m.contains(m.plane.project(at))
+        k = cross[inside]
+        q[k] = m.plane.reflect(q[k])
+        start[k] = at[inside]
+        done[k] = True
+    return q, start
 
 
 def crosses_seen_surface(
@@ -217,6 +271,9 @@ class GeometryFigures:
     lands: float  #: share that lands on the room
     contradicted: float  #: share, among those landing or contradicted, that is contradicted
     decided: int  #: points landing or contradicted
+    #: The plane the reflected points measured (:func:`registered_plane`), where the test
+    #: ran on it and it contradicted less than the fitted one, decided on it.
+    plane: Plane | None = None
 
 
 def reflection_geometry(r: ReflectedPoints) -> GeometryFigures:
@@ -260,7 +317,7 @@ def registered_plane(
     # of a mirror), then the registration's own: either may fail to settle on a room's
     # corner, where the other does.
     for reach in (2 * c.icp_inlier_distance, c.icp_max_correspondence):
-        t = register(image, reach, c.icp_max_iterations)
+        t = register(image, reach, c.plane_icp_iterations)
         if t is None:
             continue
         # Only the normal is taken: the echoes fix where the plane passes (their centre,
@@ -281,16 +338,34 @@ def tested_geometry(
     register: Register,
     cfg: CheckConfig,
     sensor: SensorProfile,
+    walls: Walls | None = None,
+    mirrors: Sequence[Rectangle] = (),
 ) -> tuple[ReflectedPoints, GeometryFigures]:
     """:func:`reflection_geometry` on the fitted plane, or on the plane the reflected points
     measure (:func:`registered_plane`) where that contradicts less and the fitted one leaves
     the test undecided or voting glass with at most ``cue_plane_contradicted`` contradicted,
     on an object no wider than ``cue_plane_max_extent`` on its smaller side: a small
     mirror's few echoes tilt the fitted plane by degrees, and its image then misses the
-    room."""
-    r = reflect_and_look(rect.plane, behind, sight, nearest_distance, cfg, sensor)
+    room. ``mirrors``: the mirrors found before (:func:`reflect_and_look`).
+
+    ``walls``: the room's largest planes, asked only where the sensor saw too little of the
+    image to decide the test (fewer than ``cue_min_points`` points landing or contradicted):
+    then the reflected points where it did not look at all land on those planes
+    (:func:`reflect_and_look`). Only then: a surface that continues through glass lands on
+    them as well as a mirror's image of it (the ceiling beyond a partition is at the
+    ceiling's height, as the ceiling's image in a wall mirror), and where the sensor saw
+    enough of the image, what it saw decides."""
+    r = reflect_and_look(rect.plane, behind, sight, nearest_distance, cfg, sensor, mirrors=mirrors)
     g = reflection_geometry(r)
     enough = g.decided >= cfg.cue_min_points
+    if not enough and walls is not None:
+        r = reflect_and_look(
+            rect.plane, behind, sight, nearest_distance, cfg, sensor, walls=walls, mirrors=mirrors
+        )
+        g = reflection_geometry(r)
+        enough = g.decided >= cfg.cue_min_points
+    else:
+        walls = None
     if (
         not cfg.cue_registered_plane
         or min(rect.width, rect.height) > cfg.cue_plane_max_extent
@@ -302,10 +377,14 @@ def tested_geometry(
     plane = registered_plane(rect.plane, rect.centre, behind, register, cfg)
     if plane is None:
         return r, g
-    r2 = reflect_and_look(plane, behind, sight, nearest_distance, cfg, sensor)
+    r2 = reflect_and_look(
+        plane, behind, sight, nearest_distance, cfg, sensor, walls=walls, mirrors=mirrors
+    )
     g2 = reflection_geometry(r2)
     if g2.decided >= cfg.cue_min_points and (not enough or g2.contradicted < g.contradicted):
-        return r2, g2
+        # Measured, where the image on it contradicts less than on a decided fitted plane;
+        # where the fitted plane left the test undecided, it only decides the type.
+        return r2, replace(g2, plane=plane if enough else None)
     return r, g
 
 
