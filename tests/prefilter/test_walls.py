@@ -6,7 +6,14 @@ import numpy as np
 
 from reflectfilter.config import CleanConfig, Config
 from reflectfilter.prefilter.separate import mirror_band
-from reflectfilter.prefilter.walls import Wall, on_walls, room_walls, stands_against_a_wall
+from reflectfilter.prefilter.walls import (
+    Wall,
+    _column_counts,
+    _within,
+    on_walls,
+    room_walls,
+    stands_against_a_wall,
+)
 from reflectfilter.spatial.geometry import Plane, Rectangle, on_and_behind
 
 #: A wall x = 3 facing the sensor at the origin, sampled on a 0.1 m grid over y, z in [-2, 2].
@@ -83,3 +90,19 @@ def test_a_pane_standing_on_the_floor_does_not_stand_against_it() -> None:
         Plane(np.array([-1.0, 0.0, 0.0]), 2.0), np.array([2.0, 0.0, 0.5]), AXES, np.full(2, 0.5)
     )
     assert not stands_against_a_wall(on_floor, [floor], 0.05)
+
+
+def test_the_hypotheses_table_and_its_counts_are_numpys() -> None:
+    """The compiled point × plane table and its column counts against numpy's distance
+    matrix, on planes through the points (many exactly at the band's edge are not: the
+    points are drawn off it)."""
+    rng = np.random.default_rng(5)
+    sample = rng.uniform(-3, 3, (700, 3))
+    normals = rng.normal(size=(64, 3))
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    offsets = -np.einsum("ij,ij->i", normals, sample[:64])
+    close = _within(sample, normals, offsets, 0.05)
+    np.testing.assert_array_equal(close, np.abs(sample @ normals.T + offsets) <= 0.05)
+    rows = np.flatnonzero(rng.random(700) < 0.3)
+    np.testing.assert_array_equal(_column_counts(close, rows), close[rows].sum(axis=0))
+    assert (close[np.arange(64), np.arange(64)]).all()  # each plane holds its own point

@@ -16,6 +16,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Sequence
 
+import numba as nb
 import numpy as np
 from numpy.typing import NDArray
 
@@ -123,7 +124,7 @@ def room_walls(
     if close is None:
         return []
     free = np.ones(sample.shape[0], np.bool_)
-    score = np.count_nonzero(close, axis=0)
+    score = _column_counts(close, np.flatnonzero(free))
     walls: list[Wall] = []
     while len(walls) < MAX_WALLS:
         best = int(np.argmax(score))
@@ -132,7 +133,7 @@ def room_walls(
         plane = Plane.fit(sample[free & close[:, best]]).facing(origin)
         on = free & (np.abs(plane.signed_distance(sample)) <= band)
         free &= ~on
-        score -= np.count_nonzero(close[on], axis=0)  # a point belongs to one wall
+        score -= _column_counts(close, np.flatnonzero(on))  # a point belongs to one wall
         score[best] = 0
         if int(on.sum()) >= MIN_WALL_SAMPLES:
             walls.append(Wall(plane, sample[on], sample, points, band))
@@ -166,7 +167,32 @@ def _hypotheses(
         return None
     normals = normals[good] / length[good, None]
     offsets = -np.einsum("ij,ij->i", normals, a[good])
-    out: NDArray[np.bool_] = np.abs(sample @ normals.T + offsets) <= band
+    out: NDArray[np.bool_] = _within(sample, np.ascontiguousarray(normals), offsets, band)
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _within(
+    sample: FloatArray, normals: FloatArray, offsets: FloatArray, band: float
+) -> NDArray[np.bool_]:
+    """Per point and plane, |n·p + d| ≤ band: the (points × planes) table in one pass,
+    without numpy's distance matrix and its temporaries."""
+    out = np.empty((sample.shape[0], normals.shape[0]), np.bool_)
+    for i in range(sample.shape[0]):
+        x, y, z = sample[i, 0], sample[i, 1], sample[i, 2]
+        for h in range(normals.shape[0]):
+            d = x * normals[h, 0] + y * normals[h, 1] + z * normals[h, 2] + offsets[h]
+            out[i, h] = abs(d) <= band
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _column_counts(close: NDArray[np.bool_], rows: NDArray[np.intp]) -> NDArray[np.int64]:
+    """Per plane, how many of the points ``rows`` lie on it."""
+    out = np.zeros(close.shape[1], np.int64)
+    for i in rows:
+        for h in range(close.shape[1]):
+            out[h] += close[i, h]
     return out
 
 
