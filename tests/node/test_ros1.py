@@ -267,7 +267,7 @@ def test_fast_driver_slow_subscriber_drops_counted_memory_flat(
 
     try:
         wait_for(lambda: connected(pub, out), "the node to connect", node)
-        for _batch in range(8):
+        for _batch in range(12):
             for k in range(30):
                 msg = msgs[k % 3]
                 pub.publish(msg)  # as fast as rospy serialises: ~100 Hz
@@ -287,12 +287,14 @@ def test_fast_driver_slow_subscriber_drops_counted_memory_flat(
         assert int(st["scans failed"]) == 0
         assert int(st["scans dropped"]) > 0  # the filter cannot keep up with ~100 Hz
         assert int(st["scans published"]) > 0
-        # Memory after the 8th batch within 10 % of the most after the first four. Those
+        # Memory after the 12th batch within 10 % of the most after the first eight. Those
         # grow the allocator's pools and rospy's buffers to their working size: measured,
-        # the node's RSS climbs by 20-40 MB in steps over its first ~120 scans, then stays
-        # (the same with glibc's arenas or its mmap threshold pinned). A queue that kept
-        # its 3.5 MB clouds would add ~100 MB a batch.
-        assert rss[-1] <= 1.10 * max(rss[:4]), rss
+        # the node's RSS climbs by 20-40 MB in steps over its first ~120 scans received,
+        # then stays (the same with glibc's arenas or its mmap threshold pinned); on a slow
+        # day one such step came after the fourth batch (+32 MB, then flat to the kB). A
+        # queue that kept its 3.5 MB clouds would add ~100 MB a batch, one that kept only
+        # the clouds it filters (a few a batch) > 37 MB over the last four.
+        assert rss[-1] <= 1.10 * max(rss[:8]), rss
     finally:
         out.close()
 
