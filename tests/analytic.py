@@ -63,6 +63,14 @@ class Rect:
         out: F64 = points - 2.0 * ((points - self.centre) @ n)[:, None] * n
         return out
 
+    def corners(self) -> F64:
+        """The four corners, in order around the rectangle."""
+        signs = ((-1, -1), (1, -1), (1, 1), (-1, 1))
+        out: F64 = self.centre + np.array(
+            [s * self.half_u * self.u + t * self.half_v * self.v for s, t in signs]
+        )
+        return out
+
 
 def room_hit(origin: F64, dirs: F64) -> tuple[F64, F64]:
     """Distance from ``origin`` (inside the room) along each ray to the wall it meets, and

@@ -103,12 +103,7 @@ def _truth_checks(
     )
     room = scene.label == Label.VALID
     target = IcpTarget(scene.scan.xyz, 0.05, room, 0.5)
-    corners = scene.rect.centre + np.array(
-        [
-            s * scene.rect.half_u * scene.rect.u + t * scene.rect.half_v * scene.rect.v
-            for s, t in ((-1, -1), (1, -1), (1, 1), (-1, 1))
-        ]
-    )
+    corners = scene.rect.corners()
     rect = Rectangle.from_points(plane, corners)
     behind = np.flatnonzero(scene.label == behind_label)
     cfg = Config().updated(checks={"brightness_raw": brightness_raw})
@@ -279,12 +274,7 @@ def test_the_geometry_test_of_a_tilted_mirror_plane_votes_mirror() -> None:
     """On the plane 6° off, over a fifth of the reflected points land where the sensor saw free
     space or behind a wall: glass. On the plane they measure, none."""
     scene, _, tilted, target = _tilted_mirror(6.0)
-    corners = scene.rect.centre + np.array(
-        [
-            s * scene.rect.half_u * scene.rect.u + t * scene.rect.half_v * scene.rect.v
-            for s, t in ((-1, -1), (1, -1), (1, 1), (-1, 1))
-        ]
-    )
+    corners = scene.rect.corners()
     rect = Rectangle.from_points(tilted, corners)
     behind = np.flatnonzero(scene.label == Label.MIRRORED)
     off = Config().updated(checks={"cue_registered_plane": False})
@@ -373,9 +363,7 @@ def test_the_rooms_planes_are_not_asked_where_the_sensor_saw_the_image() -> None
     target = IcpTarget(scene.scan.xyz, 0.05, room, 0.5)
     r = scene.rect
     plane = Plane(r.normal, -float(r.normal @ r.centre)).facing(scene.scan.origin)
-    corners = r.centre + np.array(
-        [s * r.half_u * r.u + t * r.half_v * r.v for s, t in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
-    )
+    corners = r.corners()
     rect = Rectangle.from_points(plane, corners)
     behind = scene.scan.xyz[scene.label == Label.MIRRORED]
     sight = RoomSight.of(
@@ -438,12 +426,7 @@ def test_the_plane_the_image_measures_becomes_the_mirrors_plane() -> None:
     glass vote); on the plane the points measure, none: that plane is the mirror's, within
     half a degree of the true one, and the extent starts from it."""
     scene, true, tilted, target = _tilted_mirror(6.0)
-    corners = scene.rect.centre + np.array(
-        [
-            s * scene.rect.half_u * scene.rect.u + t * scene.rect.half_v * scene.rect.v
-            for s, t in ((-1, -1), (1, -1), (1, 1), (-1, 1))
-        ]
-    )
+    corners = scene.rect.corners()
     rect = Rectangle.from_points(tilted, corners)
     behind = np.flatnonzero(scene.label == Label.MIRRORED)
     checks = analyze_object_type(scene.scan, rect, np.zeros(0, np.intp), behind, target, Config())
