@@ -148,9 +148,9 @@ def reflect_and_look(
     space).
     """
     q = plane.reflect(behind)
-    start = plane.ray_crossings(sight.origin, behind)
+    start: FloatArray | None = None  # each point's last leg starts on the plane
     if mirrors and landing is None:
-        q, start = reflect_again(q, start, mirrors)
+        q, start = reflect_again(q, plane.ray_crossings(sight.origin, behind), mirrors)
     step = sensor.beam_step
     rng, nearest, farthest, src, gap = sight.summary(
         q, cfg.sight_spacings * step, cfg.sight_neighbours
@@ -172,7 +172,8 @@ def reflect_and_look(
     # that stands before the sensor). It counts when the ray from the plane crosses it.
     h = np.flatnonzero(hidden)
     if h.size:
-        hidden[h] = crosses_seen_surface(start[h], q[h], sight, cfg, sensor)
+        c = plane.ray_crossings(sight.origin, behind[h]) if start is None else start[h]
+        hidden[h] = crosses_seen_surface(c, q[h], sight, cfg, sensor)
     source = np.where(gap <= tol, src, -1).astype(np.int64)
     return ReflectedPoints(q, rng, tol, lands, free, hidden, source)
 
