@@ -209,10 +209,18 @@ def mirror_scene(
 
 
 def pane_scene(
-    pose: Pose | None = None, seed: int = 0, lobe_deg: float = 4.0, reflectance: float = 0.0
+    pose: Pose | None = None,
+    seed: int = 0,
+    lobe_deg: float = 4.0,
+    reflectance: float = 0.0,
+    mullion: float = 0.0,
 ) -> AnalyticScan:
     """A free-standing 1.2 × 1.5 m glass pane 1 m before the room's +x wall, seen from
     ``pose``; the pane returns an echo of its own within ``lobe_deg`` of its normal.
+
+    With a ``mullion`` (its width, metres) an opaque vertical bar of reflectivity 0.6 runs
+    through the middle of the pane, in its plane: a beam that meets it returns one diffuse
+    echo there and goes no further (a real surface, labelled valid).
 
     With a ``reflectance`` (tinted or coated glass) the part of each beam the pane reflects
     also comes back from the room in front of it: a phantom behind the pane, ``reflectance``
@@ -236,11 +244,21 @@ def pane_scene(
     tp, through = pane.hit(o, dirs)
     through &= tp < wall_t
     cos_in = np.abs(dirs @ pane.normal)
+    bar = Rect(pane.centre, pane.u, pane.v, 0.5 * mullion, pane.half_v)
+    on_bar = bar.hit(o, dirs)[1] & through if mullion > 0 else np.zeros(n, np.bool_)
+    through &= ~on_bar
     seen = through & (cos_in >= np.cos(np.deg2rad(lobe_deg)))
     loss = np.where(through, (1.0 - PANE_R) ** 2, 1.0)
     zeros = np.zeros((n, 3))
     glass = (seen, tp, rng.uniform(150.0, 600.0, n), Label.GLASS_SURFACE, zeros)
-    direct = (~through, wall_t, wall_f * curve(wall_t) * _noise(rng, n), Label.VALID, zeros)
+    direct = (
+        ~through & ~on_bar,
+        wall_t,
+        wall_f * curve(wall_t) * _noise(rng, n),
+        Label.VALID,
+        zeros,
+    )
+    frame = (on_bar, tp, 0.6 * cos_in * curve(tp) * _noise(rng, n), Label.VALID, zeros)
     behind = (
         through,
         wall_t,
@@ -248,7 +266,7 @@ def pane_scene(
         Label.BEHIND_GLASS,
         zeros,
     )
-    echoes = [glass, direct, behind]
+    echoes = [glass, direct, behind, frame]
     if reflectance > 0.0:
         hit_p = o + dirs * np.where(through, tp, 0.0)[:, None]
         refl = dirs - 2.0 * (dirs @ pane.normal)[:, None] * pane.normal

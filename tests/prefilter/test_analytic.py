@@ -228,6 +228,30 @@ def test_paper_rule_and_per_point_rule_on_the_same_pane() -> None:
     np.testing.assert_array_equal(per_point.labels, paper.labels)
 
 
+def test_a_mullion_in_the_pane_stays_valid() -> None:
+    """An opaque bar through a pane, in its plane, inside the pane's outline: each beam that
+    meets it returns one echo and ends there, where the pane's pulses go on behind it. Its
+    echoes are a real surface, not the pane (the raw brightness of the two overlaps: the
+    pane's echoes here 150–600, the bar's about 0.6 · cos · I(d) ≈ 2500)."""
+    scene = analytic.pane_scene(lobe_deg=90.0, mullion=0.1)
+    bar = (scene.label == Label.VALID) & (
+        np.abs(scene.rect.normal @ (scene.scan.xyz - scene.rect.centre).T) < 1e-3
+    )
+    assert bar.sum() > 100
+    res = PreFilter().process(scene.scan)
+    assert [o.type for o in res.objects] == [ObjectType.GLASS]
+    # The detected pane spans the bar: its outline holds both halves of the pane.
+    obj = res.objects[0]
+    assert obj.width > 1.0
+    labels = res.labels
+    assert np.mean(labels[bar] == Label.VALID) >= 0.99
+    on = scene.label == Label.GLASS_SURFACE
+    assert np.mean(labels[on] == Label.GLASS_SURFACE) >= 0.95
+    real = np.isin(scene.label, [Label.VALID, Label.BEHIND_GLASS])
+    assert np.isin(labels[real], [Label.VALID, Label.BEHIND_GLASS]).mean() >= 0.99
+    assert not (labels == Label.MIRRORED).any()
+
+
 @pytest.mark.xfail(
     strict=True,
     reason="beams without a pane echo put their first echo on the wall: the wall is taken "

@@ -254,16 +254,29 @@ class PerPointRule:
         the plane in their pulse) is a frame, mullion or pillar: glass returns a few per
         cent, a diffuse surface tens of per cent (3DRef: the glass's echoes a median 25,
         the frames and walls on the plane 170–230). It stays valid.
+
+        A raw amplitude cannot tell them: a pane's echo spans three orders of magnitude
+        with the incidence (its specular lobe), a frame's does not. The pulse can: a pane
+        passes most of the pulse on, so its echo is followed by a further one beyond the
+        echo distance (the paper's surface candidate, Sec. III), where an opaque frame,
+        jamb or the wall around a mirror ends the pulse. A multi-echo scanner's echo on
+        the plane with nothing beyond it in its pulse stays valid. Fails where a pane has
+        nothing in range behind it (a window onto the open sky) or the surface behind is
+        nearer than the echo distance: that pane's echo is kept as a real surface, at the
+        place of the pane.
         """
         if kind is ObjectType.UNRESOLVED:
             return on_plane
         pulse = self.cands.pulse
         own = np.isin(pulse[on_plane], pulse[behind])
         intensity = self.cands.scan.intensity[on_plane]
-        dim = as_dim_as_pane(intensity, intensity[own], self.cfg)
-        if dim is None:
+        sensor = self.cfg.sensor
+        pane_like = as_dim_as_pane(intensity, intensity[own], self.cfg)
+        if pane_like is None and not sensor.intensity_calibrated and sensor.max_echoes >= 2:
+            pane_like = np.isin(pulse[on_plane], pulse[self.cands.affected])  # it goes on
+        if pane_like is None:
             return on_plane
-        out: NDArray[np.intp] = on_plane[own | dim]
+        out: NDArray[np.intp] = on_plane[own | pane_like]
         return out
 
     def decide(
