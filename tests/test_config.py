@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import pytest
 
 from reflectfilter.config import Config
@@ -43,3 +45,18 @@ def test_bad_values_name_the_parameter(text: str, fragment: str) -> None:
 def test_missing_file_names_it(tmp_path) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ConfigError, match=r"nope\.yaml"):
         Config.load(tmp_path / "nope.yaml")
+
+
+def test_the_paper_configuration_runs_the_papers_decision() -> None:
+    """``configs/paper.yaml``: the three checks with one vote each, every point behind an
+    object given its type, the extent of its surface echoes; nothing added beyond the paper."""
+    path = Path(__file__).resolve().parents[1] / "configs" / "paper.yaml"
+    cfg = Config.load(path)
+    assert cfg.checks.vote == "majority"
+    assert not cfg.behind.per_point and not cfg.behind.coplanar_panes
+    assert not cfg.objects.grow and not cfg.objects.echoless_mirrors
+    assert not (cfg.checks.refine_plane or cfg.checks.refine_on_surfaces)
+    assert not cfg.checks.cue_registered_plane
+    # The reference's 5 cm plane and vision-cone thresholds.
+    assert cfg.clean.plane_distance == cfg.clean.vision_cone_margin == 0.05
+    assert cfg.clean.behind_distance == pytest.approx(0.05, abs=1e-3)
