@@ -10,8 +10,10 @@
 # Kept at our values: what adapts the pipeline to the scanner's beam density (the outlier
 # radii and cluster tolerances that grow with range, n_object 50), since the reference
 # code's fixed 0.1 m radius and 100 points per object find nothing on a Hokuyo that turns in
-# 120 lines per half turn (the paper's own glass patch holds ~90 points at 2 m). See the
-# README, "Defaults: the authors' reference values, and the ones we changed".
+# 120 lines per half turn (the paper's own glass patch holds ~90 points at 2 m); and the
+# surface band's 5 cm and a point behind beyond 10 cm (the QT64 profile widens the band to
+# 7.5 cm). See the README, "Defaults: the authors' reference values, and the ones we
+# changed".
 
 objects:
   grow: false             # the extent is the rectangle of the surface echoes
@@ -22,8 +24,7 @@ checks:
   refine_on_surfaces: false
   cue_registered_plane: false
 clean:
-  vision_cone_margin: 0.05 # the reference's vision cone and plane thresholds, 5 cm
-  behind_distance: 0.0501  # behind = beyond the plane band (must exceed plane_distance)
+  vision_cone_margin: 0.05 # the reference's vision cone threshold, 5 cm
 behind:
   per_point: false        # every point behind an object takes its type (Algorithm 1, line 10)
   coplanar_panes: false

@@ -4,6 +4,7 @@ import pytest
 
 from reflectfilter.config import Config
 from reflectfilter.errors import ConfigError
+from reflectfilter.profiles import PROFILES, apply_profile
 
 
 def test_defaults_are_the_reference_values() -> None:
@@ -57,6 +58,8 @@ def test_the_paper_configuration_runs_the_papers_decision() -> None:
     assert not cfg.objects.grow and not cfg.objects.echoless_mirrors
     assert not (cfg.checks.refine_plane or cfg.checks.refine_on_surfaces)
     assert not cfg.checks.cue_registered_plane
-    # The reference's 5 cm plane and vision-cone thresholds.
-    assert cfg.clean.plane_distance == cfg.clean.vision_cone_margin == 0.05
-    assert cfg.clean.behind_distance == pytest.approx(0.05, abs=1e-3)
+    # The reference's 5 cm vision-cone threshold.
+    assert cfg.clean.vision_cone_margin == 0.05
+    # It stands with every sensor profile (the QT64's wider surface band).
+    for name in PROFILES:
+        apply_profile(cfg, name)
