@@ -225,6 +225,14 @@ class CheckConfig(_Section):
     #: about 0.6°), so its reflected points need no second plane (a glass front, a
     #: floor-to-ceiling partition).
     cue_plane_max_extent: float = Field(2.0, gt=0)
+    #: Where the fitted plane leaves the reflection geometry test undecided or voting glass,
+    #: it is run again on the plane of the wall the object stands against, through its
+    #: centre (``type_cues.wall_plane``): a mirror hangs parallel to its wall, whose plane
+    #: is measured over metres. Tried from this angle to ``cue_plane_max_angle_deg`` off the
+    #: fitted plane: below 0.5° the image moves less than the landing tolerance (10 cm) 5 m
+    #: behind it.
+    cue_wall_plane: bool = True
+    cue_wall_min_angle_deg: float = Field(0.5, ge=0, le=45)
     #: Then once more, point-to-plane, with the phantoms whose reflection lands on the room.
     refine_on_surfaces: bool = True
     #: Steps of the point-to-plane registrations that measure a mirror's plane from its

@@ -35,6 +35,7 @@ from reflectfilter.prefilter.type_cues import (
     reflect_and_look,
     reflection_geometry,
     registered_plane,
+    wall_plane,
 )
 from reflectfilter.prefilter.type_cues import tested_geometry as geometry_of
 from reflectfilter.prefilter.walls import Wall, room_walls
@@ -277,9 +278,10 @@ def test_the_geometry_test_of_a_tilted_mirror_plane_votes_mirror() -> None:
     corners = scene.rect.corners()
     rect = Rectangle.from_points(tilted, corners)
     behind = np.flatnonzero(scene.label == Label.MIRRORED)
-    off = Config().updated(checks={"cue_registered_plane": False})
+    off = Config().updated(checks={"cue_registered_plane": False, "cue_wall_plane": False})
     geo_fitted, _ = reflection_checks(scene.scan, rect, behind, target, off)
-    geo, _ = reflection_checks(scene.scan, rect, behind, target, Config())
+    registered = Config().updated(checks={"cue_wall_plane": False})
+    geo, _ = reflection_checks(scene.scan, rect, behind, target, registered)
     assert geo_fitted.vote is Vote.GLASS and geo_fitted.value is not None and geo_fitted.value > 0.2
     assert geo.vote is Vote.MIRROR and geo.value is not None and geo.value < 0.05
 
@@ -429,9 +431,71 @@ def test_the_plane_the_image_measures_becomes_the_mirrors_plane() -> None:
     corners = scene.rect.corners()
     rect = Rectangle.from_points(tilted, corners)
     behind = np.flatnonzero(scene.label == Label.MIRRORED)
-    checks = analyze_object_type(scene.scan, rect, np.zeros(0, np.intp), behind, target, Config())
+    cfg = Config().updated(checks={"cue_wall_plane": False})  # the registration's plane only
+    checks = analyze_object_type(scene.scan, rect, np.zeros(0, np.intp), behind, target, cfg)
     geo = checks.reflection_geometry
     assert isinstance(geo, GeometryResult) and geo.plane is not None
     assert geo.plane.angle_to(true) < 0.5
     assert checks.type is ObjectType.MIRROR
-    assert refine_mirror_plane(rect, checks, Config()) is geo.plane
+    assert refine_mirror_plane(rect, checks, cfg) is geo.plane
+
+
+def test_a_mirror_fitted_off_its_wall_is_tested_on_the_walls_plane() -> None:
+    """The mirror hangs 1 cm before the room's +x wall (x = 2.5), its plane fitted 4° off.
+    Without a second plane the image, turned by 8°, is contradicted (glass); the wall, fitted
+    on the room, gives the plane x = 2.49 through the mirror's centre, on which its image is
+    the room: mirror, and that plane is the mirror's."""
+    scene, true, tilted, target = _tilted_mirror(4.0)
+    rect = Rectangle.from_points(tilted, scene.rect.corners())
+    behind = np.flatnonzero(scene.label == Label.MIRRORED)
+    fitted_only = Config().updated(checks={"cue_registered_plane": False, "cue_wall_plane": False})
+    geo_fitted, _ = reflection_checks(scene.scan, rect, behind, target, fitted_only)
+    assert geo_fitted.vote is Vote.GLASS
+    wall_only = Config().updated(checks={"cue_registered_plane": False})
+    checks = analyze_object_type(scene.scan, rect, np.zeros(0, np.intp), behind, target, wall_only)
+    geo = checks.reflection_geometry
+    assert isinstance(geo, GeometryResult) and geo.plane is not None
+    assert geo.vote is Vote.MIRROR and geo.value is not None and geo.value < 0.05
+    assert geo.plane.angle_to(true) < 0.5
+    assert abs(float(geo.plane.signed_distance(scene.rect.centre[None, :])[0])) < 1e-9
+    assert checks.type is ObjectType.MIRROR
+    # Beyond a fitted plane's error (more than 8° off) the wall is no hypothesis of it.
+    _, _, steep, _ = _tilted_mirror(10.0)
+    steep_rect = Rectangle.from_points(steep, scene.rect.corners())
+    walls = [Wall(true, scene.scan.xyz[:0], scene.scan.xyz[:0], scene.scan.xyz[:0], 0.05)]
+    assert wall_plane(rect, walls, 0.05, CheckConfig()) is not None
+    assert wall_plane(steep_rect, walls, 0.05, CheckConfig()) is None
+
+
+def test_the_partitions_plane_leaves_a_corridor_pane_glass() -> None:
+    """The corridor's pane fills a partition at x = 2.5; its plane fitted 2° off. On the
+    partition's plane the real points behind are no image: the end wall (x = 7) reflects
+    to x = -2, where the sensor saw through to the back wall (x = -3). Glass on both planes,
+    contradicted at least half the end wall's share (by geometry, as on the true plane)."""
+    scene = corridor_pane_scene()
+    r = scene.rect
+    a = np.deg2rad(2.0)
+    n = np.cos(a) * r.normal + np.sin(a) * r.v
+    tilted = Plane(n, -float(n @ r.centre)).facing(scene.scan.origin)
+    rect = Rectangle.from_points(tilted, r.corners())
+    partition = Plane(r.normal, -float(r.normal @ r.centre)).facing(scene.scan.origin)
+    grid = np.array(
+        [[PANE_X, y, z] for y in np.linspace(-1, 1, 21) for z in np.linspace(0, 2.4, 25)]
+    )
+    wall = Wall(partition, grid, grid, grid, 0.05)
+    room = scene.label == Label.VALID
+    target = IcpTarget(scene.scan.xyz, 0.05, room, 0.5)
+    behind = scene.scan.xyz[scene.label == Label.BEHIND_GLASS]
+    end_share = np.isclose(behind[:, 0], CORRIDOR_HI[0], atol=0.01).mean()
+    sight = RoomSight.of(
+        scene.scan.xyz[room], np.ones(int(room.sum()), np.float32), scene.scan.origin
+    )
+    cfg = CheckConfig(cue_registered_plane=False)
+    along = wall_plane(rect, [wall], 0.05, cfg)  # the partition's plane is tried
+    assert along is not None and along.angle_to(partition) < 1e-6
+    args = (rect, behind, sight, target.nearest_distance, target.register_on_surfaces, cfg)
+    _, g_fitted = geometry_of(*args, SensorProfile())
+    _, g = geometry_of(*args, SensorProfile(), lambda: [wall], (), 0.05)
+    assert g_fitted.contradicted > cfg.contradicted_threshold
+    assert g.contradicted > cfg.contradicted_threshold
+    assert g.contradicted > 0.5 * end_share

@@ -416,6 +416,7 @@ def reflection_checks(
         cfg.sensor,
         lambda: room_planes(scan, target, cfg),
         mirrors,
+        cfg.clean.plane_distance,
     )
     if g.decided < c.cue_min_points:
         geo: CheckResult = GeometryResult(None, Vote.ABSTAIN, 0.0, g.lands, g.decided, g.n)

@@ -42,7 +42,7 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig, SensorProfile
 from reflectfilter.labels import Vote
-from reflectfilter.prefilter.walls import Wall, on_walls
+from reflectfilter.prefilter.walls import Wall, on_walls, wall_against
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.outline import even_sample
 from reflectfilter.spatial.sight import DirectionGrid, unit_rays
@@ -341,6 +341,7 @@ def tested_geometry(
     sensor: SensorProfile,
     walls: Walls | None = None,
     mirrors: Sequence[Rectangle] = (),
+    wall_band: float | None = None,
 ) -> tuple[ReflectedPoints, GeometryFigures]:
     """:func:`reflection_geometry` on the fitted plane, or on the plane the reflected points
     measure (:func:`registered_plane`) where that contradicts less and the fitted one leaves
@@ -348,6 +349,10 @@ def tested_geometry(
     on an object no wider than ``cue_plane_max_extent`` on its smaller side: a small
     mirror's few echoes tilt the fitted plane by degrees, and its image then misses the
     room. ``mirrors``: the mirrors found before (:func:`reflect_and_look`).
+
+    Before that, where the fitted plane leaves the test undecided or voting glass, on the
+    plane of the wall the object stands against (:func:`wall_plane`; ``wall_band``: how near
+    its plane a corner must lie, None: not tried), kept on the same terms.
 
     ``walls``: the room's largest planes, asked only where the sensor saw too little of the
     image to decide the test (fewer than ``cue_min_points`` points landing or contradicted):
@@ -359,6 +364,7 @@ def tested_geometry(
     r = reflect_and_look(rect.plane, behind, sight, nearest_distance, cfg, sensor, mirrors=mirrors)
     g = reflection_geometry(r)
     enough = g.decided >= cfg.cue_min_points
+    walls_unseen = walls  # the room's planes also where the sensor did not look: see above
     if not enough and walls is not None:
         r = reflect_and_look(
             rect.plane, behind, sight, nearest_distance, cfg, sensor, walls=walls, mirrors=mirrors
@@ -366,7 +372,35 @@ def tested_geometry(
         g = reflection_geometry(r)
         enough = g.decided >= cfg.cue_min_points
     else:
-        walls = None
+        walls_unseen = None
+    if (
+        wall_band is not None
+        and walls is not None
+        and cfg.cue_wall_plane
+        and not (enough and g.contradicted <= cfg.contradicted_threshold)
+    ):
+        along = wall_plane(rect, walls(), wall_band, cfg)
+        if along is not None:
+            r2 = reflect_and_look(
+                along,
+                behind,
+                sight,
+                nearest_distance,
+                cfg,
+                sensor,
+                walls=walls_unseen,
+                mirrors=mirrors,
+            )
+            g2 = reflection_geometry(r2)
+            if g2.decided >= cfg.cue_min_points and (
+                not enough or g2.contradicted < g.contradicted
+            ):
+                # The wall is measured over metres, the object's echoes over decimetres:
+                # where its image fits the room better on the wall's plane, that is the plane.
+                r, g, enough = r2, replace(g2, plane=along), True
+                if g.contradicted <= cfg.contradicted_threshold:
+                    return r, g
+    walls = walls_unseen
     if (
         not cfg.cue_registered_plane
         or min(rect.width, rect.height) > cfg.cue_plane_max_extent
@@ -387,6 +421,48 @@ def tested_geometry(
         # where the fitted plane left the test undecided, it only decides the type.
         return r2, replace(g2, plane=plane if enough else None)
     return r, g
+
+
+def wall_plane(
+    rect: Rectangle, walls: Sequence[Wall], band: float, cfg: CheckConfig
+) -> Plane | None:
+    """The plane of the wall ``rect`` stands against (:func:`walls.wall_against`: a corner
+    within ``band`` of it, none behind), through the object's centre, where it is turned
+    from the fitted plane by ``cue_wall_min_angle_deg`` to ``cue_plane_max_angle_deg``;
+    else None.
+
+    A mirror hung on a wall, like a pane set in a wall or partition, lies parallel to it.
+    The wall's plane is fitted on hundreds of the room's points over metres, its normal good
+    to a fraction of a degree; a plane fitted to a small mirror's echoes over 0.3-0.5 m
+    comes out degrees off (its frame's or its phantoms' echoes among them), and its image,
+    turned by twice that, misses the room. Only the normal is taken: the echoes' centre
+    places the surface (a frame holds a mirror a few centimetres before its wall). Below the
+    least angle a turn moves the image less than the landing tolerance (0.5° turns a point
+    5 m behind by 9 cm). Real points behind glass are no image: no plane makes them land, so
+    the wall's cannot turn a pane into a mirror but where the pane's own fitted plane was
+    off too. Fails for a mirror leaning a few degrees off its wall (its wall's plane then
+    contradicts more, and the fitted plane is kept) and for one hung tilted on purpose.
+
+    >>> wall = Wall(Plane(np.array([-1.0, 0, 0]), 3.0), np.zeros((0, 3)), np.zeros((0, 3)),
+    ...             np.zeros((0, 3)), 0.05)  # x = 3, facing the sensor at the origin
+    >>> t = np.deg2rad(3.0)  # a mirror on it, fitted 3 degrees off
+    >>> n = np.array([-np.cos(t), np.sin(t), 0.0])
+    >>> centre = np.array([2.98, 0.0, 1.0])
+    >>> axes = np.array([[np.sin(t), np.cos(t), 0.0], [0.0, 0, 1]])
+    >>> mirror = Rectangle(Plane(n, -float(n @ centre)), centre, axes, np.array([0.3, 0.3]))
+    >>> p = wall_plane(mirror, [wall], 0.05, CheckConfig())
+    >>> p.normal.round(6).tolist(), round(p.d, 6)  # the wall's normal, through the centre
+    ([-1.0, 0.0, 0.0], 2.98)
+    """
+    wall = wall_against(rect, walls, band)
+    if wall is None:
+        return None
+    normal = wall.plane.normal
+    along = Plane(normal, -float(normal @ rect.centre)).facing(rect.centre + rect.plane.normal)
+    angle = along.angle_to(rect.plane)
+    if not cfg.cue_wall_min_angle_deg <= angle <= cfg.cue_plane_max_angle_deg:
+        return None
+    return along
 
 
 def echo_vote(f: float, cfg: CheckConfig) -> tuple[Vote, float]:
