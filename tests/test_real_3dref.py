@@ -105,9 +105,9 @@ def test_profile_is_picked_from_the_layout(scans: dict[str, ScanTuple]) -> None:
         assert profile_for_scan(scan) == "hesai-qt64"
 
 
-#: Measured (all frames pooled): recall 0.903, precision 0.879, kept 0.806, glass surface
-#: 0.802, ordinary false alarms 0.0055; the paper's rule on the same objects: recall 0.08,
-#: precision 0.88, kept 0.972.
+#: Measured (all frames pooled): recall 0.899, precision 0.880, kept 0.806, glass surface
+#: 0.802, ordinary false alarms 0.0054; the paper's rule on the same objects: recall 0,
+#: kept 0.986 (every pane typed glass).
 POOLED_AT_LEAST = {
     "reflections_recall": 0.87,
     "reflections_precision": 0.85,
@@ -126,8 +126,7 @@ def test_figures_pooled(evaluated: list[FrameEvaluation]) -> None:
     assert point.n_behind == 515 + 479 + 494
     # The per-point decision beats the paper's per-object rule on the first two figures. With
     # the front's panes typed glass, that rule labels the phantoms of none of them (recall
-    # 0.08: one pane of one frame is typed mirror); where it labels none, its precision
-    # counts as 0.
+    # 0); where it labels none, its precision counts as 0.
     paper = total["per_object"]
     paper_precision = np.nan_to_num(paper.reflections_precision, nan=0.0)
     paper_mean = (0.5 * (paper.reflections_recall + paper_precision) + paper.behind_kept) / 2

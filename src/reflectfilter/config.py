@@ -204,42 +204,32 @@ class CheckConfig(_Section):
     #: correspondences stays at the identity, which must not pass for a mirror.
     icp_min_fitness: float = Field(0.5, ge=0, le=1)
     #: Beyond the paper: a mirror's plane is re-measured from ICP ∘ reflection (the phantoms
-    #: registered onto the room) when that plane lies within these limits of the fitted one.
-    #: A plane fitted to a small pane tilts by a degree or two; reflected 3 m behind it, that
-    #: is 10–20 cm of back-projection error.
+    #: registered onto the room) within these limits of the fitted one: a small pane's fit
+    #: tilts by a degree or two, 10–20 cm of back-projection error 3 m behind it.
     refine_plane: bool = True
     refine_max_angle_deg: float = Field(5.0, ge=0)
     refine_max_offset: float = Field(0.1, ge=0)
-    #: Where the fitted plane leaves the reflection geometry test undecided or voting glass,
-    #: it is run again on the plane the reflected points measure (registered onto the room,
-    #: ``checks.registered_plane``) if that lies within this angle of the fitted plane: the
-    #: dev split's small mirrors are fitted up to 7° off from their echoes.
+    #: Where the fitted plane leaves the reflection geometry undecided or voting glass, it is
+    #: run on the plane the reflected points measure (``type_cues.registered_plane``) within
+    #: this angle of the fitted one: dev's small mirrors are fitted up to 7° off their echoes.
     cue_registered_plane: bool = True
     cue_plane_max_angle_deg: float = Field(8.0, ge=0, le=45)
-    #: ... but not where more than this share is contradicted on the fitted plane: the dev
-    #: split's mirrors fitted up to 7° off showed at most 0.66, while half the glass objects
-    #: lie above 0.7 and would only pay for the registration (on the QT64 front, +50 %).
+    #: ... but not where more than this share is contradicted on the fitted plane: dev
+    #: mirrors fitted up to 7° off showed at most 0.66, half the glass objects above 0.7.
     cue_plane_contradicted: float = Field(0.7, gt=0, le=1)
-    #: ... and only for an object whose smaller side is at most this (m): a plane fitted to
-    #: echoes spread wider cannot be degrees off (2 cm of echo noise over 2 m tilts it by
-    #: about 0.6°), so its reflected points need no second plane (a glass front, a
-    #: floor-to-ceiling partition).
+    #: ... and only for an object whose smaller side is at most this (m): echoes spread wider
+    #: tilt by less (2 cm of noise over 2 m: 0.6°; a glass front, a full-height partition).
     cue_plane_max_extent: float = Field(2.0, gt=0)
-    #: Where the fitted plane leaves the reflection geometry test undecided or voting glass,
-    #: it is run again on the plane of the wall the object stands against, through its
-    #: centre (``type_cues.wall_plane``): a mirror hangs parallel to its wall, whose plane
-    #: is measured over metres. Tried from this angle to ``cue_plane_max_angle_deg`` off the
-    #: fitted plane: below 0.5° the image moves less than the landing tolerance (10 cm) 5 m
-    #: behind it.
+    #: Before that, the plane of the wall it stands against (``cue_geometry.wall_plane``),
+    #: from this angle off the fitted one (below 0.5° the image moves < 10 cm 5 m behind).
     cue_wall_plane: bool = True
     cue_wall_min_angle_deg: float = Field(0.5, ge=0, le=45)
     #: Then once more, point-to-plane, with the phantoms whose reflection lands on the room.
     refine_on_surfaces: bool = True
     #: Steps of the point-to-plane registrations that measure a mirror's plane from its
     #: image (the one above and ``cue_registered_plane``'s): turned by a plane fitted 3° off,
-    #: the image lies up to 0.5 m off the room 5 m behind the mirror, which correspondences
-    #: within 0.2 m close in more steps than a registration that starts on the room needs
-    #: (``icp_max_iterations``; dev split, a QT64 mirror fitted 2.7° off: 31–60).
+    #: the image lies up to 0.5 m off the room 5 m behind, which correspondences within 0.2 m
+    #: close in more steps than ``icp_max_iterations`` (dev, a QT64 mirror 2.7° off: 31–60).
     plane_icp_iterations: int = Field(60, ge=1)
     #: Voxel size of the ICP target (the valid points), for speed.
     icp_target_voxel: float = Field(0.05, gt=0)
@@ -259,8 +249,7 @@ class CheckConfig(_Section):
     cue_max_points: int = Field(3000, ge=10)
     #: A reflected point lands within max(land_distance, land_spacings · beam spacing at its
     #: range) of a valid point; its direction is looked at within ``sight_spacings`` beam
-    #: spacings (``sight_neighbours`` returns); a hidden place must miss by ``miss_factor``
-    #: × that tolerance.
+    #: spacings (``sight_neighbours`` returns); a hidden place misses by ``miss_factor`` × it.
     land_distance: float = Field(0.1, gt=0)
     land_spacings: float = Field(1.0, ge=0)
     sight_spacings: float = Field(1.0, gt=0)
@@ -273,19 +262,22 @@ class CheckConfig(_Section):
     #: as only a glass reflection makes it: R² ≤ 0.35² = 0.12 for glass, ≥ 0.8² = 0.64 for a
     #: mirror; 0.28 is their geometric mean.
     dim_ratio: float = Field(0.28, gt=0)
-    #: Fewer points than this landing or contradicted (landing with a source, for the
-    #: brightness): the test abstains. A share of 50 is known to about ±7 %.
+    #: ... its source carried to the phantom's incidence on a calibrated sensor
+    #: (``cue_geometry.at_phantom_incidence``): a reflectivity takes out the range only.
+    brightness_incidence: bool = True
+    #: Fewer landing or contradicted (with a source, for the brightness): abstains (50: ±7 %).
     cue_min_points: int = Field(50, ge=1)
     #: Reflection geometry: more than this share of the decided points contradicted → glass,
     #: else mirror. Dev split, 20 scenes a family: mirrors 0–0.06, glass mostly above 0.18.
     contradicted_threshold: float = Field(0.12, gt=0, lt=1)
-    #: Reflection brightness: more than this share of the landing points dim → glass; fewer
-    #: is no evidence (a real surface behind glass is as bright as a mirror's phantom). Dev
-    #: split: mirrors at most 0.30 on the calibrated sensor.
+    #: Reflection brightness: more than this share of the landing points dim → glass (then
+    #: the image the geometry found is a pane's, no mirror vote: ``dim_image_is_glass``);
+    #: fewer is no evidence (real points behind glass are bright too). Dev mirrors 0-99,
+    #: calibrated, sources carried to the phantom's incidence: at most 0.29.
     dim_threshold: float = Field(0.4, gt=0, lt=1)
-    #: A raw amplitude also follows the incidence, which differs between the phantom's path
-    #: and the direct view: on the dev split the test told nothing on the Hokuyo (it said
-    #: "not dim" behind 9 of 9 mirrors and 9 of 9 panes). So it abstains on a raw sensor.
+    dim_image_is_glass: bool = True
+    #: A raw amplitude follows the incidence too (differing on the phantom's path): on the
+    #: Hokuyo the test said "not dim" behind 9 of 9 dev mirrors and 9 of 9 panes. Abstains.
     brightness_raw: bool = False
     #: The weight of each check in the weighted vote. Fitted on the dev split, 50 scenes of
     #: every family with a reflector together (a grid over 0–4 per weight, the share of

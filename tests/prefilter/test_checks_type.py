@@ -28,6 +28,7 @@ from reflectfilter.prefilter.checks import (
     surface_echo_reading,
     vote,
 )
+from reflectfilter.prefilter.cue_geometry import wall_plane
 from reflectfilter.prefilter.extent import refine_mirror_plane
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import (
@@ -35,7 +36,6 @@ from reflectfilter.prefilter.type_cues import (
     reflect_and_look,
     reflection_geometry,
     registered_plane,
-    wall_plane,
 )
 from reflectfilter.prefilter.type_cues import tested_geometry as geometry_of
 from reflectfilter.prefilter.walls import Wall, room_walls

@@ -21,6 +21,8 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig, Config, SensorProfile, VoteMode
 from reflectfilter.labels import ObjectType, Vote
+from reflectfilter.prefilter.continuation import surface_normals
+from reflectfilter.prefilter.cue_geometry import at_phantom_incidence
 from reflectfilter.prefilter.room import IcpTarget, room_planes, room_sight
 from reflectfilter.prefilter.type_cues import (
     echo_vote,
@@ -429,7 +431,18 @@ def reflection_checks(
     if not (cfg.sensor.intensity_calibrated or c.brightness_raw):
         return geo, _abstain()
     own_rng = np.linalg.norm(xyz - scan.origin, axis=1)
-    b = reflection_brightness(r, scan.intensity[idx], own_rng, sight, c, cfg.sensor)
+    incidence = None
+    if c.brightness_incidence:
+        plane = rect.plane if g.plane is None else g.plane
+        b_cfg = cfg.behind
+
+        def incidence(q: FloatArray, tol: FloatArray) -> FloatArray:
+            normal, planar = surface_normals(
+                q, b_cfg.continue_tolerances * tol, target.points, b_cfg.continue_min_points
+            )
+            return at_phantom_incidence(plane, scan.origin, q, normal, planar)
+
+    b = reflection_brightness(r, scan.intensity[idx], own_rng, sight, c, cfg.sensor, incidence)
     if b.n < c.cue_min_points:
         bright: CheckResult = BrightnessResult(None, Vote.ABSTAIN, 0.0, None, b.n)
     else:
@@ -441,4 +454,10 @@ def reflection_checks(
         bright = BrightnessResult(
             b.dim, Vote.GLASS if is_glass else Vote.ABSTAIN, margin, b.median_ratio, b.n
         )
+        if is_glass and geo.vote is Vote.MIRROR and c.dim_image_is_glass:
+            # The geometry says the points behind are an image; a tinted or coated pane's
+            # phantoms are one too. Only the brightness tells whose: as dim as only glass
+            # makes them, the image is no evidence of a mirror (3DRef: a front's second
+            # pane, 0.09 contradicted and 0.55 of its landing points dim).
+            geo = replace(geo, vote=Vote.ABSTAIN, margin=0.0)
     return geo, bright

@@ -42,7 +42,8 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig, SensorProfile
 from reflectfilter.labels import Vote
-from reflectfilter.prefilter.walls import Wall, on_walls, wall_against
+from reflectfilter.prefilter.cue_geometry import Incidence, wall_plane
+from reflectfilter.prefilter.walls import Wall, on_walls
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.outline import even_sample
 from reflectfilter.spatial.sight import DirectionGrid, unit_rays
@@ -351,8 +352,9 @@ def tested_geometry(
     room. ``mirrors``: the mirrors found before (:func:`reflect_and_look`).
 
     Before that, where the fitted plane leaves the test undecided or voting glass, on the
-    plane of the wall the object stands against (:func:`wall_plane`; ``wall_band``: how near
-    its plane a corner must lie, None: not tried), kept on the same terms.
+    plane of the wall the object stands against (:func:`cue_geometry.wall_plane`;
+    ``wall_band``: how near its plane a corner must lie, None: not tried), kept on the same
+    terms.
 
     ``walls``: the room's largest planes, asked only where the sensor saw too little of the
     image to decide the test (fewer than ``cue_min_points`` points landing or contradicted):
@@ -423,48 +425,6 @@ def tested_geometry(
     return r, g
 
 
-def wall_plane(
-    rect: Rectangle, walls: Sequence[Wall], band: float, cfg: CheckConfig
-) -> Plane | None:
-    """The plane of the wall ``rect`` stands against (:func:`walls.wall_against`: a corner
-    within ``band`` of it, none behind), through the object's centre, where it is turned
-    from the fitted plane by ``cue_wall_min_angle_deg`` to ``cue_plane_max_angle_deg``;
-    else None.
-
-    A mirror hung on a wall, like a pane set in a wall or partition, lies parallel to it.
-    The wall's plane is fitted on hundreds of the room's points over metres, its normal good
-    to a fraction of a degree; a plane fitted to a small mirror's echoes over 0.3-0.5 m
-    comes out degrees off (its frame's or its phantoms' echoes among them), and its image,
-    turned by twice that, misses the room. Only the normal is taken: the echoes' centre
-    places the surface (a frame holds a mirror a few centimetres before its wall). Below the
-    least angle a turn moves the image less than the landing tolerance (0.5° turns a point
-    5 m behind by 9 cm). Real points behind glass are no image: no plane makes them land, so
-    the wall's cannot turn a pane into a mirror but where the pane's own fitted plane was
-    off too. Fails for a mirror leaning a few degrees off its wall (its wall's plane then
-    contradicts more, and the fitted plane is kept) and for one hung tilted on purpose.
-
-    >>> wall = Wall(Plane(np.array([-1.0, 0, 0]), 3.0), np.zeros((0, 3)), np.zeros((0, 3)),
-    ...             np.zeros((0, 3)), 0.05)  # x = 3, facing the sensor at the origin
-    >>> t = np.deg2rad(3.0)  # a mirror on it, fitted 3 degrees off
-    >>> n = np.array([-np.cos(t), np.sin(t), 0.0])
-    >>> centre = np.array([2.98, 0.0, 1.0])
-    >>> axes = np.array([[np.sin(t), np.cos(t), 0.0], [0.0, 0, 1]])
-    >>> mirror = Rectangle(Plane(n, -float(n @ centre)), centre, axes, np.array([0.3, 0.3]))
-    >>> p = wall_plane(mirror, [wall], 0.05, CheckConfig())
-    >>> p.normal.round(6).tolist(), round(p.d, 6)  # the wall's normal, through the centre
-    ([-1.0, 0.0, 0.0], 2.98)
-    """
-    wall = wall_against(rect, walls, band)
-    if wall is None:
-        return None
-    normal = wall.plane.normal
-    along = Plane(normal, -float(normal @ rect.centre)).facing(rect.centre + rect.plane.normal)
-    angle = along.angle_to(rect.plane)
-    if not cfg.cue_wall_min_angle_deg <= angle <= cfg.cue_plane_max_angle_deg:
-        return None
-    return along
-
-
 def echo_vote(f: float, cfg: CheckConfig) -> tuple[Vote, float]:
     """The vote and margin of a raw sensor's mean intensity factor ``f`` read by what the
     object's own echo is.
@@ -510,14 +470,19 @@ def reflection_brightness(
     sight: RoomSight,
     cfg: CheckConfig,
     sensor: SensorProfile,
+    incidence: Incidence | None = None,
 ) -> BrightnessFigures:
-    """How bright the landing points are against the returns they would mirror."""
+    """How bright the landing points are against the returns they would mirror;
+    ``incidence``: the factor carrying each source to the phantom's incidence
+    (:func:`cue_geometry.at_phantom_incidence`), where given."""
     use = r.lands & ~r.free & (r.source >= 0)
     if not use.any():
         return BrightnessFigures(0, float("nan"), float("nan"))
     src = r.source[use]
     mine = range_free(own[use], own_ranges[use], sensor)
     theirs = range_free(sight.intensity[src], sight.ranges[src], sensor)
+    if incidence is not None and sensor.intensity_calibrated:
+        theirs = theirs * incidence(r.q[use], r.tolerance[use])
     ok = np.isfinite(mine) & np.isfinite(theirs) & (theirs > 0) & (mine >= 0)
     if not ok.any():
         return BrightnessFigures(0, float("nan"), float("nan"))
