@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig, SensorProfile
 from reflectfilter.labels import Vote
+from reflectfilter.prefilter.cue_geometry import Incidence, wall_plane
 from reflectfilter.prefilter.walls import Wall, on_walls
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.outline import even_sample
@@ -341,6 +342,7 @@ def tested_geometry(
     sensor: SensorProfile,
     walls: Walls | None = None,
     mirrors: Sequence[Rectangle] = (),
+    wall_band: float | None = None,
 ) -> tuple[ReflectedPoints, GeometryFigures]:
     """:func:`reflection_geometry` on the fitted plane, or on the plane the reflected points
     measure (:func:`registered_plane`) where that contradicts less and the fitted one leaves
@@ -348,6 +350,11 @@ def tested_geometry(
     on an object no wider than ``cue_plane_max_extent`` on its smaller side: a small
     mirror's few echoes tilt the fitted plane by degrees, and its image then misses the
     room. ``mirrors``: the mirrors found before (:func:`reflect_and_look`).
+
+    Before that, where the fitted plane leaves the test undecided or voting glass, on the
+    plane of the wall the object stands against (:func:`cue_geometry.wall_plane`;
+    ``wall_band``: how near its plane a corner must lie, None: not tried), kept on the same
+    terms.
 
     ``walls``: the room's largest planes, asked only where the sensor saw too little of the
     image to decide the test (fewer than ``cue_min_points`` points landing or contradicted):
@@ -359,6 +366,7 @@ def tested_geometry(
     r = reflect_and_look(rect.plane, behind, sight, nearest_distance, cfg, sensor, mirrors=mirrors)
     g = reflection_geometry(r)
     enough = g.decided >= cfg.cue_min_points
+    walls_unseen = walls  # the room's planes also where the sensor did not look: see above
     if not enough and walls is not None:
         r = reflect_and_look(
             rect.plane, behind, sight, nearest_distance, cfg, sensor, walls=walls, mirrors=mirrors
@@ -366,7 +374,35 @@ def tested_geometry(
         g = reflection_geometry(r)
         enough = g.decided >= cfg.cue_min_points
     else:
-        walls = None
+        walls_unseen = None
+    if (
+        wall_band is not None
+        and walls is not None
+        and cfg.cue_wall_plane
+        and not (enough and g.contradicted <= cfg.contradicted_threshold)
+    ):
+        along = wall_plane(rect, walls(), wall_band, cfg)
+        if along is not None:
+            r2 = reflect_and_look(
+                along,
+                behind,
+                sight,
+                nearest_distance,
+                cfg,
+                sensor,
+                walls=walls_unseen,
+                mirrors=mirrors,
+            )
+            g2 = reflection_geometry(r2)
+            if g2.decided >= cfg.cue_min_points and (
+                not enough or g2.contradicted < g.contradicted
+            ):
+                # The wall is measured over metres, the object's echoes over decimetres:
+                # where its image fits the room better on the wall's plane, that is the plane.
+                r, g, enough = r2, replace(g2, plane=along), True
+                if g.contradicted <= cfg.contradicted_threshold:
+                    return r, g
+    walls = walls_unseen
     if (
         not cfg.cue_registered_plane
         or min(rect.width, rect.height) > cfg.cue_plane_max_extent
@@ -434,14 +470,19 @@ def reflection_brightness(
     sight: RoomSight,
     cfg: CheckConfig,
     sensor: SensorProfile,
+    incidence: Incidence | None = None,
 ) -> BrightnessFigures:
-    """How bright the landing points are against the returns they would mirror."""
+    """How bright the landing points are against the returns they would mirror;
+    ``incidence``: the factor carrying each source to the phantom's incidence
+    (:func:`cue_geometry.at_phantom_incidence`), where given."""
     use = r.lands & ~r.free & (r.source >= 0)
     if not use.any():
         return BrightnessFigures(0, float("nan"), float("nan"))
     src = r.source[use]
     mine = range_free(own[use], own_ranges[use], sensor)
     theirs = range_free(sight.intensity[src], sight.ranges[src], sensor)
+    if incidence is not None and sensor.intensity_calibrated:
+        theirs = theirs * incidence(r.q[use], r.tolerance[use])
     ok = np.isfinite(mine) & np.isfinite(theirs) & (theirs > 0) & (mine >= 0)
     if not ok.any():
         return BrightnessFigures(0, float("nan"), float("nan"))
