@@ -228,13 +228,42 @@ def test_paper_rule_and_per_point_rule_on_the_same_pane() -> None:
     np.testing.assert_array_equal(per_point.labels, paper.labels)
 
 
+def test_a_tinted_pane_seen_through_to_the_wall_behind_it_is_found() -> None:
+    """A pane of normal reflectance R = 0.3: its phantoms return R² = 0.09 of their source
+    (out and back by the pane). It echoes only within 4° of its normal (a spot about 0.2 m
+    across, 129 echoes), so the wall 1 m behind it, the first echo of every other pulse
+    through it, is the larger plane and is found first; the pane must still be found on its
+    own plane (x = 1.5, the sensor's yaw −10° turning it in the sensor's frame), typed
+    glass, its phantoms labelled mirrored and moved back to the room, the wall kept."""
+    scene = analytic.pane_scene(reflectance=0.09)
+    want = scene.label == Label.MIRRORED
+    assert want.sum() > 1000
+    res = PreFilter().process(scene.scan)
+    on_pane = [
+        o
+        for o in res.objects
+        if abs(o.rectangle.plane.signed_distance(scene.rect.centre[None, :])[0]) < 0.02
+    ]
+    assert [o.type for o in on_pane] == [ObjectType.GLASS]
+    assert abs(on_pane[0].rectangle.plane.normal @ scene.rect.normal) > np.cos(np.deg2rad(1.0))
+    behind = scene.label == Label.BEHIND_GLASS
+    kept = np.isin(res.labels[behind], [Label.VALID, Label.BEHIND_GLASS]).mean()
+    recall, precision = _recall_precision(res.labels == Label.MIRRORED, want)
+    hit = (res.labels == Label.MIRRORED) & want
+    err = np.linalg.norm(res.corrected[hit] - scene.true_xyz[hit], axis=1)
+    assert kept >= 0.95 and recall >= 0.9 and precision >= 0.9, (kept, recall, precision)
+    assert np.median(err) < 0.05
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason="beams without a pane echo put their first echo on the wall: the wall is taken "
-    "for the pane and the phantoms are reflected across it",
+    reason="phantoms of 0.2 times their source are brighter than a pane of R <= 0.35 reflects "
+    "(R² <= 0.12): on the floor, ceiling and side walls continued through the pane they are "
+    "no evidence of an image, and the wall behind is not taken for one seen through the pane",
 )
 def test_tinted_pane_phantoms_are_told_from_the_wall_behind() -> None:
-    """A pane that reflects 20 %: behind it lie the room's phantoms and the real wall."""
+    """A pane whose phantoms return 20 % of their source (R ≈ 0.45 out and back: brighter
+    than tinted glass): behind it lie the room's phantoms and the real wall."""
     scene = analytic.pane_scene(reflectance=0.2)
     want = scene.label == Label.MIRRORED
     assert want.sum() > 1000

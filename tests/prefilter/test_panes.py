@@ -91,8 +91,13 @@ def _fake_rule(xyz: np.ndarray, phantom: np.ndarray, decided: np.ndarray) -> Any
         zi = np.zeros(behind.size, np.int8)
         return BehindDecision(geometry > 0, z, z, geometry, zi, zi, share)
 
+    from reflectfilter.prefilter.decision import PerPointRule
+
     scan = SimpleNamespace(xyz=xyz, intensity=np.ones(len(xyz), np.float32))
-    return SimpleNamespace(cands=SimpleNamespace(scan=scan), decision=decision)
+    rule = SimpleNamespace(cands=SimpleNamespace(scan=scan), decision=decision)
+    # The real rule's test of a surface seen through a pane, on this rule's decisions.
+    rule.seen_through = lambda rect, obj: PerPointRule.seen_through(rule, rect, obj)  # type: ignore[arg-type]
+    return rule
 
 
 @pytest.mark.parametrize(
@@ -339,3 +344,30 @@ def test_a_pane_seen_through_a_plane_with_the_room_behind_it_stays() -> None:
         PerPointRule.merge_seen_through(rule, found)
         assert [o.id for o in found] == [0, 1]
         assert found[1] is other
+
+
+def test_a_pane_transmits_to_a_real_surface_seen_through_it_not_to_an_image() -> None:
+    """The pane x = 5 (4 × 3 m) and an object at x = 9 behind it with points 2 m behind that
+    object which are the pane's phantoms. If the object's own echoes are real (the wall the
+    pane lets through), the pane transmits to it; if they are phantoms too (the image of a
+    wall in a mirror, found as an object of its own), it is an image and nothing transmits."""
+    from reflectfilter.config import Config
+    from reflectfilter.prefilter.decision import PerPointRule
+
+    g = np.arange(-0.8, 0.81, 0.2)
+    yy, zz = (a.ravel() for a in np.meshgrid(g, g))
+    wall = np.c_[np.full(yy.size, 9.0), yy, zz]
+    phantoms = np.c_[np.full(yy.size, 11.0), yy, zz]
+    xyz = np.vstack([wall, phantoms])
+    wall_idx, phantom_idx = np.arange(yy.size), yy.size + np.arange(yy.size)
+    pane = _object(0, 5.0, (2.0, 1.5), np.zeros(0, np.intp), np.zeros(0, np.intp))
+    seen = _object(1, 9.0, (1.0, 1.0), wall_idx, phantom_idx)
+    for wall_is_image, transmits in ((False, True), (True, False)):
+        truth = np.zeros(len(xyz), np.bool_)
+        truth[phantom_idx] = True
+        truth[wall_idx] = wall_is_image
+        rule = _fake_rule(xyz, truth, np.ones(len(xyz), np.bool_))
+        rule.cands.scan.origin = np.zeros(3)
+        rule.cfg = Config()
+        assert PerPointRule.seen_through(rule, pane.rectangle, seen)
+        assert PerPointRule.transmits_to(rule, pane.rectangle, seen) is transmits

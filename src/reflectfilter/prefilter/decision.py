@@ -80,6 +80,11 @@ class BehindRule(Protocol):
         """Per point behind the plane, a phantom or not; None: all take the object's type."""
         ...
 
+    def transmits_to(self, rect: Rectangle, obj: DetectedObject) -> bool:
+        """Whether the found object ``obj`` is a real surface seen through the pane ``rect``
+        with its phantoms behind, which :meth:`further_panes` then merges into it."""
+        ...
+
     def further_panes(
         self, found: list[DetectedObject], claimed: NDArray[np.bool_]
     ) -> list[DetectedObject]:
@@ -211,6 +216,9 @@ class PaperRule:
         self, rect: Rectangle, surface: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType
     ) -> NDArray[np.bool_] | None:
         return None
+
+    def transmits_to(self, rect: Rectangle, obj: DetectedObject) -> bool:
+        return False  # every point behind takes the type: nothing is merged
 
     def further_panes(
         self, found: list[DetectedObject], claimed: NDArray[np.bool_]
@@ -422,12 +430,8 @@ class PerPointRule:
         second pane seen through the first whose own phantoms outnumber what it lets
         through (they are then decided as the first's).
         """
-        cfg = self.cfg
-        share = cfg.behind.seen_through_share
-        if share > 1.0:
+        if self.cfg.behind.seen_through_share > 1.0:
             return
-        xyz, origin = self.cands.scan.xyz, self.cands.scan.origin
-        depth = cfg.clean.behind_distance
         merged = True
         while merged:
             merged = False
@@ -436,15 +440,7 @@ class PerPointRule:
                 for b in glass:
                     if a is b or a.surface.size == 0:
                         continue
-                    plane = b.rectangle.plane
-                    behind = plane.behind(xyz, a.surface, depth)
-                    inside = b.rectangle.contains(plane.ray_crossings(origin, xyz[behind]))
-                    if inside.sum() < share * a.surface.size or a.behind.size == 0:
-                        continue
-                    # And what lies behind it must be the pane's reflection: mostly phantoms
-                    # when reflected across the pane (not so a second pane seen through a
-                    # false plane before it, with the room beyond both behind it).
-                    if self.decision(b.rectangle, a.behind, ObjectType.GLASS).phantom_share <= 0.5:
+                    if not self.seen_through(b.rectangle, a):
                         continue
                     points = np.unique(np.concatenate([b.behind, a.surface, a.behind]))
                     decision = self.decision(b.rectangle, points, ObjectType.GLASS)
@@ -457,6 +453,36 @@ class PerPointRule:
         for k, obj in enumerate(found):
             if obj.id != k:
                 found[k] = replace(obj, id=k)
+
+    def seen_through(self, rect: Rectangle, obj: DetectedObject) -> bool:
+        """Whether the glass object ``obj`` is a surface seen through the pane ``rect``
+        (:meth:`merge_seen_through`): ``behind.seen_through_share`` of its echoes behind the
+        pane's plane, their rays crossing it inside, and mostly phantoms behind it."""
+        cfg = self.cfg
+        share = cfg.behind.seen_through_share
+        if share > 1.0 or obj.surface.size == 0 or obj.behind.size == 0:
+            return False
+        xyz, origin = self.cands.scan.xyz, self.cands.scan.origin
+        plane = rect.plane
+        behind = plane.behind(xyz, obj.surface, cfg.clean.behind_distance)
+        inside = rect.contains(plane.ray_crossings(origin, xyz[behind]))
+        if inside.sum() < share * obj.surface.size:
+            return False
+        # What lies behind it must be the pane's reflection (not so a second pane seen
+        # through a false plane before it, with the room beyond both behind it, nor a
+        # surface seen through the pane taken for one: its phantoms land nowhere).
+        return self.decision(rect, obj.behind, ObjectType.GLASS).phantom_share > 0.5
+
+    def transmits_to(self, rect: Rectangle, obj: DetectedObject) -> bool:
+        """Whether ``obj`` is a real surface seen through the pane ``rect``, so that the
+        pane transmits: seen through it (:meth:`seen_through`), and at most half of its own
+        echoes decided phantoms when reflected across the pane's plane. The surface a pane
+        lets through is real, no image (the wall beyond a partition); an object made of a
+        mirror's phantoms (a wall seen in it, its pulses split at an edge) is the image,
+        and reflected across the mirror it lands on the room."""
+        if not self.seen_through(rect, obj):
+            return False
+        return self.decision(rect, obj.surface, ObjectType.GLASS).phantom_share <= 0.5
 
 
 class _Screen:

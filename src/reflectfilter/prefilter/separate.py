@@ -18,6 +18,8 @@ mirrors that gave no surface echo at all are looked for behind the room's walls
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -30,6 +32,7 @@ from reflectfilter.prefilter.extent import refine_mirror_plane, refine_on_surfac
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, identify_objects
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.timing import Timer
+from reflectfilter.prefilter.type_cues import registered_plane
 from reflectfilter.spatial.geometry import FloatArray, Rectangle
 
 
@@ -61,14 +64,25 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
         affected = cands.affected.copy()
         found: list[DetectedObject] = []
         for cand in planes:
-            if int(affected.sum()) < cfg.objects.n_object:
+            # Algorithm 2 ends when fewer than n_object affected points remain; a pane in
+            # front of a glass object found before may still claim that one's points.
+            spent = int(affected.sum()) < cfg.objects.n_object
+            if spent and not any(o.type is ObjectType.GLASS for o in found):
                 break
             pool = np.flatnonzero(cands.claimable & ~claimed)
             measured = cands.measured[pool]
             rect = cand.rectangle
             split = Split(rect, scan, pool, measured, cfg.clean)
-            if not affected[split.behind].any():
-                continue
+            seen: list[DetectedObject] = []
+            if spent or not affected[split.behind].any():
+                seen = _behind_the_plane(rect, cands, found, cfg)
+                if not seen:
+                    continue
+                pool = np.union1d(pool, np.concatenate([_points(o) for o in seen]))
+                measured = cands.measured[pool]
+                seeds = xyz[surface[cand.inliers]]
+                rect = _measured_by_image(rect, seeds, seen, xyz, target, cfg)
+                split = Split(rect, scan, pool, measured, cfg.clean)
             mirrors = [o.rectangle for o in found if o.type is ObjectType.MIRROR]
             checks = analyze_object_type(
                 scan, rect, split.surface, split.behind_measured, target, cfg, mirrors
@@ -77,6 +91,13 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
                 seeds = xyz[surface[cand.inliers]]
                 rect = _grow(rect, cands, pool, seeds, checks, target, cfg, rule)
                 split = Split(rect, scan, pool, measured, cfg.clean)
+            if seen:
+                if not any(rule.transmits_to(rect, o) for o in seen):
+                    continue
+                # A surface seen through it, real, with its phantoms behind: it transmits
+                # and reflects, which a mirror does not (it transmits nothing), whatever
+                # the checks of its few echoes and the image behind them voted.
+                checks = replace(checks, type=ObjectType.GLASS)
             if checks.type is ObjectType.MIRROR and rule.on_a_wall(rect):
                 split = Split(rect, scan, pool, measured, mirror_band(cfg.clean))
             obj_surface = rule.pane_surface(split.surface, split.behind, checks.type)
@@ -95,6 +116,77 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
             context = RoomContext(cands, room, cfg, (target, rule))
             found.extend(find_echoless_mirrors(context, found, claimed))
     return found
+
+
+def _points(obj: DetectedObject) -> NDArray[np.intp]:
+    out: NDArray[np.intp] = np.concatenate([obj.surface, obj.behind])
+    return out
+
+
+def _behind_the_plane(
+    rect: Rectangle, cands: Candidates, found: list[DetectedObject], cfg: Config
+) -> list[DetectedObject]:
+    """The glass objects found before a candidate pane that may be surfaces seen through it:
+    at least ``behind.seen_through_share`` of their echoes behind its plane.
+
+    A pane that reflects and transmits splits a pulse: the transmitted part returns the
+    surface behind the pane (the wall beyond a tinted partition), the reflected part a
+    phantom farther on. The pane's own echo comes back only where the pane sends light
+    straight back (its specular spot, a few dozen centimetres about the foot of the sensor's
+    perpendicular), so the wall seen through it, with far more echoes, is the larger
+    candidate: it is found first, typed glass (its phantoms, reflected across the wall,
+    explain nothing), and claims every point behind the pane. The pane's own candidate
+    then has nothing left behind it (nor, when the wall claimed most affected points, does
+    Algorithm 2 go on to it). Such an object's points are offered to the pane again; it
+    keeps them only if, on the plane its phantoms measure (:func:`_measured_by_image`) and
+    grown over them, the object is a real surface seen through it with the pane's phantoms
+    behind it (:meth:`BehindRule.transmits_to`), and :meth:`PerPointRule.merge_seen_through`
+    then makes the two one. Only with the per-point rule, which merges. Fails where the pane
+    returns too few echoes of its own for a candidate (a pane seen obliquely everywhere; dev
+    split, reflective glass: seeds 16 and 25), where its spot's plane is turned by more than
+    the registration may correct (seed 34: 13°, the spot cut off by a sill), and where the
+    plane is a few tenths of a degree off and the phantoms of the room's far wall, reflected
+    10 cm beyond it, are contradicted (seed 46: half of them).
+    """
+    share = cfg.behind.seen_through_share
+    if not (cfg.behind.per_point and share <= 1.0):
+        return []
+    xyz = cands.scan.xyz
+    depth = cfg.clean.behind_distance
+    return [
+        o
+        for o in found
+        if o.type is ObjectType.GLASS
+        and o.surface.size
+        and rect.plane.behind(xyz, o.surface, depth).size >= share * o.surface.size
+    ]
+
+
+def _measured_by_image(
+    rect: Rectangle,
+    seeds: FloatArray,
+    seen: list[DetectedObject],
+    xyz: FloatArray,
+    target: IcpTarget,
+    cfg: Config,
+) -> Rectangle:
+    """The candidate pane on the plane its phantoms measure, through its own echoes' centre.
+
+    A pane's own echoes are its specular spot, a few dozen centimetres across: 2 cm of
+    range noise over 0.3 m turns the plane fitted to them by degrees (dev split: 7°, 13°),
+    and its phantoms, metres behind it, reflected across a plane so turned land nowhere. The
+    points behind the surfaces seen through it are those phantoms, an image of the room:
+    their registration onto the room measures how the pane is turned
+    (:func:`type_cues.registered_plane`, within ``checks.cue_plane_max_angle_deg``); where
+    it passes the spot fixes far better. Unchanged where the registration does not settle.
+    """
+    behind = xyz[np.concatenate([o.behind for o in seen])]
+    plane = registered_plane(
+        rect.plane, rect.centre, behind, target.register_on_surfaces, cfg.checks
+    )
+    if plane is None:
+        return rect
+    return Rectangle.from_points(plane, seeds, sampled=True)
 
 
 def mirror_band(clean: CleanConfig) -> CleanConfig:
