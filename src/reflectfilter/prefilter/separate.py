@@ -81,7 +81,7 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
                 pool = np.union1d(pool, np.concatenate([_points(o) for o in seen]))
                 measured = cands.measured[pool]
                 seeds = xyz[surface[cand.inliers]]
-                rect = _measured_by_image(rect, seeds, seen, xyz, target, cfg)
+                rect = _measured_by_image(rect, seeds, seen, xyz, target, cfg, rule)
                 split = Split(rect, scan, pool, measured, cfg.clean)
             mirrors = [o.rectangle for o in found if o.type is ObjectType.MIRROR]
             checks = analyze_object_type(
@@ -169,6 +169,7 @@ def _measured_by_image(
     xyz: FloatArray,
     target: IcpTarget,
     cfg: Config,
+    rule: BehindRule,
 ) -> Rectangle:
     """The candidate pane on the plane its phantoms measure, through its own echoes' centre.
 
@@ -178,13 +179,19 @@ def _measured_by_image(
     points behind the surfaces seen through it are those phantoms, an image of the room:
     their registration onto the room measures how the pane is turned
     (:func:`type_cues.registered_plane`, within ``checks.cue_plane_max_angle_deg``); where
-    it passes the spot fixes far better. Unchanged where the registration does not settle.
+    it passes the spot fixes far better. Kept only where more of those points, reflected
+    across it, land on the room than across the fitted plane (``rule.explained``): a
+    registration can settle on a wrong turn (dev split, seed 20: 7°, where the fit was right).
     """
     behind = xyz[np.concatenate([o.behind for o in seen])]
     plane = registered_plane(
         rect.plane, rect.centre, behind, target.register_on_surfaces, cfg.checks
     )
     if plane is None:
+        return rect
+    if np.count_nonzero(rule.explained(plane, behind)) <= np.count_nonzero(
+        rule.explained(rect.plane, behind)
+    ):
         return rect
     return Rectangle.from_points(plane, seeds, sampled=True)
 
