@@ -374,6 +374,31 @@ def test_behind_glass_a_landing_on_a_continuing_surface_counts_only_when_dim() -
     assert (d.geometry[: len(wall)] == PHANTOM).all() and d.phantom[: len(wall)].all()
 
 
+def test_behind_glass_an_echo_known_by_its_pulse_alone_takes_the_prior_too() -> None:
+    """Behind glass, the first point's reflection (2, 0, 9) lies where the sensor saw
+    nothing (no geometric evidence); the other echo of its pulse is seen free (reflected to
+    x = 0.5, before the wall at x = 2), so the pulse says it is the reflected part (+1).
+    Of the five points decided by geometry one lands (reflected onto the wall x = 2) and
+    four are seen free: the phantom share 0.2, its log-odds ln(0.25) = −1.39. The pulse's
+    +1 and the prior: −0.39, real (on the pulse alone +1 would make it a phantom)."""
+    behind = np.array(
+        [
+            [8.0, 0.0, 9.0],  # no geometric evidence
+            [9.5, 0.05, 0.0],  # its pulse's other echo, seen free
+            [9.5, -0.1, 0.1],
+            [9.5, 0.2, -0.1],
+            [9.5, -0.2, 0.2],
+            [8.0, 0.1, 0.0],  # lands on the wall x = 2
+        ]
+    )
+    pulse = np.array([0, 0, 1, 2, 3, 4])
+    d = _decide(behind, pulse=pulse, typed_test=True)
+    assert d.geometry.tolist() == [NONE, REAL, REAL, REAL, REAL, PHANTOM]
+    assert d.pulse[0] == 1 and d.phantom_share == pytest.approx(0.2)
+    assert d.score[0] == pytest.approx(1.0 + np.log(0.25))
+    assert not d.phantom[0]
+
+
 def test_behind_glass_the_type_tests_contradiction_decides() -> None:
     """Seen free and hidden behind a seen surface are real; behind a mirror the geometry
     stays that of the points' own sight lines."""

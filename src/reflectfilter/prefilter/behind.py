@@ -20,7 +20,8 @@ Each point behind the plane is decided here on its own evidence:
   a phantom of them would lie exactly where the real surface does. There only brightness
   tells them: a phantom is at most R² ≤ ``continue_dim_ratio`` of its source (ranges, and
   for raw amplitudes the incidence, taken out), the continuation (1 − R)² of its own; a
-  brighter point is real, a dimmer one keeps its landing. Failure cases: a dark real
+  brighter point's landing is no evidence (3DRef's front phantoms reach 0.7–0.9 of the
+  return matched as their source), a dimmer one keeps its landing. Failure cases: a dark real
   surface behind the pane that continues a bright one is taken for a phantom; the matched
   source is not the true one (another return in that direction); a phantom of a surface
   tilted by less than ``continue_angle_deg`` from perpendicular is taken for its
@@ -52,7 +53,8 @@ Each point behind the plane is decided here on its own evidence:
   tips weak evidence, e.g. a phantom seen "free" at a grazing table top stays a phantom.
   Behind glass with the type test's geometry it decides those points only: a point is a
   phantom there on its own evidence (a pane that lets most through still shows the
-  phantoms that land, 3DRef: a fifth of the points behind its front).
+  phantoms that land, 3DRef: a fifth of the points behind its front), and adds to those
+  whose only evidence is a real partner in their pulse (an edge behind splits one too).
 
 The evidence is summed as log-odds of a phantom (weights in :class:`BehindConfig`); a
 positive sum is a phantom.
@@ -499,6 +501,13 @@ def decide_behind(
         # most through still shows the phantoms that land on the room (a glass front, 3DRef:
         # a fifth of the points behind it).
         score = np.where(evidence != 0, evidence, cfg.weight_prior * prior)
+        # A real partner makes an echo the reflected part only if the pane split the pulse,
+        # not a footprint straddling an edge behind it: as likely as the pane reflects, the
+        # prior (a phantom partner is weighed by the share above). Fails for a phantom known
+        # by its pulse alone behind a pane of few phantoms: taken for real.
+        only_pulse = (geometry == NONE) & (intensity_cue == NONE) & (transmitted == NONE)
+        only_pulse &= (pulse_cue > 0) & ~too_bright
+        score[only_pulse] += cfg.weight_prior * prior
     else:
         score = evidence + cfg.weight_prior * prior
     phantom = score > 0
