@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectfilter.config import Config, PostFilterConfig
-from reflectfilter.labels import SURFACE_LABEL, ObjectType
+from reflectfilter.labels import SURFACE_LABEL, Label, ObjectType
 from reflectfilter.prefilter.objects import DetectedObject
 from reflectfilter.prefilter.pipeline import Result
 from reflectfilter.prefilter.pulses import pulse_ids
@@ -83,10 +83,16 @@ class Detection:
 
 
 def detections_of(entry: ScanEntry) -> list[Detection]:
-    """The pre-filter's objects of one scan as detections."""
+    """The pre-filter's objects of one scan as detections.
+
+    A detection's surface is every echo the pre-filter left on the object's plane inside
+    its rectangle: the pane's own and those of its frame, mullions or the wall around a
+    mirror (labelled valid), which lie in the same plane and measure it where the pane's own
+    are a few spots.
+    """
     out: list[Detection] = []
     labels = entry.result.labels
-    on_labels = np.isin(labels, SURFACE_LABELS)
+    on_labels = np.isin(labels, SURFACE_LABELS) | (labels == Label.VALID)
     for obj in entry.result.objects:
         idx = np.flatnonzero(on_labels)
         # Same test as the pre-filter's: the points it gave this object.

@@ -26,7 +26,7 @@ from scipy import ndimage
 from reflectfilter.config import Config
 from reflectfilter.labels import Label
 from reflectfilter.postfilter.detections import ScanEntry
-from reflectfilter.prefilter.decision import as_dim_as_pane
+from reflectfilter.prefilter.pane_echoes import as_dim_as_pane
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 
 

@@ -37,7 +37,7 @@ from reflectfilter.labels import BEHIND_LABEL, SURFACE_LABEL, Label, ObjectType
 from reflectfilter.postfilter.detections import ScanEntry
 from reflectfilter.postfilter.fusion import FusedObject
 from reflectfilter.prefilter.behind import SightLines, decide_behind
-from reflectfilter.prefilter.decision import as_dim_as_pane
+from reflectfilter.prefilter.pane_echoes import as_dim_as_pane
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight
 from reflectfilter.spatial.geometry import FloatArray, on_and_behind

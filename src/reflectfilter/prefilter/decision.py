@@ -35,6 +35,7 @@ from reflectfilter.prefilter.extent import (
     joinable_near,
 )
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
+from reflectfilter.prefilter.pane_echoes import pane_echoes
 from reflectfilter.prefilter.pulse_cues import alone_behind
 from reflectfilter.prefilter.room import IcpTarget, room_planes, room_sight
 from reflectfilter.prefilter.walls import beside_on_its_wall, stands_against_a_wall
@@ -80,6 +81,11 @@ class BehindRule(Protocol):
         """Per point behind the plane, a phantom or not; None: all take the object's type."""
         ...
 
+    def transmits_to(self, rect: Rectangle, obj: DetectedObject) -> bool:
+        """Whether the found object ``obj`` is a real surface seen through the pane ``rect``
+        with its phantoms behind, which :meth:`further_panes` then merges into it."""
+        ...
+
     def further_panes(
         self, found: list[DetectedObject], claimed: NDArray[np.bool_]
     ) -> list[DetectedObject]:
@@ -88,29 +94,6 @@ class BehindRule(Protocol):
         object that is a surface seen through another into that one
         (:meth:`PerPointRule.merge_seen_through`)."""
         ...
-
-
-def as_dim_as_pane(
-    intensity: NDArray[np.float32], own: NDArray[np.float32], cfg: Config
-) -> NDArray[np.bool_] | None:
-    """Which echoes on a plane are no brighter than the pane's ``own`` echoes allow.
-
-    ``own``: the intensities of the echoes on the plane whose pulse goes on behind it (the
-    pane's for sure). Glass returns a few per cent, a frame, mullion or wall tens of per
-    cent, so an echo brighter than ``behind.opaque_factor`` × their median is opaque. None
-    when that cannot be told: raw intensities (they fall with range), or fewer than
-    ``checks.min_points`` own echoes.
-
-    >>> from reflectfilter.config import Config
-    >>> cfg = Config().updated(sensor={"intensity_calibrated": True}, checks={"min_points": 2})
-    >>> as_dim_as_pane(np.array([20.0, 200.0]), np.array([20.0, 30.0]), cfg).tolist()
-    [True, False]
-    """
-    factor = cfg.behind.opaque_factor
-    if not cfg.sensor.intensity_calibrated or factor <= 0 or own.size < cfg.checks.min_points:
-        return None
-    out: NDArray[np.bool_] = intensity <= factor * float(np.median(own))
-    return out
 
 
 #: Points behind a candidate pane that its pre-screen decides at most (with 512 decided, a
@@ -212,6 +195,9 @@ class PaperRule:
     ) -> NDArray[np.bool_] | None:
         return None
 
+    def transmits_to(self, rect: Rectangle, obj: DetectedObject) -> bool:
+        return False  # every point behind takes the type: nothing is merged
+
     def further_panes(
         self, found: list[DetectedObject], claimed: NDArray[np.bool_]
     ) -> list[DetectedObject]:
@@ -247,37 +233,11 @@ class PerPointRule:
     def pane_surface(
         self, on_plane: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType
     ) -> NDArray[np.intp]:
-        """The points on the plane that are the pane, not an opaque part of the front.
-
-        With calibrated intensities, a single echo on the plane brighter than
-        ``opaque_factor`` × the median of the pane's own echoes (those with an echo behind
-        the plane in their pulse) is a frame, mullion or pillar: glass returns a few per
-        cent, a diffuse surface tens of per cent (3DRef: the glass's echoes a median 25,
-        the frames and walls on the plane 170–230). It stays valid.
-
-        A raw amplitude cannot tell them: a pane's echo spans three orders of magnitude
-        with the incidence (its specular lobe), a frame's does not. The pulse can: a pane
-        passes most of the pulse on, so its echo is followed by a further one beyond the
-        echo distance (the paper's surface candidate, Sec. III), where an opaque frame,
-        jamb or the wall around a mirror ends the pulse. A multi-echo scanner's echo on
-        the plane with nothing beyond it in its pulse stays valid. Fails where a pane has
-        nothing in range behind it (a window onto the open sky) or the surface behind is
-        nearer than the echo distance: that pane's echo is kept as a real surface, at the
-        place of the pane.
-        """
+        """The points on the plane that are the pane, not an opaque part of the front
+        (:func:`reflectfilter.prefilter.pane_echoes.pane_echoes`)."""
         if kind is ObjectType.UNRESOLVED:
             return on_plane
-        pulse = self.cands.pulse
-        own = np.isin(pulse[on_plane], pulse[behind])
-        intensity = self.cands.scan.intensity[on_plane]
-        sensor = self.cfg.sensor
-        pane_like = as_dim_as_pane(intensity, intensity[own], self.cfg)
-        if pane_like is None and not sensor.intensity_calibrated and sensor.max_echoes >= 2:
-            pane_like = np.isin(pulse[on_plane], pulse[self.cands.affected])  # it goes on
-        if pane_like is None:
-            return on_plane
-        out: NDArray[np.intp] = on_plane[own | pane_like]
-        return out
+        return pane_echoes(on_plane, behind, self.cands, self.cfg)
 
     def decide(
         self, rect: Rectangle, surface: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType
@@ -435,12 +395,8 @@ class PerPointRule:
         second pane seen through the first whose own phantoms outnumber what it lets
         through (they are then decided as the first's).
         """
-        cfg = self.cfg
-        share = cfg.behind.seen_through_share
-        if share > 1.0:
+        if self.cfg.behind.seen_through_share > 1.0:
             return
-        xyz, origin = self.cands.scan.xyz, self.cands.scan.origin
-        depth = cfg.clean.behind_distance
         merged = True
         while merged:
             merged = False
@@ -449,15 +405,7 @@ class PerPointRule:
                 for b in glass:
                     if a is b or a.surface.size == 0:
                         continue
-                    plane = b.rectangle.plane
-                    behind = plane.behind(xyz, a.surface, depth)
-                    inside = b.rectangle.contains(plane.ray_crossings(origin, xyz[behind]))
-                    if inside.sum() < share * a.surface.size or a.behind.size == 0:
-                        continue
-                    # And what lies behind it must be the pane's reflection: mostly phantoms
-                    # when reflected across the pane (not so a second pane seen through a
-                    # false plane before it, with the room beyond both behind it).
-                    if self.decision(b.rectangle, a.behind, ObjectType.GLASS).phantom_share <= 0.5:
+                    if not self.seen_through(b.rectangle, a):
                         continue
                     points = np.unique(np.concatenate([b.behind, a.surface, a.behind]))
                     decision = self.decision(b.rectangle, points, ObjectType.GLASS)
@@ -470,6 +418,36 @@ class PerPointRule:
         for k, obj in enumerate(found):
             if obj.id != k:
                 found[k] = replace(obj, id=k)
+
+    def seen_through(self, rect: Rectangle, obj: DetectedObject) -> bool:
+        """Whether the glass object ``obj`` is a surface seen through the pane ``rect``
+        (:meth:`merge_seen_through`): ``behind.seen_through_share`` of its echoes behind the
+        pane's plane, their rays crossing it inside, and mostly phantoms behind it."""
+        cfg = self.cfg
+        share = cfg.behind.seen_through_share
+        if share > 1.0 or obj.surface.size == 0 or obj.behind.size == 0:
+            return False
+        xyz, origin = self.cands.scan.xyz, self.cands.scan.origin
+        plane = rect.plane
+        behind = plane.behind(xyz, obj.surface, cfg.clean.behind_distance)
+        inside = rect.contains(plane.ray_crossings(origin, xyz[behind]))
+        if inside.sum() < share * obj.surface.size:
+            return False
+        # What lies behind it must be the pane's reflection (not so a second pane seen
+        # through a false plane before it, with the room beyond both behind it, nor a
+        # surface seen through the pane taken for one: its phantoms land nowhere).
+        return self.decision(rect, obj.behind, ObjectType.GLASS).phantom_share > 0.5
+
+    def transmits_to(self, rect: Rectangle, obj: DetectedObject) -> bool:
+        """Whether ``obj`` is a real surface seen through the pane ``rect``, so that the
+        pane transmits: seen through it (:meth:`seen_through`), and at most half of its own
+        echoes decided phantoms when reflected across the pane's plane. The surface a pane
+        lets through is real, no image (the wall beyond a partition); an object made of a
+        mirror's phantoms (a wall seen in it, its pulses split at an edge) is the image,
+        and reflected across the mirror it lands on the room."""
+        if not self.seen_through(rect, obj):
+            return False
+        return self.decision(rect, obj.surface, ObjectType.GLASS).phantom_share <= 0.5
 
 
 class _Screen:
