@@ -153,6 +153,10 @@ def relabel(
             if dim is not None:
                 split[~split] = dim
             surface = surface[split]
+        elif cfg.sensor.max_echoes >= 2:
+            # A raw amplitude cannot tell a frame; its pulse can: a pane passes the pulse
+            # on, a frame ends it (as the pre-filter decides, prefilter.pane_echoes).
+            surface = surface[np.isin(entry.pulse()[surface], entry.pulse()[behind])]
         labels[surface] = SURFACE_LABEL[obj.type]
         labels[behind] = BEHIND_LABEL[obj.type]
         # The points this scan's pre-filter decided one by one behind its own part of obj.
