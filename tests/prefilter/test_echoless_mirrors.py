@@ -253,3 +253,48 @@ def test_a_doorway_is_not_taken_for_a_mirror(wall_x: float) -> None:
     res = PreFilter().process(scene.scan)
     assert res.objects == []
     assert not (res.labels == Label.MIRRORED).any()
+
+
+#: A 0.8 × 1.0 m mirror standing on the floor and leaning on the room's +x wall: its foot
+#: 0.1 m out from the wall, its top edge on it, so its plane is the wall's turned back by
+#: arcsin(0.1 / 1.0) = 5.7° about that edge (its normal towards the room and up).
+LEAN_TILT = float(np.arcsin(0.1 / 1.0))
+LEAN_V = np.array([np.sin(LEAN_TILT), 0.0, np.cos(LEAN_TILT)])  # foot to top, on its plane
+LEANING = analytic.Rect(
+    np.array([analytic.ROOM_HI[0] - 0.1, 0.2, 0.0]) + 0.5 * LEAN_V,
+    np.array([0.0, -1.0, 0.0]),
+    LEAN_V,
+    0.4,
+    0.5,
+)
+#: 4 m from it, where the image of no edge of the room splits a footprint over the mirror:
+#: from other places the five-ray footprints here split up to a fifth of its pulses (the
+#: ceiling and the floor imaged at grazing incidence), which the transmission test reads as
+#: a pane's.
+LEAN_POSE = analytic.yaw_pose((-1.5, 0.5, 1.0), 10.0)
+
+
+def test_a_leaning_mirror_without_a_surface_echo_is_found_on_its_own_plane() -> None:
+    """Its region seen through the wall reaches the floor, as a doorway's does, and its
+    image is the room reflected across its own plane, not the wall's: found all the same,
+    on the tilted plane."""
+    scene = scan_of(Room(CABINETS, mirror=LEANING), LEAN_POSE)
+    want = scene.label == Label.MIRRORED
+    assert want.sum() > 300
+    assert LEANING.normal[0] < 0 and LEANING.normal[2] > 0  # facing the room, tilted up
+    assert abs(LEANING.corners()[:, 2].min()) < 1e-9  # the foot on the floor
+    assert LEANING.corners()[:, 0].max() == pytest.approx(analytic.ROOM_HI[0])  # top on wall
+    res = PreFilter().process(scene.scan)
+    assert [o.type for o in res.objects] == [ObjectType.MIRROR]
+    plane = res.objects[0].rectangle.plane
+    # The tilt searched in steps of 1°: within 1.5° of the true plane, 5.7° off the wall.
+    assert abs(float(plane.normal @ LEANING.normal)) > np.cos(np.deg2rad(1.5))
+    assert abs(float(plane.signed_distance(LEANING.centre[None, :])[0])) < 0.05
+    got = res.labels == Label.MIRRORED
+    hit = got & want
+    assert hit.sum() / want.sum() >= 0.8
+    assert hit.sum() / got.sum() >= 0.97
+    err = np.linalg.norm(res.corrected[hit] - scene.true_xyz[hit], axis=1)
+    assert np.median(err) < 0.05
+    real = scene.label == Label.VALID
+    assert (res.labels[real] == Label.MIRRORED).mean() < 0.002

@@ -29,13 +29,23 @@ the same, behind the wall the mirror hangs on. So a reflector is also looked for
    mirror and the type checks as a whole too. Real surfaces beyond an opening reflect into
    the free space the sensor saw through, or behind a surface it saw.
 
+A mirror standing on the floor and leaning on the wall (its top edge on it, its foot out
+from it) has its region cut by the floor, as a doorway has, and images the room across its
+own plane, not the wall's. Such regions are tested first (the image of the floor it stands
+on continues below the floor's plane, and that part, seen through the floor, is no mirror
+on the floor): enclosed by the wall at both sides and above, down to the floor, and with
+the wall's plane turned about the region's top edge by the tilt whose reflection lands the
+most on the room, at least :data:`MIN_LEAN` (an opening into a room symmetric about the
+wall images best across the wall itself); then tests 4–5 as for a hung mirror.
+
 The object is a mirror whose surface has no echo: its rectangle spans, on the wall's plane,
 the crossings of the rays to the points behind it whose reflection lands on the room (the
 behind rule's explanation); its points behind are decided as any mirror's.
 
-Failure cases: a mirror that reaches within the margin of the floor, the ceiling or the
-end of its wall is taken for an opening; a mirror tilted from its wall (leaning on it)
-images the room off the wall's plane, so its phantoms do not land; a wall not among the
+Failure cases: a mirror hung on its wall that reaches within the margin of the floor, the
+ceiling or the end of its wall is taken for an opening, and so is a leaning one at a
+wall's end; a mirror tilted from its wall other than about a line along the floor (turned
+sideways) images the room off both planes tried, so its phantoms do not land; a wall not among the
 largest planes (short, or seen at grazing incidence) is not searched; an opening that is
 enclosed by its wall (a window, a serving hatch) into a room mirror-symmetric to this one
 about the wall is taken for a mirror.
@@ -59,7 +69,7 @@ from reflectfilter.prefilter.checks import (
 from reflectfilter.prefilter.decision import BehindRule, behind_rule
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
 from reflectfilter.prefilter.room import IcpTarget, room_planes
-from reflectfilter.prefilter.walls import MIN_WALL_SAMPLES, Wall, room_walls
+from reflectfilter.prefilter.walls import MIN_WALL_SAMPLES, Wall, on_walls, room_walls
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.outline import even_sample
 from reflectfilter.spatial.voxels import voxel_centroids
@@ -90,6 +100,22 @@ MAX_SPLIT_SHARE = 0.1
 #: images the room the sensor sees, so most of its phantoms land (those that do not image
 #: what the sensor's own view missed); through an opening, only what is mirror-symmetric.
 MIN_LANDING_SHARE = 0.5
+#: A plane of the room within this angle (°) of perpendicular to a wall is the floor (or
+#: the ceiling) it meets: a room's floor meets its walls at right angles, to the degrees of
+#: a RANSAC fit on centroids a few centimetres apart.
+FLOOR_ANGLE = 10.0
+#: Tilts (°) of a leaning mirror tried: a mirror standing on the floor with its top edge on
+#: the wall leans back by arcsin(foot's distance from the wall / its height), a few degrees
+#: to a few tens (beyond 45° it lies rather than leans); steps of 1° move its image 5 m
+#: behind by 9 cm, within the landing tolerance (``checks.icp_inlier_distance``).
+MAX_LEAN = 45.0
+LEAN_STEP = 1.0
+#: A leaning mirror's best tilt must be at least this (°) to be told from its wall's plane:
+#: an opening into a room symmetric about the wall images best across the wall itself, and
+#: within a step of it the image lies within the landing tolerance of the wall's.
+MIN_LEAN = 2.0 * LEAN_STEP
+#: Points behind a region its tilt is searched on: the landing share of an even sample.
+LEAN_POINTS = 1000
 
 
 class RoomContext:
@@ -143,7 +169,10 @@ def find_echoless_mirrors(
     walls = context.walls()
     out: list[DetectedObject] = []
     pool = np.flatnonzero(cands.claimable & ~claimed)
-    for wall in walls:
+    # Mirrors leaning on a wall first: the image of the floor a leaning mirror stands on
+    # continues below the floor's plane, and that part of it, seen through the floor, would
+    # else be taken for a mirror of its own on the floor, found first (the largest plane).
+    for leaning, wall in [(True, w) for w in walls] + [(False, w) for w in walls]:
         while len(found) + len(out) < obj.max_objects:
             deep = wall.plane.behind(xyz, pool, obj.grow_depth)
             if deep.size < obj.n_object or not wall.opaque(obj.grow_depth, origin):
@@ -153,7 +182,9 @@ def find_echoless_mirrors(
             if int(inside.sum()) < obj.n_object:
                 break
             mirrors = [o.rectangle for o in (*found, *out) if o.type is ObjectType.MIRROR]
-            mirror = _mirror_on(context, wall, deep[inside], crossings[inside], pool, mirrors)
+            mirror = _mirror_on(
+                context, wall, deep[inside], crossings[inside], pool, mirrors, walls, leaning
+            )
             if mirror is None:
                 break
             claimed[mirror.surface] = True
@@ -170,6 +201,8 @@ def _mirror_on(
     crossings: FloatArray,
     pool: NDArray[np.intp],
     mirrors: list[Rectangle],
+    walls: list[Wall],
+    leaning: bool,
 ) -> DetectedObject | None:
     """The largest region of ``crossings`` on ``wall`` that is a mirror (module text, 2–5);
     ``mirrors``: those found before, which may reflect its image once more."""
@@ -193,14 +226,34 @@ def _mirror_on(
         if min(region.width, region.height) < obj.min_extent:
             continue
         margin = max(ENCLOSED_BY, float(np.median(ranges[members])) * cfg.sensor.beam_step)
-        if not enclosed(region, wall.extent, margin):
-            continue
-        target, rule = context.built()
-        local = _wall_around(wall.plane, region, target.points, cfg)
+        needed = max(obj.n_object, MIN_LANDING_SHARE * sizes[c])
         behind = scan.xyz[deep[members]]
+        if leaning:
+            # Standing on the floor, leaning on the wall: the floor cuts its region below,
+            # and its image is the room reflected across its own plane.
+            floor = _floor_of(wall, crossings[members], walls, margin)
+            if floor is None or not _enclosed_above(wall, floor, crossings[members], margin):
+                continue
+            target, rule = context.built()
+            local = _leaning_plane(
+                wall.plane,
+                floor,
+                crossings[members],
+                behind,
+                rule,
+                walls,
+                cfg.checks.icp_inlier_distance,
+            )
+            if local is None:
+                continue
+        else:
+            if not enclosed(region, wall.extent, margin):
+                continue
+            target, rule = context.built()
+            local = _wall_around(wall.plane, region, target.points, cfg)
         # The mirror spans the crossings of the phantoms the behind rule explains.
         explained = rule.explained(local, behind)
-        if int(explained.sum()) < max(obj.n_object, MIN_LANDING_SHARE * sizes[c]):
+        if int(explained.sum()) < needed:
             continue
         crossed = local.ray_crossings(origin, behind[explained])
         rect = Rectangle.from_points(local, crossed, sampled=True)
@@ -227,6 +280,86 @@ def _mirror_on(
             0, ObjectType.MIRROR, rect, checks, split.surface, split.behind, phantom
         )
     return None
+
+
+def _floor_of(wall: Wall, crossings: FloatArray, walls: list[Wall], margin: float) -> Wall | None:
+    """The plane of the room perpendicular to ``wall`` (:data:`FLOOR_ANGLE`) whose nearest
+    crossing lies within ``margin`` of it, on either side: the floor a mirror standing on it
+    cuts the region's enclosure at (the rays through its foot may cross the wall's plane
+    just below the floor's line). The nearest such plane; None if none. A plane the region
+    reaches deeper across is no floor under it but one through the room (a cabinet's side).
+    """
+    best, near = None, margin
+    for other in walls:
+        if abs(float(other.plane.normal @ wall.plane.normal)) > np.sin(np.deg2rad(FLOOR_ANGLE)):
+            continue
+        reach = abs(float(other.plane.signed_distance(crossings).min()))
+        if reach <= near:
+            best, near = other, reach
+    return best
+
+
+def _lean_axes(wall: Plane, floor: Plane) -> tuple[FloatArray, FloatArray]:
+    """On ``wall``: the direction along the floor, and the one away from it (up)."""
+    up = floor.normal - float(floor.normal @ wall.normal) * wall.normal
+    up = up / np.linalg.norm(up)
+    return np.cross(wall.normal, up), up
+
+
+def _enclosed_above(wall: Wall, floor: Wall, crossings: FloatArray, margin: float) -> bool:
+    """Whether the region of ``crossings``, widened by ``margin`` along the floor and above
+    it, lies inside the wall's measured extent down to ``margin`` above the floor: the wall
+    around a mirror standing on the floor, but under it, where the floor cuts it."""
+    along, up = _lean_axes(wall.plane, floor.plane)
+    height = floor.plane.signed_distance(crossings) / float(floor.plane.normal @ up)
+    s = crossings @ along
+    low = int(np.argmin(height))
+    corner = crossings[low] - s[low] * along - height[low] * up  # s = 0 at the floor
+    ring_s = np.array([s.min() - margin, s.max() + margin, s.min() - margin, s.max() + margin])
+    ring_h = np.array([margin, margin, height.max() + margin, height.max() + margin])
+    ring = corner + ring_s[:, None] * along + ring_h[:, None] * up
+    return bool(wall.extent.contains(ring).all())
+
+
+def _leaning_plane(
+    wall: Plane,
+    floor: Wall,
+    crossings: FloatArray,
+    behind: FloatArray,
+    rule: BehindRule,
+    walls: list[Wall],
+    tolerance: float,
+) -> Plane | None:
+    """The plane of a mirror standing on ``floor`` and leaning on ``wall``, or None.
+
+    Its top edge rests on the wall (where the region seen through it ends above, as the
+    rays there cross the mirror and the wall at once) and its foot stands out from the
+    wall: its plane is the wall's turned about that edge, away from the floor. Its image
+    is the room reflected across its own plane, not the wall's: the tilt taken is the one
+    whose reflection lands most points ``behind`` on the room (:meth:`BehindRule.explained`)
+    or on one of its ``walls`` within ``tolerance`` (:func:`walls.on_walls`), kept if at
+    least :data:`MIN_LEAN`.
+    """
+    _, up = _lean_axes(wall, floor.plane)
+    top = crossings[int(np.argmax(crossings @ up))]
+    sample = behind[even_sample(behind, LEAN_POINTS)]
+    tilts = np.deg2rad(np.arange(0.0, MAX_LEAN + 0.5 * LEAN_STEP, LEAN_STEP))
+    tol = np.full(sample.shape[0], tolerance)
+    landed = np.empty(tilts.size)
+    for k, tilt in enumerate(tilts):  # a few tens of planes, each over the whole sample
+        normal = np.cos(tilt) * wall.normal + np.sin(tilt) * up
+        plane = Plane(normal, -float(normal @ top))
+        # Also where the image lies on the room's planes where the sensor did not look: a
+        # mirror tilted back images the foot of the wall behind the sensor, which it never
+        # saw (a Hokuyo sees 30° down at most), and a tilt too far moves that image onto
+        # what it saw.
+        lands = rule.explained(plane, sample) | on_walls(plane.reflect(sample), tol, walls)
+        landed[k] = lands.mean()
+    best = int(np.argmax(landed))
+    if np.rad2deg(tilts[best]) < MIN_LEAN or landed[best] < MIN_LANDING_SHARE:
+        return None
+    normal = np.cos(tilts[best]) * wall.normal + np.sin(tilts[best]) * up
+    return Plane(normal, -float(normal @ top))
 
 
 def _wall_around(plane: Plane, region: Rectangle, room: FloatArray, cfg: Config) -> Plane:
