@@ -33,10 +33,12 @@ A mirror standing on the floor and leaning on the wall (its top edge on it, its 
 from it) has its region cut by the floor, as a doorway has, and images the room across its
 own plane, not the wall's. Such regions are tested first (the image of the floor it stands
 on continues below the floor's plane, and that part, seen through the floor, is no mirror
-on the floor): enclosed by the wall at both sides and above, down to the floor, and with
-the wall's plane turned about the region's top edge by the tilt whose reflection lands the
-most on the room, at least :data:`MIN_LEAN` (an opening into a room symmetric about the
-wall images best across the wall itself); then tests 4–5 as for a hung mirror.
+on the floor), each region reaching the floor taken with every crossing above it (the
+image of the floor just before the mirror lies between it and the wall, so its lower part
+may be a region apart): enclosed by the wall at both sides and above, down to the floor,
+and with the wall's plane turned about the region's top edge by the tilt whose reflection
+lands the most on the room, at least :data:`MIN_LEAN` (an opening into a room symmetric
+about the wall images best across the wall itself); then tests 4–5 as for a hung mirror.
 
 The object is a mirror whose surface has no echo: its rectangle spans, on the wall's plane,
 the crossings of the rays to the points behind it whose reflection lands on the room (the
@@ -45,8 +47,10 @@ behind rule's explanation); its points behind are decided as any mirror's.
 Failure cases: a mirror hung on its wall that reaches within the margin of the floor, the
 ceiling or the end of its wall is taken for an opening, and so is a leaning one at a
 wall's end; a mirror tilted from its wall other than about a line along the floor (turned
-sideways) images the room off both planes tried, so its phantoms do not land; a wall not among the
-largest planes (short, or seen at grazing incidence) is not searched; an opening that is
+sideways) images the room off both planes tried, so its phantoms do not land; a leaning
+mirror whose image is mostly what the sensor did not see, or another mirror, is voted
+glass by the reflection geometry; a wall not among the largest planes (short, or seen at
+grazing incidence) is not searched; an opening that is
 enclosed by its wall (a window, a serving hatch) into a room mirror-symmetric to this one
 about the wall is taken for a mirror.
 """
@@ -232,7 +236,18 @@ def _mirror_on(
             # Standing on the floor, leaning on the wall: the floor cuts its region below,
             # and its image is the room reflected across its own plane.
             floor = _floor_of(wall, crossings[members], walls, margin)
-            if floor is None or not _enclosed_above(wall, floor, crossings[members], margin):
+            if floor is None:
+                continue
+            # The whole mirror above its foot: the image of the floor just before it lies
+            # between its plane and the wall, so no ray there crosses the wall's plane
+            # deep enough, and what is seen through its upper part may be a region apart.
+            along = _lean_axes(wall.plane, floor.plane)[0]
+            s = crossings @ along
+            s_foot = s[members]
+            members = (s >= s_foot.min() - margin) & (s <= s_foot.max() + margin)
+            needed = max(obj.n_object, MIN_LANDING_SHARE * int(members.sum()))
+            behind = scan.xyz[deep[members]]
+            if not _enclosed_above(wall, floor, crossings[members], margin):
                 continue
             target, rule = context.built()
             local = _leaning_plane(
