@@ -353,7 +353,9 @@ def _leaning_plane(
     is the room reflected across its own plane, not the wall's: the tilt taken is the one
     whose reflection lands most points ``behind`` on the room (:meth:`BehindRule.explained`)
     or on one of its ``walls`` within ``tolerance`` (:func:`walls.on_walls`), kept if at
-    least :data:`MIN_LEAN`.
+    least :data:`MIN_LEAN` and if the wall's own plane lands less than
+    :data:`MIN_LANDING_SHARE` on the room the sensor saw (there the region is a hung mirror
+    or an opening).
     """
     _, up = _lean_axes(wall, floor.plane)
     top = crossings[int(np.argmax(crossings @ up))]
@@ -371,6 +373,11 @@ def _leaning_plane(
         lands = rule.explained(plane, sample) | on_walls(plane.reflect(sample), tol, walls)
         landed[k] = lands.mean()
     best = int(np.argmax(landed))
+    # Across the wall's own plane a leaning mirror's image misses the room (turned by
+    # twice its tilt, it lies decimetres off a few metres behind); an opening into a room
+    # symmetric about the wall lands there, and nearly as well turned by a few degrees.
+    if rule.explained(Plane(wall.normal, wall.d), sample).mean() >= MIN_LANDING_SHARE:
+        return None
     if np.rad2deg(tilts[best]) < MIN_LEAN or landed[best] < MIN_LANDING_SHARE:
         return None
     normal = np.cos(tilts[best]) * wall.normal + np.sin(tilts[best]) * up
