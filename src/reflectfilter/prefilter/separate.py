@@ -73,6 +73,7 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
             measured = cands.measured[pool]
             rect = cand.rectangle
             split = Split(rect, scan, pool, measured, cfg.clean)
+            seeds = xyz[surface[cand.inliers]]
             seen: list[DetectedObject] = []
             if spent or not affected[split.behind].any():
                 seen = _behind_the_plane(rect, cands, found, cfg)
@@ -80,7 +81,6 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
                     continue
                 pool = np.union1d(pool, np.concatenate([_points(o) for o in seen]))
                 measured = cands.measured[pool]
-                seeds = xyz[surface[cand.inliers]]
                 rect = _measured_by_image(rect, seeds, seen, xyz, target, cfg, rule)
                 split = Split(rect, scan, pool, measured, cfg.clean)
             mirrors = [o.rectangle for o in found if o.type is ObjectType.MIRROR]
@@ -88,7 +88,6 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
                 scan, rect, split.surface, split.behind_measured, target, cfg, mirrors
             )
             if rule.grows(checks.type):
-                seeds = xyz[surface[cand.inliers]]
                 rect = _grow(rect, cands, pool, seeds, checks, target, cfg, rule)
                 split = Split(rect, scan, pool, measured, cfg.clean)
             if seen:
