@@ -252,6 +252,21 @@ def test_a_mullion_in_the_pane_stays_valid() -> None:
     assert not (labels == Label.MIRRORED).any()
 
 
+def _check_tinted_pane(
+    scene: analytic.AnalyticScan, labels: np.ndarray, corrected: np.ndarray
+) -> None:
+    """What a pane that reflects and transmits must give: the real points behind it kept,
+    its phantoms labelled mirrored and moved back to within 5 cm of their real surface."""
+    want = scene.label == Label.MIRRORED
+    behind = scene.label == Label.BEHIND_GLASS
+    kept = np.isin(labels[behind], [Label.VALID, Label.BEHIND_GLASS]).mean()
+    recall, precision = _recall_precision(labels == Label.MIRRORED, want)
+    hit = (labels == Label.MIRRORED) & want
+    err = np.linalg.norm(corrected[hit] - scene.true_xyz[hit], axis=1)
+    assert kept >= 0.95 and recall >= 0.9 and precision >= 0.9, (kept, recall, precision)
+    assert np.median(err) < 0.05
+
+
 def test_a_tinted_pane_seen_through_to_the_wall_behind_it_is_found() -> None:
     """A pane of normal reflectance R = 0.3: its phantoms return R² = 0.09 of their source
     (out and back by the pane). It echoes only within 4° of its normal (a spot about 0.2 m
@@ -270,13 +285,7 @@ def test_a_tinted_pane_seen_through_to_the_wall_behind_it_is_found() -> None:
     ]
     assert [o.type for o in on_pane] == [ObjectType.GLASS]
     assert abs(on_pane[0].rectangle.plane.normal @ scene.rect.normal) > np.cos(np.deg2rad(1.0))
-    behind = scene.label == Label.BEHIND_GLASS
-    kept = np.isin(res.labels[behind], [Label.VALID, Label.BEHIND_GLASS]).mean()
-    recall, precision = _recall_precision(res.labels == Label.MIRRORED, want)
-    hit = (res.labels == Label.MIRRORED) & want
-    err = np.linalg.norm(res.corrected[hit] - scene.true_xyz[hit], axis=1)
-    assert kept >= 0.95 and recall >= 0.9 and precision >= 0.9, (kept, recall, precision)
-    assert np.median(err) < 0.05
+    _check_tinted_pane(scene, res.labels, res.corrected)
 
 
 @pytest.mark.xfail(
@@ -292,13 +301,7 @@ def test_tinted_pane_phantoms_are_told_from_the_wall_behind() -> None:
     want = scene.label == Label.MIRRORED
     assert want.sum() > 1000
     res = PreFilter().process(scene.scan)
-    behind = scene.label == Label.BEHIND_GLASS
-    kept = np.isin(res.labels[behind], [Label.VALID, Label.BEHIND_GLASS]).mean()
-    recall, precision = _recall_precision(res.labels == Label.MIRRORED, want)
-    hit = (res.labels == Label.MIRRORED) & want
-    err = np.linalg.norm(res.corrected[hit] - scene.true_xyz[hit], axis=1)
-    assert kept >= 0.95 and recall >= 0.9 and precision >= 0.9, (kept, recall, precision)
-    assert np.median(err) < 0.05
+    _check_tinted_pane(scene, res.labels, res.corrected)
 
 
 def test_paper_rule_on_the_mirror() -> None:
