@@ -360,12 +360,17 @@ def _leaning_plane(
     _, up = _lean_axes(wall, floor.plane)
     top = crossings[int(np.argmax(crossings @ up))]
     sample = behind[even_sample(behind, LEAN_POINTS)]
+    # Across the wall's own plane a leaning mirror's image misses the room (turned by
+    # twice its tilt, it lies decimetres off a few metres behind); an opening into a room
+    # symmetric about the wall lands there, and nearly as well turned by a few degrees.
+    if rule.explained(wall, sample).mean() >= MIN_LANDING_SHARE:
+        return None
     tilts = np.deg2rad(np.arange(0.0, MAX_LEAN + 0.5 * LEAN_STEP, LEAN_STEP))
+    normals = [np.cos(tilt) * wall.normal + np.sin(tilt) * up for tilt in tilts]
+    planes = [Plane(normal, -float(normal @ top)) for normal in normals]
     tol = np.full(sample.shape[0], tolerance)
     landed = np.empty(tilts.size)
-    for k, tilt in enumerate(tilts):  # a few tens of planes, each over the whole sample
-        normal = np.cos(tilt) * wall.normal + np.sin(tilt) * up
-        plane = Plane(normal, -float(normal @ top))
+    for k, plane in enumerate(planes):  # a few tens of planes, each over the whole sample
         # Also where the image lies on the room's planes where the sensor did not look: a
         # mirror tilted back images the foot of the wall behind the sensor, which it never
         # saw (a Hokuyo sees 30° down at most), and a tilt too far moves that image onto
@@ -373,15 +378,9 @@ def _leaning_plane(
         lands = rule.explained(plane, sample) | on_walls(plane.reflect(sample), tol, walls)
         landed[k] = lands.mean()
     best = int(np.argmax(landed))
-    # Across the wall's own plane a leaning mirror's image misses the room (turned by
-    # twice its tilt, it lies decimetres off a few metres behind); an opening into a room
-    # symmetric about the wall lands there, and nearly as well turned by a few degrees.
-    if rule.explained(Plane(wall.normal, wall.d), sample).mean() >= MIN_LANDING_SHARE:
-        return None
     if np.rad2deg(tilts[best]) < MIN_LEAN or landed[best] < MIN_LANDING_SHARE:
         return None
-    normal = np.cos(tilts[best]) * wall.normal + np.sin(tilts[best]) * up
-    return Plane(normal, -float(normal @ top))
+    return planes[best]
 
 
 def _wall_around(plane: Plane, region: Rectangle, room: FloatArray, cfg: Config) -> Plane:
