@@ -99,6 +99,13 @@ def test_rectangle_equals_the_numpy_outline(seed: int, n: int, kind: str) -> Non
     else:
         uv = rng.normal(size=(n, 2))
     pts = -d * normal + uv @ axes + rng.normal(0, 0.005, n)[:, None] * normal
+    if n == 3:
+        # A triangle's rectangles flush with each side whose opposite corner falls over it
+        # all have twice its area: a tie, and either outline may take any of them.
+        _, _, half = rectangle_in_plane(pts, normal, d, False)
+        _, _, rhalf = rectangle_in_plane_reference(pts, normal, d, False)
+        np.testing.assert_allclose(half.prod(), rhalf.prod(), rtol=1e-9)
+        return
     for sampled in (False, True):
         c, ax, half = rectangle_in_plane(pts, normal, d, sampled)
         rc, rax, rhalf = rectangle_in_plane_reference(pts, normal, d, sampled)
