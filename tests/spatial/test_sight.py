@@ -117,3 +117,36 @@ def test_crossings_of_a_seen_wall_and_of_a_shadow() -> None:
     # The wall is crossed; the shadow is entered beside the post, not through a surface;
     # nothing says the last one passes beside a surface.
     assert out.tolist() == [True, False, True]
+
+
+def test_look_and_summary_in_crowded_and_sparse_directions() -> None:
+    # Queries with at most k, between k and WITHIN × k, and more directions within the
+    # radius (each search path), on duplicated directions (exact ties): the answer of the
+    # per-call search, counted by brute force.
+    rng = np.random.default_rng(11)
+    dense = _unit(np.array([1.0, 0, 0]) + rng.normal(0, 0.01, (3000, 3)))
+    sparse = _unit(np.array([0.0, 1, 0]) + rng.normal(0, 0.2, (3000, 3)))
+    dirs = np.r_[dense, sparse, dense[:500]]
+    ranges = rng.integers(1, 9, dirs.shape[0]).astype(np.float64)
+    query = np.r_[dense[::50], sparse[::20], _unit(rng.normal(size=(200, 3)))]
+    radius, k = 0.02, 8
+    d2 = ((query[:, None, :] - dirs[None, :, :]) ** 2).sum(axis=2)
+    within = (d2 < radius**2).sum(axis=1)
+    assert (within <= k).any() and ((within > k) & (within <= 4 * k)).any()
+    assert (within > 4 * k).any()
+    index, first = DirectionGrid(dirs, radius).look(query, ranges, k)
+    _, want = nearest_within(query, dirs, radius, k)
+    assert np.array_equal(index, want)
+    found = want < dirs.shape[0]
+    nbr = np.where(found, ranges[np.minimum(want, dirs.shape[0] - 1)], np.nan)
+    assert np.array_equal(first, np.where(found, nbr, np.inf).min(axis=1))
+    q_rng = rng.uniform(0, 10, query.shape[0])
+    low, high, src, gap = DirectionGrid(dirs, radius).summary(query, q_rng, ranges, k)
+    assert np.array_equal(low, np.where(found, nbr, np.inf).min(axis=1))
+    assert np.array_equal(high, np.where(found, nbr, -np.inf).max(axis=1))
+    # Nearest in range, ties to the first in the nearest-first order.
+    d = np.abs(np.where(found, nbr, np.inf) - q_rng[:, None])
+    best = np.argmin(d, axis=1)
+    rows = np.arange(query.shape[0])
+    assert np.array_equal(gap, d[rows, best])
+    assert np.array_equal(src, np.where(found.any(axis=1), want[rows, best], -1))

@@ -89,6 +89,8 @@ _OFFSET_KEYS = (
 )
 
 #: The k best so far of one query: squared distances, cell ranks, direction indices.
+#: Its buffers hold ``WITHIN`` × k: all within the radius where that many at most lie there.
+WITHIN = 4
 Best = tuple[FloatArray, NDArray[np.int64], NDArray[np.int64]]
 
 
@@ -115,6 +117,8 @@ def _knn_one(
     m = 0
     for u in range(27):
         o = visit[u]
+        if offset_gap2(gap, o) > r2:
+            continue  # every direction there is farther than the radius
         b = lookup(table, ids, key + _OFFSET_KEYS[o])
         if b >= 0:
             m = take_cell(x, y, z, r2, o, b, gap, ref_sorted, r_start, r_index, best, m)
@@ -133,13 +137,13 @@ def _within(
     best: Best,
     gap: FloatArray,
 ) -> int:
-    """The ``k`` nearest of one query where at most ``k = len(best[0])`` lie closer than the
-    radius: then they are all of those, put in ``best`` in the order found (not sorted);
-    their number. Where more lie within, ``k + 1`` and :func:`_knn_one` has to choose.
+    """Every direction closer than the radius to one query where at most ``len(best[0])``
+    do: put in ``best`` in the order found (not sorted); their number. Where more lie within,
+    ``len(best[0]) + 1`` and :func:`_knn_one` has to choose.
 
-    A scan's lines of sight rarely hold more than ``k`` returns within the radius: one pass
-    that keeps every one found is then the whole search, and cells farther than the radius
-    from the query are not looked up at all."""
+    A scan's lines of sight mostly hold a few dozen returns within the radius at most: one
+    pass that keeps every one found, sorted after, is then the whole search, and cells
+    farther than the radius from the query are not looked up at all."""
     if not _inside(x, y, z):
         return 0
     table, ids, ref_sorted, r_start, r_index, base = grid
@@ -181,13 +185,24 @@ def _nearest(
     visit: NDArray[np.int64],
     best: Best,
     gap: FloatArray,
+    k: int,
 ) -> int:
-    """The ``k`` nearest of one query as :func:`_knn_one` finds them, in ``best`` in any
-    order (:func:`reflectfilter.spatial.nearest.sort_found` puts the nearest first)."""
+    """The ``k`` nearest of one query as :func:`_knn_one` finds them, in the first ``k`` of
+    ``best`` (which holds ``WITHIN`` × ``k``) in any order
+    (:func:`reflectfilter.spatial.nearest.sort_found` puts the nearest first); their number.
+
+    Where more than ``k`` but at most ``WITHIN`` × ``k`` lie within the radius (a Hokuyo's
+    0.25° steps put ~20 within 1.5°), all of them are kept in one pass and sorted in the
+    order of :func:`_knn_one`, whose first ``k`` are its answer: fewer moves than keeping
+    the ``k`` nearest sorted at every find. Only more than that go to :func:`_knn_one`."""
     m = _within(x, y, z, grid, r2, inv, visit, best, gap)
-    if m > best[0].shape[0]:
-        m = _knn_one(x, y, z, grid, r2, inv, visit, best, gap)
-    return m
+    if m <= k:
+        return m
+    if m <= best[0].shape[0]:
+        sort_found(best, m)
+        return k
+    first_k = (best[0][:k], best[1][:k], best[2][:k])
+    return _knn_one(x, y, z, grid, r2, inv, visit, first_k, gap)
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -208,11 +223,12 @@ def _look(
     missing = ranges.shape[0]
     chunks = 64 if parallel else 1
     for c in nb.prange(chunks):
-        best = (np.empty(k, np.float64), np.empty(k, np.int64), np.empty(k, np.int64))
+        cap = WITHIN * k
+        best = (np.empty(cap, np.float64), np.empty(cap, np.int64), np.empty(cap, np.int64))
         gap = np.empty((3, 3))
         best_i = best[2]
         for i in range(c * n // chunks, (c + 1) * n // chunks):
-            m = _nearest(query[i, 0], query[i, 1], query[i, 2], grid, r2, inv, visit, best, gap)
+            m = _nearest(query[i, 0], query[i, 1], query[i, 2], grid, r2, inv, visit, best, gap, k)
             sort_found(best, m)
             low = np.inf
             for s in range(k):
@@ -245,12 +261,22 @@ def _summary(
     n = query.shape[0]
     chunks = 64 if parallel else 1
     for c in nb.prange(chunks):
-        best = (np.empty(k, np.float64), np.empty(k, np.int64), np.empty(k, np.int64))
+        cap = WITHIN * k
+        best = (np.empty(cap, np.float64), np.empty(cap, np.int64), np.empty(cap, np.int64))
         gap_buffer = np.empty((3, 3))
         best_d, best_r, best_i = best
         for i in range(c * n // chunks, (c + 1) * n // chunks):
             m = _nearest(
-                query[i, 0], query[i, 1], query[i, 2], grid, r2, inv, visit, best, gap_buffer
+                query[i, 0],
+                query[i, 1],
+                query[i, 2],
+                grid,
+                r2,
+                inv,
+                visit,
+                best,
+                gap_buffer,
+                k,
             )
             low, high, gap, src, at = np.inf, -np.inf, np.inf, np.int64(-1), 0
             for s in range(m):
@@ -448,6 +474,7 @@ def _sample_depth(
     visit: NDArray[np.int64],
     best: Best,
     gap: FloatArray,
+    k: int,
     land_distance: float,
     land_spacings: float,
     step: float,
@@ -460,7 +487,7 @@ def _sample_depth(
     rz = (start[i, 2] + f * (end[i, 2] - start[i, 2])) - origin[2]
     rng = np.sqrt(rx * rx + ry * ry + rz * rz)
     scale = max(rng, 1e-12)
-    m = _nearest(rx / scale, ry / scale, rz / scale, grid, r2, inv, visit, best, gap)
+    m = _nearest(rx / scale, ry / scale, rz / scale, grid, r2, inv, visit, best, gap, k)
     first = np.inf
     for s in range(m):
         first = min(first, ranges[best[2][s]])
@@ -488,7 +515,8 @@ def _crossings(
     n, ns = start.shape[0], fractions.shape[0]
     chunks = 64 if parallel else 1
     for c in nb.prange(chunks):
-        best = (np.empty(k, np.float64), np.empty(k, np.int64), np.empty(k, np.int64))
+        cap = WITHIN * k
+        best = (np.empty(cap, np.float64), np.empty(cap, np.int64), np.empty(cap, np.int64))
         gap = np.empty((3, 3))
         for i in range(c * n // chunks, (c + 1) * n // chunks):
             dx, dy, dz = end[i, 0] - start[i, 0], end[i, 1] - start[i, 1], end[i, 2] - start[i, 2]
@@ -501,7 +529,7 @@ def _crossings(
             for j in range(ns - 1, -1, -1):
                 depth, tol = _sample_depth(
                     start, end, origin, i, fractions[j], ranges, grid, r2, inv, visit, best,
-                    gap, land[0], land[1], land[2],
+                    gap, k, land[0], land[1], land[2],
                 )  # fmt: skip
                 before = np.isfinite(depth) and depth < -tol
                 on = abs(depth) <= tol
