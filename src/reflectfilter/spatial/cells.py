@@ -134,10 +134,26 @@ def build_grid(
     # the last undecided points of a scan) then touch only those afterwards.
     inbox = _in_box(ref, lo, hi)  # NaN fails every comparison, so it is left out too
     m = inbox.shape[0]
-    # At most one cell per point and per cell of the box; a half-full table probes little.
     n_points = m if shared else m + nq
+    first = nq if shared else 0
+    # Every point's key first, and the runs of equal keys among them (scan order is
+    # coherent: runs of points share a cell), at least one per cell.
+    point_key = np.empty(nq + m, np.int64)
+    runs = 0
+    last_key = np.int64(-1)
+    for t in range(first, nq + m):
+        p = query if t < nq else ref
+        i = sel[t] if t < nq else inbox[t - nq]
+        key = _cell_key(p[i, 0], p[i, 1], p[i, 2], inv, base)
+        point_key[t] = key
+        if key != last_key:
+            runs += 1
+            last_key = key
+    # At most one cell per run and per cell of the box; a half-full table probes little,
+    # and one no larger stays in cache for the lookups (a scanner's directions: a cell of
+    # 1.5° holds dozens of returns, so a table sized by the points is mostly empty).
     size = 16
-    while size < 2 * min(float(n_points), span):
+    while size < 2 * min(float(runs), span):
         size *= 2
     table = np.full(size, -1, np.int64)
     ids = np.empty(size, np.int64)
@@ -146,11 +162,9 @@ def build_grid(
     r_cell = np.empty(m, np.int64)
     q_cell = np.empty(nq, np.int64)
     last_key, last_id = np.int64(-1), np.int64(-1)
-    for t in range(nq if shared else 0, nq + m):
-        p = query if t < nq else ref
-        i = sel[t] if t < nq else inbox[t - nq]
-        key = _cell_key(p[i, 0], p[i, 1], p[i, 2], inv, base)
-        if key != last_key:  # scan order is coherent: runs of points share a cell
+    for t in range(first, nq + m):
+        key = point_key[t]
+        if key != last_key:
             s = slot(table, key)
             if table[s] == -1:
                 table[s] = key
