@@ -368,15 +368,16 @@ def _leaning_plane(
     tilts = np.deg2rad(np.arange(0.0, MAX_LEAN + 0.5 * LEAN_STEP, LEAN_STEP))
     normals = [np.cos(tilt) * wall.normal + np.sin(tilt) * up for tilt in tilts]
     planes = [Plane(normal, -float(normal @ top)) for normal in normals]
-    tol = np.full(sample.shape[0], tolerance)
+    # Also where the image lies on the room's planes where the sensor did not look: a
+    # mirror tilted back images the foot of the wall behind the sensor, which it never saw
+    # (a Hokuyo sees 30° down at most), and a tilt too far moves that image onto what it
+    # saw. Each image point on its own: the images across every tilt asked at once.
+    images = np.concatenate([plane.reflect(sample) for plane in planes])
+    tol = np.full(images.shape[0], tolerance)
+    on_room = on_walls(images, tol, walls).reshape(tilts.size, sample.shape[0])
     landed = np.empty(tilts.size)
     for k, plane in enumerate(planes):  # a few tens of planes, each over the whole sample
-        # Also where the image lies on the room's planes where the sensor did not look: a
-        # mirror tilted back images the foot of the wall behind the sensor, which it never
-        # saw (a Hokuyo sees 30° down at most), and a tilt too far moves that image onto
-        # what it saw.
-        lands = rule.explained(plane, sample) | on_walls(plane.reflect(sample), tol, walls)
-        landed[k] = lands.mean()
+        landed[k] = (rule.explained(plane, sample) | on_room[k]).mean()
     best = int(np.argmax(landed))
     if np.rad2deg(tilts[best]) < MIN_LEAN or landed[best] < MIN_LANDING_SHARE:
         return None
