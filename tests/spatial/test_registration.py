@@ -60,6 +60,24 @@ def test_far_and_non_finite_queries_find_nothing() -> None:
     assert grid.nearest_distance(query).round(6).tolist() == [np.inf, np.inf, np.inf, 0.1]
 
 
+def test_small_bounds_far_and_at_the_edges_of_the_grid() -> None:
+    # Bounds within one fine cell (the coarse occupancy is not asked then): queries far
+    # outside the points' box, just beyond its faces, and on points find what a k-d tree does.
+    rng = np.random.default_rng(4)
+    ref = rng.uniform(0, 2, (300, 3))
+    query = np.r_[
+        ref[:50] + rng.normal(0, 0.05, (50, 3)),
+        rng.uniform(-0.3, 2.3, (200, 3)),
+        [[-50.0, 1, 1], [1.0, 1, 80], [2.2, 2.2, 2.2]],
+    ]
+    upper = rng.uniform(0.0, 0.2, query.shape[0])
+    got = ReachGrid(ref, 0.5).nearest_distance(query, upper)
+    want, _ = cKDTree(ref).query(query)
+    inside = want < upper
+    assert np.array_equal(np.isfinite(got), inside) and inside.sum() > 20
+    assert np.allclose(got[inside], want[inside], rtol=0, atol=1e-12)
+
+
 def test_a_box_too_wide_for_the_cell_keys_is_still_answered() -> None:
     ref = np.array([[0.0, 0, 0], [5e6, 0, 0]])
     grid = ReachGrid(ref, 0.5)

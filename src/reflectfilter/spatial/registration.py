@@ -124,14 +124,19 @@ def _nearest_one(
         d2 = ex * ex + ey * ey + ez * ez
         if d2 < r2:
             best_j, best_d2 = guess, d2
-    if best_j < 0 and not _occupied_near(x, y, z, c_table, c_ids, coarse_inv, base[3:]):
+    c2 = cell * cell
+    # The coarse cells first where the search would read more than the 27 fine cells about
+    # the query (a bound beyond one fine cell): a query far from every point then costs 27
+    # lookups, not all of those. Within one fine cell, the fine cells the bound reaches are
+    # fewer than the coarse lookups (a landing tolerance of 0.1 m on cells of 0.25 m: the
+    # query's own and those its bound reaches across a face).
+    if best_j < 0 and r2 > c2 and not _occupied_near(x, y, z, c_table, c_ids, coarse_inv, base[3:]):
         return best_j, best_d2
     cx, cy, cz = _cell_of(x, inv, base[0]), _cell_of(y, inv, base[1]), _cell_of(z, inv, base[2])
     # The query's place in its cell, in cells: the gap to a neighbour's box per axis.
     fx = x * inv - np.floor(x * inv)
     fy = y * inv - np.floor(y * inv)
     fz = z * inv - np.floor(z * inv)
-    c2 = cell * cell
     for o in range(offsets.shape[0]):
         # A cell exactly as far as the best may hold an equal one that wins the tie.
         if bounds[o] * c2 >= r2 or bounds[o] * c2 > best_d2:
