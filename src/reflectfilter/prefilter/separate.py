@@ -30,7 +30,7 @@ from reflectfilter.prefilter.decision import BehindRule, behind_rule
 from reflectfilter.prefilter.echoless_mirrors import RoomContext, find_echoless_mirrors
 from reflectfilter.prefilter.extent import refine_mirror_plane, refine_on_surfaces
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, identify_objects
-from reflectfilter.prefilter.room import IcpTarget
+from reflectfilter.prefilter.room import IcpTarget, room_planes
 from reflectfilter.prefilter.timing import Timer
 from reflectfilter.prefilter.type_cues import registered_plane
 from reflectfilter.spatial.geometry import FloatArray, Rectangle
@@ -63,6 +63,7 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
         claimed = np.zeros(len(scan), np.bool_)
         affected = cands.affected.copy()
         found: list[DetectedObject] = []
+        taken: list[DetectedObject] = []  # glass objects a pane found before was seen through
         for cand in planes:
             # Algorithm 2 ends when fewer than n_object affected points remain; a pane in
             # front of a glass object found before may still claim that one's points.
@@ -70,51 +71,129 @@ def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[Detec
             if spent and not any(o.type is ObjectType.GLASS for o in found):
                 break
             pool = np.flatnonzero(cands.claimable & ~claimed)
-            measured = cands.measured[pool]
-            rect = cand.rectangle
-            split = Split(rect, scan, pool, measured, cfg.clean)
-            seeds = xyz[surface[cand.inliers]]
+            split = Split(cand.rectangle, scan, pool, cands.measured[pool], cfg.clean)
             seen: list[DetectedObject] = []
             if spent or not affected[split.behind].any():
-                seen = _behind_the_plane(rect, cands, found, cfg)
+                seen = _behind_the_plane(cand.rectangle, cands, found, cfg)
                 if not seen:
                     continue
-                pool = np.union1d(pool, np.concatenate([_points(o) for o in seen]))
-                measured = cands.measured[pool]
-                rect = _measured_by_image(rect, seeds, seen, xyz, target, cfg, rule)
-                split = Split(rect, scan, pool, measured, cfg.clean)
-            mirrors = [o.rectangle for o in found if o.type is ObjectType.MIRROR]
-            checks = analyze_object_type(
-                scan, rect, split.surface, split.behind_measured, target, cfg, mirrors
-            )
-            if rule.grows(checks.type):
-                rect = _grow(rect, cands, pool, seeds, checks, target, cfg, rule)
-                split = Split(rect, scan, pool, measured, cfg.clean)
-            if seen:
-                if not any(rule.transmits_to(rect, o) for o in seen):
-                    continue
-                # A surface seen through it, real, with its phantoms behind: it transmits
-                # and reflects, which a mirror does not (it transmits nothing), whatever
-                # the checks of its few echoes and the image behind them voted.
-                checks = replace(checks, type=ObjectType.GLASS)
-            if checks.type is ObjectType.MIRROR and rule.on_a_wall(rect):
-                split = Split(rect, scan, pool, measured, mirror_band(cfg.clean))
-            obj_surface = rule.pane_surface(split.surface, split.behind, checks.type)
-            phantom = rule.decide(rect, obj_surface, split.behind, checks.type)
-            claimed[obj_surface] = True
-            claimed[split.behind] = True
-            affected[split.behind] = False
-            found.append(
-                DetectedObject(
-                    len(found), checks.type, rect, checks, obj_surface, split.behind, phantom
-                )
-            )
+            seeds = xyz[surface[cand.inliers]]
+            obj = _take(cand.rectangle, seeds, seen, pool, cands, found, target, rule, cfg)
+            if obj is None:
+                continue
+            taken.extend(seen)
+            claimed[obj.surface] = True
+            claimed[obj.behind] = True
+            affected[obj.behind] = False
+            found.append(obj)
+        found.extend(_panes_on_room_planes(cands, found, taken, claimed, target, rule, cfg))
         found.extend(rule.further_panes(found, claimed))
     if echoless:
         with timer.stage("echoless_mirrors"):
             context = RoomContext(cands, room, cfg, (target, rule))
             found.extend(find_echoless_mirrors(context, found, claimed))
     return found
+
+
+def _take(
+    rect: Rectangle,
+    seeds: FloatArray,
+    seen: list[DetectedObject],
+    pool: NDArray[np.intp],
+    cands: Candidates,
+    found: list[DetectedObject],
+    target: IcpTarget,
+    rule: BehindRule,
+    cfg: Config,
+) -> DetectedObject | None:
+    """The object on a candidate plane among the points ``pool`` not yet claimed: its type
+    checked, its extent grown, its points behind decided; None where it is a pane in front
+    of the glass objects ``seen`` (:func:`_behind_the_plane`) that transmits to none."""
+    scan = cands.scan
+    xyz = scan.xyz
+    if seen:
+        pool = np.union1d(pool, np.concatenate([_points(o) for o in seen]))
+        rect = _measured_by_image(rect, seeds, seen, xyz, target, cfg, rule)
+    measured = cands.measured[pool]
+    split = Split(rect, scan, pool, measured, cfg.clean)
+    mirrors = [o.rectangle for o in found if o.type is ObjectType.MIRROR]
+    checks = analyze_object_type(
+        scan, rect, split.surface, split.behind_measured, target, cfg, mirrors
+    )
+    if rule.grows(checks.type):
+        rect = _grow(rect, cands, pool, seeds, checks, target, cfg, rule)
+        split = Split(rect, scan, pool, measured, cfg.clean)
+    if seen:
+        if not any(rule.transmits_to(rect, o) for o in seen):
+            return None
+        # A surface seen through it, real, with its phantoms behind: it transmits and
+        # reflects, which a mirror does not (it transmits nothing), whatever the checks of
+        # its few echoes and the image behind them voted.
+        checks = replace(checks, type=ObjectType.GLASS)
+    if checks.type is ObjectType.MIRROR and rule.on_a_wall(rect):
+        split = Split(rect, scan, pool, measured, mirror_band(cfg.clean))
+    obj_surface = rule.pane_surface(split.surface, split.behind, checks.type)
+    phantom = rule.decide(rect, obj_surface, split.behind, checks.type)
+    return DetectedObject(len(found), checks.type, rect, checks, obj_surface, split.behind, phantom)
+
+
+def _panes_on_room_planes(
+    cands: Candidates,
+    found: list[DetectedObject],
+    taken: list[DetectedObject],
+    claimed: NDArray[np.bool_],
+    target: IcpTarget,
+    rule: BehindRule,
+    cfg: Config,
+) -> list[DetectedObject]:
+    """Tinted panes with too few echoes of their own for a candidate, found on the planes of
+    the room in front of the glass objects seen through them.
+
+    A pane that reflects a fifth to a third sends its own echo back only at its specular
+    spot, a few dozen centimetres at the foot of the sensor's perpendicular, and there only
+    when that foot lies on the pane and in the sensor's view; seen obliquely everywhere it
+    gives none (dev split, reflective glass: seeds 16, 25, 34 with 0–128 echoes of their
+    panes). The wall seen through it is found all the same, typed glass, with the pane's
+    phantoms behind it (:func:`_behind_the_plane`). The pane stands in a frame in its own
+    plane (mullions, a sill, a bulkhead, the jambs), which the room's plane fit takes
+    among the room's largest planes (:func:`walls.room_walls`, a cut through the room
+    where more is seen through it than it holds). Each such plane that a glass object not
+    yet taken by a pane lies behind is a candidate pane over the crossings of the rays to
+    that object's points, tested as a spot candidate is (:func:`_take`): kept only where the
+    object seen through it is a real surface with the pane's phantoms behind it.
+    """
+    if not found or not (cfg.behind.per_point and cfg.behind.seen_through_share <= 1.0):
+        return []
+    scan = cands.scan
+    xyz, origin = scan.xyz, scan.origin
+    depth = cfg.clean.behind_distance
+    out: list[DetectedObject] = []
+    for wall in room_planes(scan, target, cfg):
+        done = taken + out
+        current = found + out
+        rect = Rectangle(wall.plane, wall.outline.centre, wall.outline.axes, wall.outline.half)
+        seen = [
+            o for o in _behind_the_plane(rect, cands, current, cfg) if not any(o is t for t in done)
+        ]
+        if not seen:
+            continue
+        # The rays to its echoes and to the phantoms behind them all passed the pane.
+        echoes = np.concatenate([wall.plane.behind(xyz, _points(o), depth) for o in seen])
+        crossings = wall.plane.ray_crossings(origin, xyz[echoes])
+        if crossings.shape[0] < cfg.objects.n_object:
+            continue
+        # No extent test: what is seen through it passed identifyObjects' own, and the
+        # rays to it cross a pane nearer the sensor over a smaller patch.
+        start = Rectangle.from_points(wall.plane, crossings, sampled=True)
+        pool = np.flatnonzero(cands.claimable & ~claimed)
+        obj = _take(start, crossings, seen, pool, cands, current, target, rule, cfg)
+        if obj is None:
+            continue
+        claimed[obj.surface] = True
+        claimed[obj.behind] = True
+        out.append(obj)
+        taken = taken + seen
+    return out
 
 
 def _points(obj: DetectedObject) -> NDArray[np.intp]:
