@@ -214,6 +214,7 @@ def pane_scene(
     lobe_deg: float = 4.0,
     reflectance: float = 0.0,
     mullion: float = 0.0,
+    partition: bool = False,
 ) -> AnalyticScan:
     """A free-standing 1.2 × 1.5 m glass pane 1 m before the room's +x wall, seen from
     ``pose``; the pane returns an echo of its own within ``lobe_deg`` of its normal.
@@ -221,6 +222,11 @@ def pane_scene(
     With a ``mullion`` (its width, metres) an opaque vertical bar of reflectivity 0.6 runs
     through the middle of the pane, in its plane: a beam that meets it returns one diffuse
     echo there and goes no further (a real surface, labelled valid).
+
+    With ``partition`` the pane is set in an opaque wall of reflectivity 0.6 across the whole
+    room in its plane (an office partition with a window): a beam that meets the wall
+    beside the pane returns one diffuse echo there and goes no further, so the room beyond
+    is seen only through the pane.
 
     With a ``reflectance`` (tinted or coated glass) the part of each beam the pane reflects
     also comes back from the room in front of it: a phantom behind the pane, ``reflectance``
@@ -247,6 +253,10 @@ def pane_scene(
     bar = Rect(pane.centre, pane.u, pane.v, 0.5 * mullion, pane.half_v)
     on_bar = bar.hit(o, dirs)[1] & through if mullion > 0 else np.zeros(n, np.bool_)
     through &= ~on_bar
+    if partition:
+        across = Rect(np.array([pane.centre[0], 0.0, 1.2]), pane.u, pane.v, 2.0, 1.2)
+        t_wall, in_wall = across.hit(o, dirs)
+        on_bar |= in_wall & (t_wall < wall_t) & ~through
     seen = through & (cos_in >= np.cos(np.deg2rad(lobe_deg)))
     loss = np.where(through, (1.0 - PANE_R) ** 2, 1.0)
     zeros = np.zeros((n, 3))

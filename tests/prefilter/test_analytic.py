@@ -288,6 +288,27 @@ def test_a_tinted_pane_seen_through_to_the_wall_behind_it_is_found() -> None:
     _check_tinted_pane(scene, res.labels, res.corrected)
 
 
+def test_a_tinted_window_without_an_echo_of_its_own_is_found_on_its_wall() -> None:
+    """A window of R² = 0.09 set in a wall across the room at x = 1.5 that returns no echo
+    of its own (seen 10° or more off its normal everywhere, no specular spot): no pulse
+    marks its plane, so the only candidate is the room's far wall seen through it (x = 2.5,
+    the nearest echo of every pulse through the window), with the phantoms behind it. The
+    wall it is set in is one of the room's planes: on it, the window must be found, typed
+    glass, its phantoms labelled mirrored and moved back to the room, the far wall kept."""
+    scene = analytic.pane_scene(reflectance=0.09, lobe_deg=0.0, partition=True)
+    assert not (scene.label == Label.GLASS_SURFACE).any()
+    assert (scene.label == Label.MIRRORED).sum() > 1000
+    res = PreFilter().process(scene.scan)
+    on_pane = [
+        o
+        for o in res.objects
+        if abs(o.rectangle.plane.signed_distance(scene.rect.centre[None, :])[0]) < 0.02
+    ]
+    assert [o.type for o in on_pane] == [ObjectType.GLASS]
+    assert abs(on_pane[0].rectangle.plane.normal @ scene.rect.normal) > np.cos(np.deg2rad(1.0))
+    _check_tinted_pane(scene, res.labels, res.corrected)
+
+
 @pytest.mark.xfail(
     strict=True,
     reason="phantoms of 0.2 times their source are brighter than a pane of R <= 0.35 reflects "

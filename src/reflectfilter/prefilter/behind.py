@@ -95,7 +95,8 @@ from reflectfilter.prefilter.pulse_cues import (
     transmitted_evidence,
 )
 from reflectfilter.prefilter.room import IcpTarget
-from reflectfilter.prefilter.type_cues import RoomSight, reflect_and_look
+from reflectfilter.prefilter.type_cues import RoomSight, Walls, reflect_and_look
+from reflectfilter.prefilter.walls import wall_normals
 from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.spatial.sight import DirectionGrid
 
@@ -312,14 +313,30 @@ def _glass_geometry(
     checks: CheckConfig,
     sensor: SensorProfile,
     landing: FloatArray | None = None,
+    walls: Walls | None = None,
 ) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_]]:
     """The geometric evidence behind glass (see the module text), which points land, and
     which landings count only by their brightness (on a continuing surface). ``landing``:
     the reflected points' distances to the room, if asked already (as
-    :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them)."""
+    :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them). ``walls``: the
+    room's largest planes, where ``wall_landings`` asks them."""
     r = reflect_and_look(plane, xyz, room, target.nearest_distance, checks, sensor, landing)
     geometry = np.zeros(xyz.shape[0], np.int8)
     geometry[r.lands] = PHANTOM
+    if walls is not None and cfg.wall_landings:
+        # Neither landing nor contradicted: the sensor's view of the reflected place was
+        # blocked (a desk before the wall behind it) or missing. A pane's mirror image sees
+        # the wall from elsewhere, and the wall's plane is known beyond its samples; a
+        # point continuing that wall through the pane lies 2 h |m · n| off it, within the
+        # tolerance or at a normal within ``continue_angle_deg`` of the pane's plane, as
+        # :func:`continues_surface` tells it: no evidence there.
+        loose = np.flatnonzero(~r.lands & ~r.free & ~r.hidden)
+        if loose.size:
+            m, on = wall_normals(r.q[loose], r.tolerance[loose], walls())
+            depth = np.abs(plane.signed_distance(xyz[loose]))
+            off = 2.0 * depth * np.abs(m @ plane.normal)
+            slack = 2.0 * depth * np.sin(np.deg2rad(cfg.continue_angle_deg))
+            geometry[loose[on & (off > np.maximum(r.tolerance[loose], slack))]] = PHANTOM
     by_brightness = np.zeros(xyz.shape[0], np.bool_)
     if cfg.continue_surfaces:
         on = np.flatnonzero(r.lands)
@@ -371,6 +388,7 @@ def decide_behind(
     checks: CheckConfig | None = None,
     alone: NDArray[np.bool_] | None = None,
     beside: NDArray[np.bool_] | None = None,
+    walls: Walls | None = None,
 ) -> BehindDecision:
     """Decide, for each point ``xyz`` behind ``plane``, phantom or real surface.
 
@@ -383,7 +401,8 @@ def decide_behind(
     ``alone``: per point, whether no other echo of its pulse lies behind the plane (of all
     the scan's echoes), given only for a sensor that reports the nearest echoes of a pulse
     (:func:`transmitted_evidence`); ``beside``: per point, whether it is the room seen beside
-    a mirror, inside the wall it stands against (:func:`walls.beside_on_its_wall`): real.
+    a mirror, inside the wall it stands against (:func:`walls.beside_on_its_wall`): real;
+    ``walls``: the room's largest planes, behind glass where ``wall_landings`` asks them.
     """
     n = xyz.shape[0]
     if n == 0:
@@ -411,7 +430,7 @@ def decide_behind(
     if glass_test:
         assert room is not None and checks is not None
         geometry, lands, by_brightness = _glass_geometry(
-            plane, xyz, intensity, target, room, cfg, checks, sensor, landing
+            plane, xyz, intensity, target, room, cfg, checks, sensor, landing, walls
         )
         # The returns in a reflected point's direction are read only by the intensity cue,
         # which only a landing point can have: most points behind glass do not land.

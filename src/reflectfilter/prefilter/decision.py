@@ -278,6 +278,7 @@ class PerPointRule:
             cfg.checks,
             alone,
             beside,
+            lambda: room_planes(scan, self.target, cfg),
         )
 
     def beside(self, rect: Rectangle, points: FloatArray) -> NDArray[np.bool_]:

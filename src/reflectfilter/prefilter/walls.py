@@ -215,6 +215,30 @@ def on_walls(points: FloatArray, tol: FloatArray, walls: Sequence[Wall]) -> NDAr
     return out
 
 
+def wall_normals(
+    points: FloatArray, tol: FloatArray, walls: Sequence[Wall]
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Per point, the unit normal of the first wall it lies on (:func:`on_walls`: within
+    ``tol`` of its plane, inside its measured extent), and whether it lies on one.
+
+    >>> g = np.arange(0.0, 2.01, 0.1)
+    >>> w = np.array([[3.0, y, z] for y in g for z in g])
+    >>> wall = Wall(Plane(np.array([-1.0, 0, 0]), 3.0), w, w, w, 0.05)
+    >>> m, on = wall_normals(np.array([[3.02, 1, 1], [2.5, 1, 1]]), np.full(2, 0.1), [wall])
+    >>> on.tolist(), m[0].tolist()
+    ([True, False], [-1.0, 0.0, 0.0])
+    """
+    out = np.zeros(points.shape[0], np.bool_)
+    normal = np.zeros((points.shape[0], 3))
+    for wall in walls:  # a few planes: the points are tested at once on each
+        near = np.flatnonzero(~out & (np.abs(wall.plane.signed_distance(points)) <= tol))
+        if near.size:
+            hit = near[wall.extent.contains(wall.plane.project(points[near]))]
+            out[hit] = True
+            normal[hit] = wall.plane.normal
+    return normal, out
+
+
 #: A mirror leaning on a wall is tilted from it by asin(foot gap / height), at most 30° (the
 #: gap half its height); a plane turned further from it is no wall it stands against (the
 #: floor a pane stands on is 90° off).
