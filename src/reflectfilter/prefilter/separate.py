@@ -33,7 +33,8 @@ from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, i
 from reflectfilter.prefilter.room import IcpTarget, room_planes
 from reflectfilter.prefilter.timing import Timer
 from reflectfilter.prefilter.type_cues import registered_plane
-from reflectfilter.spatial.geometry import FloatArray, Rectangle
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.outline import even_sample
 
 
 def separate_objects(cands: Candidates, cfg: Config, timer: Timer) -> list[DetectedObject]:
@@ -182,9 +183,11 @@ def _panes_on_room_planes(
         crossings = wall.plane.ray_crossings(origin, xyz[echoes])
         if crossings.shape[0] < cfg.objects.n_object:
             continue
+        plane = _glass_behind_its_frame(wall.plane, xyz[echoes], target, cfg)
+        crossings = plane.ray_crossings(origin, xyz[echoes])
         # No extent test: what is seen through it passed identifyObjects' own, and the
         # rays to it cross a pane nearer the sensor over a smaller patch.
-        start = Rectangle.from_points(wall.plane, crossings, sampled=True)
+        start = Rectangle.from_points(plane, crossings, sampled=True)
         pool = np.flatnonzero(cands.claimable & ~claimed)
         obj = _take(start, crossings, seen, pool, cands, current, target, rule, cfg)
         if obj is None:
@@ -238,6 +241,47 @@ def _behind_the_plane(
         and o.surface.size
         and rect.plane.behind(xyz, o.surface, depth).size >= share * o.surface.size
     ]
+
+
+#: How far (m) a pane may lie behind or before the face of the frame it stands in: the
+#: mullions, sill and bulkhead of a partition stand proud of its glass by a few centimetres.
+FRAME_DEPTH = 0.08
+#: Steps (m) of that search: the image moves by twice the step, a fraction of the room's
+#: voxels (``checks.icp_target_voxel``, 5 cm).
+FRAME_STEP = 0.01
+#: Points behind the pane whose image places it (an even sample).
+FRAME_POINTS = 500
+
+
+def _glass_behind_its_frame(
+    plane: Plane, behind: FloatArray, target: IcpTarget, cfg: Config
+) -> Plane:
+    """The frame's plane moved along its normal to where the glass in it lies: where the
+    image of the points ``behind`` (across the plane) lies nearest the room.
+
+    The room's plane fit places a partition's plane on the faces of its frame, a few
+    centimetres proud of the glass, and the phantoms reflected across it land twice as far
+    off their sources. Moving the plane along its normal moves their image along it by
+    twice as much: the offset whose image lies nearest the room's points (the mean
+    distance, each cut at the landing distance) is the pane's. Only along the normal, which
+    the frame's plane, fitted over metres, fixes well; what the glass lets through (the
+    floor, ceiling and walls continued through it) lands the same at every offset.
+    """
+    if behind.shape[0] == 0:
+        return plane
+    sample = behind[even_sample(behind, FRAME_POINTS)]
+    cut = cfg.behind.land_distance
+    offsets = np.arange(-FRAME_DEPTH, FRAME_DEPTH + 0.5 * FRAME_STEP, FRAME_STEP)
+    d0 = plane.as_tuple()[3]
+    scores = [
+        float(
+            np.minimum(
+                target.nearest_distance(Plane(plane.normal, d0 + k).reflect(sample), cut), cut
+            ).mean()
+        )
+        for k in offsets
+    ]
+    return Plane(plane.normal, d0 + float(offsets[int(np.argmin(scores))]))
 
 
 def _measured_by_image(
