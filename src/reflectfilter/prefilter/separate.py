@@ -222,12 +222,14 @@ def _behind_the_plane(
     keeps them only if, on the plane its phantoms measure (:func:`_measured_by_image`) and
     grown over them, the object is a real surface seen through it with the pane's phantoms
     behind it (:meth:`BehindRule.transmits_to`), and :meth:`PerPointRule.merge_seen_through`
-    then makes the two one. Only with the per-point rule, which merges. Fails where the pane
-    returns too few echoes of its own for a candidate (a pane seen obliquely everywhere; dev
-    split, reflective glass: seeds 16 and 25), where its spot's plane is turned by more than
-    the registration may correct (seed 34: 13°, the spot cut off by a sill), and where the
-    plane is a few tenths of a degree off and the phantoms of the room's far wall, reflected
-    10 cm beyond it, are contradicted (seed 46: half of them).
+    then makes the two one. Only with the per-point rule, which merges. A pane with too few
+    echoes of its own for a candidate (seen obliquely everywhere; dev split, reflective
+    glass: seeds 16 and 25), or whose spot's plane is turned by more than the registration
+    may correct (seed 34: 13°, the spot cut off by a sill), is looked for on the
+    room's planes after (:func:`_panes_on_room_planes`). Fails where the phantoms image
+    mostly what the sensor's own view missed (seed 46: the wall behind the sensor, of
+    which it saw little; across the true plane a third of them are contradicted, a third
+    undecided).
     """
     share = cfg.behind.seen_through_share
     if not (cfg.behind.per_point and share <= 1.0):
