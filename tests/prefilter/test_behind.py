@@ -27,6 +27,7 @@ from reflectfilter.prefilter.behind import (
 from reflectfilter.prefilter.pulse_cues import alone_behind, transmitted_evidence
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight
+from reflectfilter.prefilter.walls import Wall
 from reflectfilter.spatial.geometry import Plane
 
 PLANE = Plane(np.array([-1.0, 0.0, 0.0]), 5.0)  # x = 5, normal towards the sensor
@@ -56,6 +57,7 @@ def _decide(
     room_i: np.ndarray = ROOM_I,
     typed_test: bool = False,
     cfg: BehindConfig = CFG,
+    walls: list[Wall] | None = None,
 ) -> BehindDecision:
     """``typed_test``: behind glass, the geometry of the type test (the valid returns by
     direction given)."""
@@ -73,6 +75,7 @@ def _decide(
         kind,
         RoomSight.of(room, room_i.astype(np.float32), ORIGIN) if typed_test else None,
         CheckConfig() if typed_test else None,
+        walls=None if walls is None else (lambda: walls),
     )
 
 
@@ -372,6 +375,30 @@ def test_behind_glass_a_landing_on_a_continuing_surface_counts_only_when_dim() -
     off = cfg.model_copy(update={"continue_surfaces": False})
     d = _decide(behind, typed_test=True, **{**args, "cfg": off})  # type: ignore[arg-type]
     assert (d.geometry[: len(wall)] == PHANTOM).all() and d.phantom[: len(wall)].all()
+
+
+def test_behind_glass_a_reflection_the_sensor_did_not_see_lands_on_the_walls_plane() -> None:
+    """The wall x = -1 behind the sensor was measured only around a hole (|y|, |z| < 0.5,
+    where furniture or the sensor's blind cone kept its beams off it): the reflection of
+    (11, 0, 0) across the pane, (-1, 0, 0), lies in that hole, with no valid point near and
+    no return in its direction, so the room's points give no evidence. The wall's plane,
+    measured all around the place, does: it lands there, a phantom. A reflection beyond the
+    wall's measured extent (-1, 0, 3) stays without evidence; and without the walls, or
+    with ``wall_landings`` off, so does the first."""
+    g = np.arange(-1.0, 1.0 + 1e-9, 0.02)
+    yy, zz = (a.ravel() for a in np.meshgrid(g, g))
+    ring = np.c_[np.full(yy.size, -1.0), yy, zz][(np.abs(yy) >= 0.5) | (np.abs(zz) >= 0.5)]
+    room = np.vstack([_wall(2.0), ring])
+    room_i = np.full(len(room), 100.0, np.float32)
+    walls = [Wall(Plane(np.array([1.0, 0.0, 0.0]), 1.0), ring, ring, ring, 0.05)]
+    behind = np.array([[11.0, 0.0, 0.0], [11.0, 0.0, 3.0]])
+    args = {"room": room, "room_i": room_i, "typed_test": True}
+    d = _decide(behind, walls=walls, **args)  # type: ignore[arg-type]
+    assert d.geometry.tolist() == [PHANTOM, NONE]
+    assert _decide(behind, **args).geometry.tolist() == [NONE, NONE]  # type: ignore[arg-type]
+    off = CFG.model_copy(update={"wall_landings": False})
+    d = _decide(behind, walls=walls, cfg=off, **args)  # type: ignore[arg-type]
+    assert d.geometry.tolist() == [NONE, NONE]
 
 
 def test_behind_glass_an_echo_known_by_its_pulse_alone_takes_the_prior_too() -> None:
