@@ -435,13 +435,6 @@ class BehindConfig(_Section):
     #: tolerance of its plane, or the normal is within ``continue_angle_deg`` of the pane's
     #: plane (a normal fitted to noisy samples is a few degrees off).
     continue_surfaces: bool = True
-    #: Behind glass: a point whose reflection neither lands on a valid point nor is
-    #: contradicted (the sensor's view of that place was blocked by furniture, or it never
-    #: looked there) lands when it lies on one of the room's walls, floor or ceiling inside
-    #: its measured extent: those planes go on behind what hid them from the sensor, and a
-    #: pane's mirror image sees them from elsewhere. Not where the point continues that
-    #: wall through the pane (as ``continue_surfaces`` tells it).
-    wall_landings: bool = True
     continue_tolerances: float = Field(3.0, gt=0)
     continue_min_points: int = Field(6, ge=3)
     continue_angle_deg: float = Field(8.0, ge=0, lt=90)

@@ -18,12 +18,12 @@ from reflectfilter.prefilter.behind import (
     REAL,
     BehindDecision,
     SightLines,
-    continues_surface,
     decide_behind,
     landing_tolerance,
     lands_on_room,
     pulse_evidence,
 )
+from reflectfilter.prefilter.continuation import continues_surface
 from reflectfilter.prefilter.pulse_cues import alone_behind, transmitted_evidence
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight
@@ -383,8 +383,8 @@ def test_behind_glass_a_reflection_the_sensor_did_not_see_lands_on_the_walls_pla
     (11, 0, 0) across the pane, (-1, 0, 0), lies in that hole, with no valid point near and
     no return in its direction, so the room's points give no evidence. The wall's plane,
     measured all around the place, does: it lands there, a phantom. A reflection beyond the
-    wall's measured extent (-1, 0, 3) stays without evidence; and without the walls, or
-    with ``wall_landings`` off, so does the first."""
+    wall's measured extent (-1, 0, 3) stays without evidence; and without the walls, so
+    does the first."""
     g = np.arange(-1.0, 1.0 + 1e-9, 0.02)
     yy, zz = (a.ravel() for a in np.meshgrid(g, g))
     ring = np.c_[np.full(yy.size, -1.0), yy, zz][(np.abs(yy) >= 0.5) | (np.abs(zz) >= 0.5)]
@@ -396,9 +396,6 @@ def test_behind_glass_a_reflection_the_sensor_did_not_see_lands_on_the_walls_pla
     d = _decide(behind, walls=walls, **args)  # type: ignore[arg-type]
     assert d.geometry.tolist() == [PHANTOM, NONE]
     assert _decide(behind, **args).geometry.tolist() == [NONE, NONE]  # type: ignore[arg-type]
-    off = CFG.model_copy(update={"wall_landings": False})
-    d = _decide(behind, walls=walls, cfg=off, **args)  # type: ignore[arg-type]
-    assert d.geometry.tolist() == [NONE, NONE]
 
 
 def test_behind_glass_an_echo_known_by_its_pulse_alone_takes_the_prior_too() -> None:

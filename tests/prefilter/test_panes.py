@@ -15,10 +15,9 @@ from reflectfilter.prefilter.behind import (
     REAL,
     BehindDecision,
     SightLines,
-    continues_surface,
     decide_behind,
-    surface_normals,
 )
+from reflectfilter.prefilter.continuation import continues_surface, surface_normals
 from reflectfilter.prefilter.decision import (
     SCREEN_POINTS,
     _Screen,

@@ -84,7 +84,7 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
 from reflectfilter.labels import ObjectType
-from reflectfilter.prefilter.continuation import continues_surface, surface_normals
+from reflectfilter.prefilter.continuation import glass_geometry, surface_normals, unit_rows
 from reflectfilter.prefilter.pulse_cues import (
     NONE,
     PHANTOM,
@@ -95,8 +95,7 @@ from reflectfilter.prefilter.pulse_cues import (
     transmitted_evidence,
 )
 from reflectfilter.prefilter.room import IcpTarget
-from reflectfilter.prefilter.type_cues import RoomSight, Walls, reflect_and_look
-from reflectfilter.prefilter.walls import wall_normals
+from reflectfilter.prefilter.type_cues import RoomSight, Walls
 from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.spatial.sight import DirectionGrid
 
@@ -287,8 +286,8 @@ def source_at_phantom_incidence(
         q, cfg.continue_tolerances * tol, room, cfg.continue_min_points
     )
     image = plane.reflect(origin[None, :])[0]
-    cos_direct = np.abs(np.sum(normal * _unit(q - origin), axis=1))
-    cos_image = np.abs(np.sum(normal * _unit(q - image), axis=1))
+    cos_direct = np.abs(np.sum(normal * unit_rows(q - origin), axis=1))
+    cos_image = np.abs(np.sum(normal * unit_rows(q - image), axis=1))
     ok = planar & (cos_direct > 1e-3)
     out[ok] = source[ok] * np.maximum(cos_image[ok] / cos_direct[ok], 1.0)
     return out
@@ -296,81 +295,6 @@ def source_at_phantom_incidence(
 
 def _type_sign(kind: ObjectType) -> float:
     return {ObjectType.MIRROR: 1.0, ObjectType.GLASS: -1.0}.get(kind, 0.0)
-
-
-def _unit(v: FloatArray) -> FloatArray:
-    out: FloatArray = v / np.maximum(np.linalg.norm(v, axis=1), 1e-12)[:, None]
-    return out
-
-
-def _glass_geometry(
-    plane: Plane,
-    xyz: FloatArray,
-    intensity: NDArray[np.float32],
-    target: IcpTarget,
-    room: RoomSight,
-    cfg: BehindConfig,
-    checks: CheckConfig,
-    sensor: SensorProfile,
-    landing: FloatArray | None = None,
-    walls: Walls | None = None,
-) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_]]:
-    """The geometric evidence behind glass (see the module text), which points land, and
-    which landings count only by their brightness (on a continuing surface). ``landing``:
-    the reflected points' distances to the room, if asked already (as
-    :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them). ``walls``: the
-    room's largest planes, where ``wall_landings`` asks them."""
-    r = reflect_and_look(plane, xyz, room, target.nearest_distance, checks, sensor, landing)
-    geometry = np.zeros(xyz.shape[0], np.int8)
-    geometry[r.lands] = PHANTOM
-    if walls is not None and cfg.wall_landings:
-        # Neither landing nor contradicted: the sensor's view of the reflected place was
-        # blocked (a desk before the wall behind it) or missing. A pane's mirror image sees
-        # the wall from elsewhere, and the wall's plane is known beyond its samples; a
-        # point continuing that wall through the pane lies 2 h |m · n| off it, within the
-        # tolerance or at a normal within ``continue_angle_deg`` of the pane's plane, as
-        # :func:`continues_surface` tells it: no evidence there.
-        loose = np.flatnonzero(~r.lands & ~r.free & ~r.hidden)
-        if loose.size:
-            m, on = wall_normals(r.q[loose], r.tolerance[loose], walls())
-            depth = np.abs(plane.signed_distance(xyz[loose]))
-            off = 2.0 * depth * np.abs(m @ plane.normal)
-            slack = 2.0 * depth * np.sin(np.deg2rad(cfg.continue_angle_deg))
-            geometry[loose[on & (off > np.maximum(r.tolerance[loose], slack))]] = PHANTOM
-    by_brightness = np.zeros(xyz.shape[0], np.bool_)
-    if cfg.continue_surfaces:
-        on = np.flatnonzero(r.lands)
-        tol = r.tolerance[on]
-        normals = surface_normals(
-            r.q[on], cfg.continue_tolerances * tol, target.points, cfg.continue_min_points
-        )
-        same = continues_surface(
-            plane, xyz[on], r.q[on], tol, target.points, cfg, normals, target.nearest_distance
-        )
-        # On a continuing surface a phantom lies where the real continuation would: only its
-        # brightness tells them, R² of its source at most (ranges taken out) against the
-        # continuation's (1 − R)² of its own. A landing that dim stays evidence of a phantom;
-        # a brighter one is none (the intensity cue calls it real if bright enough).
-        src = r.source[on]
-        own = range_free(intensity[on], np.linalg.norm(xyz[on] - room.origin, axis=1), sensor)
-        theirs = range_free(room.intensity[np.maximum(src, 0)], room.ranges[src], sensor)
-        known = (src >= 0) & np.isfinite(theirs) & np.isfinite(own)
-        if not sensor.intensity_calibrated:
-            # A raw amplitude also follows the cosine of incidence. The reflected beam meets
-            # a continuing surface at ``q`` as the direct one meets it at the point (its
-            # mirror image), not as the sensor sees ``q``: the source's brightness is
-            # carried over to the point's incidence.
-            m = normals[0]
-            cos_p = np.abs(np.sum(m * _unit(xyz[on] - room.origin), axis=1))
-            cos_q = np.abs(np.sum(m * _unit(r.q[on] - room.origin), axis=1))
-            theirs = theirs * cos_p / np.maximum(cos_q, 1e-3)
-        dim = own <= cfg.continue_dim_ratio * theirs
-        geometry[on[same & ~(known & dim)]] = NONE
-        by_brightness[on[same & known & dim]] = True
-    # A contradiction beats a landing, as in the type test.
-    contradicted = r.free | (r.hidden & ~r.lands)
-    geometry[contradicted] = REAL
-    return geometry, r.lands, by_brightness & ~contradicted
 
 
 def decide_behind(
@@ -402,7 +326,7 @@ def decide_behind(
     the scan's echoes), given only for a sensor that reports the nearest echoes of a pulse
     (:func:`transmitted_evidence`); ``beside``: per point, whether it is the room seen beside
     a mirror, inside the wall it stands against (:func:`walls.beside_on_its_wall`): real;
-    ``walls``: the room's largest planes, behind glass where ``wall_landings`` asks them.
+    ``walls``: the room's largest planes, asked behind glass where the room gives no evidence.
     """
     n = xyz.shape[0]
     if n == 0:
@@ -429,7 +353,7 @@ def decide_behind(
     by_brightness = np.zeros(n, np.bool_)
     if glass_test:
         assert room is not None and checks is not None
-        geometry, lands, by_brightness = _glass_geometry(
+        geometry, lands, by_brightness = glass_geometry(
             plane, xyz, intensity, target, room, cfg, checks, sensor, landing, walls
         )
         # The returns in a reflected point's direction are read only by the intensity cue,

@@ -7,6 +7,8 @@ exactly where the real surface does. :func:`continues_surface` tells such points
 room's surface fitted at the reflected point (:func:`surface_normals`) or the room going on
 from it straight towards the plane; the decision behind the plane
 (:mod:`reflectfilter.prefilter.behind`) then weighs only their brightness.
+:func:`glass_geometry` gathers the geometric evidence behind glass with it, and where the
+room's points give none, the room's walls.
 """
 
 from __future__ import annotations
@@ -16,7 +18,11 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectfilter.config import BehindConfig
+from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
+from reflectfilter.prefilter.pulse_cues import NONE, PHANTOM, REAL, range_free
+from reflectfilter.prefilter.room import IcpTarget
+from reflectfilter.prefilter.type_cues import RoomSight, Walls, reflect_and_look
+from reflectfilter.prefilter.walls import wall_normals
 from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.spatial.nearest import nearest_within
 from reflectfilter.spatial.normals import local_planes
@@ -102,3 +108,79 @@ def continues_surface(
         on_room = (nearest(x.reshape(-1, 3), t) <= t).reshape(-1, k)
         out[ask] = on_room.mean(axis=1) >= 0.5
     return out
+
+
+def unit_rows(v: FloatArray) -> FloatArray:
+    """Each row of ``v`` scaled to unit length."""
+    out: FloatArray = v / np.maximum(np.linalg.norm(v, axis=1), 1e-12)[:, None]
+    return out
+
+
+def glass_geometry(
+    plane: Plane,
+    xyz: FloatArray,
+    intensity: NDArray[np.float32],
+    target: IcpTarget,
+    room: RoomSight,
+    cfg: BehindConfig,
+    checks: CheckConfig,
+    sensor: SensorProfile,
+    landing: FloatArray | None = None,
+    walls: Walls | None = None,
+) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_]]:
+    """The geometric evidence behind glass (see the module text), which points land, and
+    which landings count only by their brightness (on a continuing surface). ``landing``:
+    the reflected points' distances to the room, if asked already (as
+    :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them). ``walls``: the
+    room's largest planes, asked where the room's points give no evidence."""
+    r = reflect_and_look(plane, xyz, room, target.nearest_distance, checks, sensor, landing)
+    geometry = np.zeros(xyz.shape[0], np.int8)
+    geometry[r.lands] = PHANTOM
+    if walls is not None:
+        # Neither landing nor contradicted: the sensor's view of the reflected place was
+        # blocked (a desk before the wall behind it) or missing. A pane's mirror image sees
+        # the wall from elsewhere, and the wall's plane is known beyond its samples; a
+        # point continuing that wall through the pane lies 2 h |m · n| off it, within the
+        # tolerance or at a normal within ``continue_angle_deg`` of the pane's plane, as
+        # :func:`continues_surface` tells it: no evidence there.
+        loose = np.flatnonzero(~r.lands & ~r.free & ~r.hidden)
+        if loose.size:
+            m, on_wall = wall_normals(r.q[loose], r.tolerance[loose], walls())
+            depth = np.abs(plane.signed_distance(xyz[loose]))
+            off = 2.0 * depth * np.abs(m @ plane.normal)
+            slack = 2.0 * depth * np.sin(np.deg2rad(cfg.continue_angle_deg))
+            geometry[loose[on_wall & (off > np.maximum(r.tolerance[loose], slack))]] = PHANTOM
+    by_brightness = np.zeros(xyz.shape[0], np.bool_)
+    if cfg.continue_surfaces:
+        on = np.flatnonzero(r.lands)
+        tol = r.tolerance[on]
+        normals = surface_normals(
+            r.q[on], cfg.continue_tolerances * tol, target.points, cfg.continue_min_points
+        )
+        same = continues_surface(
+            plane, xyz[on], r.q[on], tol, target.points, cfg, normals, target.nearest_distance
+        )
+        # On a continuing surface a phantom lies where the real continuation would: only its
+        # brightness tells them, R² of its source at most (ranges taken out) against the
+        # continuation's (1 − R)² of its own. A landing that dim stays evidence of a phantom;
+        # a brighter one is none (the intensity cue calls it real if bright enough).
+        src = r.source[on]
+        own = range_free(intensity[on], np.linalg.norm(xyz[on] - room.origin, axis=1), sensor)
+        theirs = range_free(room.intensity[np.maximum(src, 0)], room.ranges[src], sensor)
+        known = (src >= 0) & np.isfinite(theirs) & np.isfinite(own)
+        if not sensor.intensity_calibrated:
+            # A raw amplitude also follows the cosine of incidence. The reflected beam meets
+            # a continuing surface at ``q`` as the direct one meets it at the point (its
+            # mirror image), not as the sensor sees ``q``: the source's brightness is
+            # carried over to the point's incidence.
+            m = normals[0]
+            cos_p = np.abs(np.sum(m * unit_rows(xyz[on] - room.origin), axis=1))
+            cos_q = np.abs(np.sum(m * unit_rows(r.q[on] - room.origin), axis=1))
+            theirs = theirs * cos_p / np.maximum(cos_q, 1e-3)
+        dim = own <= cfg.continue_dim_ratio * theirs
+        geometry[on[same & ~(known & dim)]] = NONE
+        by_brightness[on[same & known & dim]] = True
+    # A contradiction beats a landing, as in the type test.
+    contradicted = r.free | (r.hidden & ~r.lands)
+    geometry[contradicted] = REAL
+    return geometry, r.lands, by_brightness & ~contradicted
