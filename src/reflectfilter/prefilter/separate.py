@@ -157,11 +157,14 @@ def _panes_on_room_planes(
     panes). The wall seen through it is found all the same, typed glass, with the pane's
     phantoms behind it (:func:`_behind_the_plane`). The pane stands in a frame in its own
     plane (mullions, a sill, a bulkhead, the jambs), which the room's plane fit takes
-    among the room's largest planes (:func:`walls.room_walls`, a cut through the room
-    where more is seen through it than it holds). Each such plane that a glass object not
-    yet taken by a pane lies behind is a candidate pane over the crossings of the rays to
-    that object's points, tested as a spot candidate is (:func:`_take`): kept only where the
-    object seen through it is a real surface with the pane's phantoms behind it.
+    among the room's largest planes (:func:`walls.room_walls`; mostly a cut through the
+    room, more seen through than solid, but a sill and a bulkhead can outweigh a low pane:
+    the plane is not asked to be either). Each such plane that a glass object not yet taken
+    by a pane lies behind is a candidate pane over the crossings of the rays to that
+    object's points, on the plane moved to the glass (:func:`_glass_behind_its_frame`),
+    tested as a spot candidate is (:func:`_take`): kept only where the object seen through
+    it is a real surface with the pane's phantoms behind it. Fails where the frame is not
+    among the room's largest planes (a pane floor to ceiling between thin mullions).
     """
     if not found or not (cfg.behind.per_point and cfg.behind.seen_through_share <= 1.0):
         return []
