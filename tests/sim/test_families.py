@@ -29,6 +29,15 @@ def test_same_seed_same_scene_other_seed_other_scene(family: str) -> None:
     assert differs
 
 
+def test_a_glass_front_too_low_for_a_transom_is_drawn_without_one() -> None:
+    """Seed 66 draws a front whose glass ends below 2.5 m: no transom fits above a door's
+    height and below its top (drawing it failed)."""
+    fs = draw("glass-front", 66)
+    front = next(o for o in fs.scene.objects if o.name == "front")
+    assert front.corners[:, 2].max() < 2.5
+    assert not any(n.startswith("transom") for n in fs.scene.rect_names)
+
+
 def test_unknown_family_names_the_known_ones() -> None:
     with pytest.raises(SceneError, match="mirrors"):
         draw("kitchen", 0)

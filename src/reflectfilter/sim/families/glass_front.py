@@ -42,7 +42,9 @@ def draw(seed: int, rng: np.random.Generator) -> FamilyScene:
     for i in range(n_panes + 1):
         xa, xb = max(edges[i] - 0.5 * mw, 0.0), min(edges[i] + 0.5 * mw, length)
         b.box((xa, depth - 0.05, z0), (xb, depth + 0.05, z1), frame, f"mullion{i}")
-    if rng.uniform() < 0.5:  # a transom bar across the front
+    # A transom bar across the front, where the glass is tall enough for one above a door's
+    # height (2.2 m) and 0.3 m below its top.
+    if rng.uniform() < 0.5 and z1 - 0.3 > 2.2:
         zt = float(rng.uniform(2.2, min(3.0, z1 - 0.3)))
         b.box(
             (0.0, depth - 0.05, zt - 0.5 * mw),
