@@ -85,6 +85,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.continuation import glass_geometry, surface_normals, unit_rows
+from reflectfilter.prefilter.evidence_cache import PointEvidence
 from reflectfilter.prefilter.pulse_cues import (
     NONE,
     PHANTOM,
@@ -328,18 +329,39 @@ def decide_behind(
     a mirror, inside the wall it stands against (:func:`walls.beside_on_its_wall`): real;
     ``walls``: the room's largest planes, asked behind glass where the room gives no evidence.
     """
+    glass_test = kind is ObjectType.GLASS and room is not None and checks is not None
+    args = (target, sight, cfg, sensor, kind, glass_test, room, checks, walls)
+    evidence = point_evidence(plane, origin, xyz, intensity, *args)
+    return decide_from_evidence(evidence, pulse, cfg, kind, alone, beside)
+
+
+def point_evidence(
+    plane: Plane,
+    origin: FloatArray,
+    xyz: FloatArray,
+    intensity: NDArray[np.float32],
+    target: IcpTarget,
+    sight: SightLines,
+    cfg: BehindConfig,
+    sensor: SensorProfile,
+    kind: ObjectType,
+    glass_test: bool,
+    room: RoomSight | None = None,
+    checks: CheckConfig | None = None,
+    walls: Walls | None = None,
+) -> PointEvidence:
+    """Each point's own evidence for :func:`decide_behind` (its arguments; ``glass_test``:
+    glass with ``room`` and ``checks`` given): geometry, landing, brightness. The rest of the
+    decision depends on the set of points (:func:`decide_from_evidence`)."""
     n = xyz.shape[0]
     if n == 0:
-        empty_i = np.zeros(0, np.int8)
-        return BehindDecision(
-            np.zeros(0, np.bool_), np.zeros(0), np.zeros(0), empty_i, empty_i, empty_i, 0.5
-        )
+        e_b, e_i = np.zeros(0, np.bool_), np.zeros(0, np.int8)
+        return PointEvidence(np.zeros(0), e_b, e_i, e_b, e_i, e_b, glass_test)
     q = plane.reflect(xyz)
     rng = np.linalg.norm(q - sight.origin, axis=1)  # as ``sight.look`` measures it
     tol = landing_tolerance(rng, cfg, sensor)
     # Only distances up to the near-miss bound are read below.
     bound = cfg.miss_factor * tol
-    glass_test = kind is ObjectType.GLASS and room is not None and checks is not None
     if glass_test:
         assert room is not None and checks is not None
         # The type test asks the same reflected points up to its own bound: one question.
@@ -377,12 +399,6 @@ def decide_behind(
         # Seen free beats landing: a valid point may lie near the place the sensor saw
         # through (beside an edge), but nothing stood where the beam passed.
         geometry[free | (hidden & ~lands)] = REAL
-        if beside is not None:
-            # Inside the room, not beyond the wall the mirror stands against: no image, so
-            # no evidence of what the mirror's image is either (decided real below).
-            geometry[beside] = NONE
-
-    pulse_cue = pulse_evidence(pulse, geometry)
 
     intensity_cue = np.zeros(n, np.int8)
     limit = brighter_limit(kind, cfg, sensor)
@@ -408,6 +424,35 @@ def decide_behind(
         intensity_cue[ask[brighter]] = REAL
     too_bright = brighter_than_glass_reflects(intensity, xyz, origin, kind, cfg, sensor)
     intensity_cue[too_bright] = REAL
+    return PointEvidence(
+        landing, lands, geometry, by_brightness, intensity_cue, too_bright, glass_test
+    )
+
+
+def decide_from_evidence(
+    ev: PointEvidence,
+    pulse: NDArray[np.int64],
+    cfg: BehindConfig,
+    kind: ObjectType,
+    alone: NDArray[np.bool_] | None = None,
+    beside: NDArray[np.bool_] | None = None,
+) -> BehindDecision:
+    """The decision of :func:`decide_behind` from the points' own evidence ``ev`` and what
+    depends on the set: the pulse partners among the points, the prior, the weights."""
+    n = ev.geometry.shape[0]
+    if n == 0:
+        empty_i = np.zeros(0, np.int8)
+        return BehindDecision(
+            np.zeros(0, np.bool_), np.zeros(0), np.zeros(0), empty_i, empty_i, empty_i, 0.5
+        )
+    landing, geometry, by_brightness = ev.landing, ev.geometry, ev.by_brightness
+    intensity_cue, too_bright, glass_test = ev.intensity, ev.too_bright, ev.glass_test
+    if beside is not None and not glass_test:
+        # Inside the room, not beyond the wall the mirror stands against: no image, so
+        # no evidence of what the mirror's image is either (decided real below).
+        geometry = geometry.copy()
+        geometry[beside] = NONE
+    pulse_cue = pulse_evidence(pulse, geometry)
 
     transmitted = transmitted_evidence(kind, alone, n)
     decided = geometry != NONE

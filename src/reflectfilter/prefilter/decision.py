@@ -25,8 +25,15 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import Config
 from reflectfilter.labels import ObjectType
-from reflectfilter.prefilter.behind import BehindDecision, SightLines, decide_behind, lands_on_room
+from reflectfilter.prefilter.behind import (
+    BehindDecision,
+    SightLines,
+    decide_from_evidence,
+    lands_on_room,
+    point_evidence,
+)
 from reflectfilter.prefilter.checks import analyze_object_type
+from reflectfilter.prefilter.evidence_cache import EvidenceCache, PointEvidence
 from reflectfilter.prefilter.extent import (
     Keep,
     LazyKeep,
@@ -213,6 +220,7 @@ class PerPointRule:
     def __init__(self, cands: Candidates, target: IcpTarget, cfg: Config) -> None:
         self.cands, self.target, self.cfg = cands, target, cfg
         self._sight: SightLines | None = None
+        self._evidence = EvidenceCache()
 
     def grows(self, kind: ObjectType) -> bool:
         # Real glass reflects: its phantoms mark where it is, as a mirror's do.
@@ -263,23 +271,28 @@ class PerPointRule:
             # and the reflected part all fit (see ``behind.transmitted_evidence``).
             depth = cfg.clean.behind_distance
             alone = alone_behind(rect.plane, scan.xyz, self.cands.pulse, behind, depth)
-        return decide_behind(
-            rect.plane,
-            scan.origin,
-            scan.xyz[behind],
-            scan.intensity[behind],
-            self.cands.pulse[behind],
-            self.target,
-            self._sight,
-            cfg.behind,
-            cfg.sensor,
-            kind,
-            room_sight(scan, self.target),
-            cfg.checks,
-            alone,
-            beside,
-            lambda: room_planes(scan, self.target, cfg),
-        )
+        sight = self._sight
+
+        def evidence(idx: NDArray[np.intp]) -> PointEvidence:
+            return point_evidence(
+                rect.plane,
+                scan.origin,
+                scan.xyz[idx],
+                scan.intensity[idx],
+                self.target,
+                sight,
+                cfg.behind,
+                cfg.sensor,
+                kind,
+                kind is ObjectType.GLASS,  # the type test's geometry: the room's sight given
+                room_sight(scan, self.target),
+                cfg.checks,
+                lambda: room_planes(scan, self.target, cfg),
+            )
+
+        # Each point's own evidence on this plane is asked once (see ``evidence_cache``).
+        ev = self._evidence.evidence(rect.plane, kind, behind, evidence)
+        return decide_from_evidence(ev, self.cands.pulse[behind], cfg.behind, kind, alone, beside)
 
     def beside(self, rect: Rectangle, points: FloatArray) -> NDArray[np.bool_]:
         """Which points behind a mirror are the room seen beside it
