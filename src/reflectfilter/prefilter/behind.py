@@ -225,6 +225,9 @@ class BehindDecision:
     phantom_share: float
     #: −1 behind glass: the only echo of its pulse behind the plane, the transmitted part
     transmitted: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, np.int8))
+    #: −1 behind glass: the ground the floor continues through the pane, the last echo of
+    #: its pulse (see the module text)
+    ground: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, np.int8))
 
     @property
     def n_phantom(self) -> int:
@@ -312,15 +315,20 @@ def _glass_geometry(
     checks: CheckConfig,
     sensor: SensorProfile,
     landing: FloatArray | None = None,
-) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_]]:
-    """The geometric evidence behind glass (see the module text), which points land, and
-    which landings count only by their brightness (on a continuing surface). ``landing``:
-    the reflected points' distances to the room, if asked already (as
-    :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them)."""
+    last: NDArray[np.bool_] | None = None,
+) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int8]]:
+    """The geometric evidence behind glass (see the module text), which points land, which
+    landings count only by their brightness (on a continuing surface), and the ground's
+    transmission (−1: the ground the floor continues through the pane, see the module
+    text). ``landing``: the reflected points' distances to the room, if asked already (as
+    :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them); ``last``: per
+    point, whether it is the last echo of a pulse that met the plane
+    (:func:`~reflectfilter.prefilter.pulse_cues.last_after_nearer`)."""
     r = reflect_and_look(plane, xyz, room, target.nearest_distance, checks, sensor, landing)
     geometry = np.zeros(xyz.shape[0], np.int8)
     geometry[r.lands] = PHANTOM
     by_brightness = np.zeros(xyz.shape[0], np.bool_)
+    ground = np.zeros(xyz.shape[0], np.int8)
     if cfg.continue_surfaces:
         on = np.flatnonzero(r.lands)
         tol = r.tolerance[on]
@@ -350,10 +358,31 @@ def _glass_geometry(
         dim = own <= cfg.continue_dim_ratio * theirs
         geometry[on[same & ~(known & dim)]] = NONE
         by_brightness[on[same & known & dim]] = True
+        if last is not None and cfg.ground_floor_deg > 0:
+            floor = on[same & ~(known & dim) & _on_the_floor(normals, xyz[on], room.origin, cfg)]
+            # The ground continues the floor where the pulses that meet the floor's
+            # continuation mostly end there; where it lies lower, they go on to it.
+            if floor.size and np.mean(last[floor]) >= cfg.ground_last_share:
+                ground[floor[last[floor]]] = REAL
     # A contradiction beats a landing, as in the type test.
     contradicted = r.free | (r.hidden & ~r.lands)
     geometry[contradicted] = REAL
-    return geometry, r.lands, by_brightness & ~contradicted
+    ground[contradicted] = NONE
+    return geometry, r.lands, by_brightness & ~contradicted, ground
+
+
+def _on_the_floor(
+    normals: tuple[FloatArray, NDArray[np.bool_]],
+    xyz: FloatArray,
+    origin: FloatArray,
+    cfg: BehindConfig,
+) -> NDArray[np.bool_]:
+    """Which points continue a level surface below the sensor (its fitted normal within
+    ``ground_floor_deg`` of the sensor's vertical): the floor going on through the pane."""
+    m, planar = normals
+    level = np.abs(m[:, 2]) >= np.cos(np.deg2rad(cfg.ground_floor_deg))
+    out: NDArray[np.bool_] = planar & level & (xyz[:, 2] < origin[2])
+    return out
 
 
 def decide_behind(
@@ -371,6 +400,7 @@ def decide_behind(
     checks: CheckConfig | None = None,
     alone: NDArray[np.bool_] | None = None,
     beside: NDArray[np.bool_] | None = None,
+    last: NDArray[np.bool_] | None = None,
 ) -> BehindDecision:
     """Decide, for each point ``xyz`` behind ``plane``, phantom or real surface.
 
@@ -383,7 +413,10 @@ def decide_behind(
     ``alone``: per point, whether no other echo of its pulse lies behind the plane (of all
     the scan's echoes), given only for a sensor that reports the nearest echoes of a pulse
     (:func:`transmitted_evidence`); ``beside``: per point, whether it is the room seen beside
-    a mirror, inside the wall it stands against (:func:`walls.beside_on_its_wall`): real.
+    a mirror, inside the wall it stands against (:func:`walls.beside_on_its_wall`): real;
+    ``last``: per point, whether it is the last echo of a pulse that met the plane, its
+    only echo behind it (:func:`~reflectfilter.prefilter.pulse_cues.last_after_nearer`),
+    for the ground's transmission behind glass (see the module text).
     """
     n = xyz.shape[0]
     if n == 0:
@@ -408,10 +441,11 @@ def decide_behind(
     lands = landing <= tol
     geometry = np.zeros(n, np.int8)
     by_brightness = np.zeros(n, np.bool_)
+    ground = np.zeros(n, np.int8)
     if glass_test:
         assert room is not None and checks is not None
-        geometry, lands, by_brightness = _glass_geometry(
-            plane, xyz, intensity, target, room, cfg, checks, sensor, landing
+        geometry, lands, by_brightness, ground = _glass_geometry(
+            plane, xyz, intensity, target, room, cfg, checks, sensor, landing, last
         )
         # The returns in a reflected point's direction are read only by the intensity cue,
         # which only a landing point can have: most points behind glass do not land.
@@ -494,6 +528,7 @@ def decide_behind(
         + pulse_weight * pulse_cue
         + cfg.weight_intensity * intensity_cue
         + cfg.weight_alone * transmitted
+        + cfg.weight_real * ground
         - cfg.weight_too_bright * too_bright
     ).astype(np.float64)
     if glass_test:
@@ -506,6 +541,7 @@ def decide_behind(
         # prior (a phantom partner is weighed by the share above). Fails for a phantom known
         # by its pulse alone behind a pane of few phantoms: taken for real.
         only_pulse = (geometry == NONE) & (intensity_cue == NONE) & (transmitted == NONE)
+        only_pulse &= ground == NONE
         only_pulse &= (pulse_cue > 0) & ~too_bright
         score[only_pulse] += cfg.weight_prior * prior
     else:
@@ -516,5 +552,5 @@ def decide_behind(
     if beside is not None:
         phantom &= ~beside
     return BehindDecision(
-        phantom, score, landing, geometry, pulse_cue, intensity_cue, share, transmitted
+        phantom, score, landing, geometry, pulse_cue, intensity_cue, share, transmitted, ground
     )

@@ -36,7 +36,7 @@ from reflectfilter.prefilter.extent import (
 )
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
 from reflectfilter.prefilter.pane_echoes import pane_echoes
-from reflectfilter.prefilter.pulse_cues import alone_behind
+from reflectfilter.prefilter.pulse_cues import alone_behind, last_after_nearer, nearer_echo
 from reflectfilter.prefilter.room import IcpTarget, room_planes, room_sight
 from reflectfilter.prefilter.walls import beside_on_its_wall, stands_against_a_wall
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
@@ -213,6 +213,7 @@ class PerPointRule:
     def __init__(self, cands: Candidates, target: IcpTarget, cfg: Config) -> None:
         self.cands, self.target, self.cfg = cands, target, cfg
         self._sight: SightLines | None = None
+        self._nearer: NDArray[np.intp] | None = None
 
     def grows(self, kind: ObjectType) -> bool:
         # Real glass reflects: its phantoms mark where it is, as a mirror's do.
@@ -263,6 +264,12 @@ class PerPointRule:
             # and the reflected part all fit (see ``behind.transmitted_evidence``).
             depth = cfg.clean.behind_distance
             alone = alone_behind(rect.plane, scan.xyz, self.cands.pulse, behind, depth)
+        last = None
+        if kind is ObjectType.GLASS:
+            if self._nearer is None:
+                self._nearer = nearer_echo(scan.xyz, scan.origin, self.cands.pulse)
+            depth = cfg.clean.behind_distance
+            last = last_after_nearer(rect.plane, scan.xyz, self._nearer, behind, depth)
         return decide_behind(
             rect.plane,
             scan.origin,
@@ -278,6 +285,7 @@ class PerPointRule:
             cfg.checks,
             alone,
             beside,
+            last,
         )
 
     def beside(self, rect: Rectangle, points: FloatArray) -> NDArray[np.bool_]:

@@ -134,3 +134,55 @@ def alone_behind(
     ids, count = np.unique(pulse[deep], return_counts=True)
     out: NDArray[np.bool_] = ~np.isin(pulse[behind], ids[count >= 2])
     return out
+
+
+def nearer_echo(xyz: FloatArray, origin: FloatArray, pulse: NDArray[np.int64]) -> NDArray[np.intp]:
+    """Per echo, the index of the next nearer echo of its pulse where it is its pulse's
+    last (farthest) echo and the pulse has another; −1 elsewhere.
+
+    >>> xyz = np.array([[3.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0], [5.0, 0, 0]])
+    >>> nearer_echo(xyz, np.zeros(3), np.array([7, 7, 7, 9])).tolist()
+    [2, -1, -1, -1]
+    """
+    n = xyz.shape[0]
+    out = np.full(n, -1, np.intp)
+    if n < 2:
+        return out
+    rng = np.linalg.norm(xyz - origin, axis=1)
+    order = np.lexsort((rng, pulse))
+    p = pulse[order]
+    # In pulse and range order: the last of a run of one pulse is its farthest echo, the one
+    # before it (same pulse) the next nearer.
+    last = np.append(p[1:] != p[:-1], True)
+    pair = np.flatnonzero(last[1:] & (p[1:] == p[:-1])) + 1
+    out[order[pair]] = order[pair - 1]
+    return out
+
+
+def last_after_nearer(
+    plane: Plane,
+    xyz: FloatArray,
+    nearer: NDArray[np.intp],
+    behind: NDArray[np.intp],
+    depth: float,
+) -> NDArray[np.bool_]:
+    """Per point of ``behind``, whether it is the last echo of a pulse whose next nearer
+    echo (``nearer``, :func:`nearer_echo`) lies at most ``depth`` behind ``plane``: the pulse
+    met the plane (that echo is the pane's, or in front of it), nothing came back from
+    farther on, and the point is its only echo behind the plane (the echoes of one pulse lie
+    on one ray, so a nearer one lies less deep). Every echo counts, also one the filters
+    dropped: it was returned all the same.
+
+    >>> plane = Plane(np.array([-1.0, 0, 0]), 2.0)  # x = 2
+    >>> xyz = np.array([[2.0, 0, 0], [3.0, 0, 0], [3.0, 0, 0], [4.0, 0, 0], [5.0, 0, 0]])
+    >>> nearer = nearer_echo(xyz, np.zeros(3), np.array([0, 0, 1, 1, 2]))
+    >>> last_after_nearer(plane, xyz, nearer, np.array([1, 2, 3, 4]), 0.1).tolist()
+    [True, False, False, False]
+    """
+    if behind.size == 0:
+        return np.zeros(0, np.bool_)
+    before = nearer[behind]
+    has = before >= 0
+    out = np.zeros(behind.size, np.bool_)
+    out[has] = plane.signed_distance(xyz[before[has]]) >= -depth
+    return out
