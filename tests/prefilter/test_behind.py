@@ -24,7 +24,12 @@ from reflectfilter.prefilter.behind import (
     lands_on_room,
     pulse_evidence,
 )
-from reflectfilter.prefilter.pulse_cues import alone_behind, transmitted_evidence
+from reflectfilter.prefilter.pulse_cues import (
+    alone_behind,
+    last_after_nearer,
+    nearer_echo,
+    transmitted_evidence,
+)
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight
 from reflectfilter.spatial.geometry import Plane
@@ -475,3 +480,81 @@ def test_behind_glass_a_point_brighter_than_any_glass_reflection_is_real() -> No
     # calibrated reflectivity has no such bound.
     assert _decide(behind, intensity=intensity, room_i=room_i, kind=ObjectType.MIRROR).phantom.all()
     assert _decide(behind, intensity=intensity, room_i=room_i, sensor=CALIBRATED).phantom.all()
+
+
+def _floor(z: float, x: tuple[float, float], step: float = 0.02) -> np.ndarray:
+    """A level floor z = const from x[0] to x[1], y in [-1, 1]: perpendicular to x = 5."""
+    xx, yy = np.meshgrid(np.arange(x[0], x[1] + 1e-9, step), np.arange(-1.0, 1.0 + 1e-9, step))
+    return np.c_[xx.ravel(), yy.ravel(), np.full(xx.size, z)]
+
+
+def test_behind_glass_the_ground_at_the_floors_height_is_real_where_its_pulses_end() -> None:
+    """The sensor 1 m above a floor (z = -1) that runs up to the pane x = 5; outside, the
+    ground goes on at the floor's height. A ground point (x, y, -1) behind the pane
+    reflects to (10 - x, y, -1), on the floor: it lands and continues the floor, so where
+    it lies says nothing, and it is as bright as 0.85 of its source, no reflection via
+    glass (R² ≤ 0.12). Three points at (8, y, 0) reflect onto the wall x = 2 (dim
+    phantoms), one at (9.5, 0.05, 0) into the free space before it: the prior, the
+    phantom share 3 / 4, makes the ground phantoms. Each ground point's pulse met the pane
+    first: an echo on x = 5 along the same ray, the ground point its last echo. Below the
+    floor's level the world is solid: had no ground stood at the floor's height the
+    transmitted part would have come back from farther. So the ground is real. Where most
+    of its pulses go on farther (the ground lower, the points the floor's phantoms), or
+    where the continued surface is a ceiling above the sensor (the sky beyond), it is not."""
+    room = np.vstack([ROOM, _floor(-1.0, (-1.0, 4.9))])
+    room_i = np.full(len(room), 100.0, np.float32)
+    ground = np.array([[x, y, -1.0] for x in (6.0, 6.5, 7.0, 7.5) for y in (-0.4, 0.0, 0.4)])
+    phantoms = np.array([[8.0, y, 0.0] for y in (-0.3, 0.0, 0.3)])
+    free = np.array([[9.5, 0.05, 0.0]])
+    behind = np.vstack([ground, phantoms, free])
+    n_g = len(ground)
+    intensity = np.r_[np.full(n_g, 85.0), np.full(4, 5.0)]
+    # The scan's echoes: the behind points, then each ground pulse's pane echo on x = 5.
+    pane_echo = ground * (5.0 / ground[:, :1])
+    xyz = np.vstack([behind, pane_echo])
+    pulse = np.r_[np.arange(len(behind)), np.arange(n_g)]
+    nearer = nearer_echo(xyz, ORIGIN, pulse)
+    last = last_after_nearer(PLANE, xyz, nearer, np.arange(len(behind)), 0.1)
+    assert last.tolist() == [True] * n_g + [False] * 4
+    # Brightness alone calls no landing real here (as the spinning lidar's profile sets it).
+    cfg = CFG.model_copy(update={"glass_brighter_factor": 1.0})
+
+    def decide(last: np.ndarray | None, pts: np.ndarray = behind) -> BehindDecision:
+        m = len(pts)
+        return decide_behind(
+            PLANE,
+            ORIGIN,
+            pts,
+            intensity.astype(np.float32),
+            np.arange(m),
+            IcpTarget(room, 0.01),
+            SightLines(room, room_i, ORIGIN, CALIBRATED),
+            cfg,
+            CALIBRATED,
+            ObjectType.GLASS,
+            RoomSight.of(room, room_i, ORIGIN),
+            CheckConfig(),
+            last=last,
+        )
+
+    # Without the pulses: no evidence on the ground, the prior makes it phantoms.
+    d = decide(None)
+    assert d.geometry.tolist() == [NONE] * n_g + [PHANTOM] * 3 + [REAL]
+    assert d.phantom_share == pytest.approx(0.75)
+    assert d.phantom[:n_g].all()
+    d = decide(last)
+    assert d.ground.tolist() == [REAL] * n_g + [NONE] * 4
+    assert not d.phantom[:n_g].any() and d.phantom[n_g:-1].all() and not d.phantom[-1]
+    assert d.phantom_share == pytest.approx(0.75)  # the ground is no geometric evidence
+    # Most of the pulses onto the floor's continuation go on farther: no ground there.
+    most_go_on = last.copy()
+    most_go_on[: n_g // 2 + 1] = False
+    d = decide(most_go_on)
+    assert (d.ground == NONE).all() and d.phantom[:n_g].all()
+    # A ceiling (z = +1) continued through the pane: the transmitted part may leave for the
+    # sky, so its last echo says nothing.
+    room = np.vstack([ROOM, _floor(1.0, (-1.0, 4.9))])
+    room_i = np.full(len(room), 100.0, np.float32)
+    up = behind * np.array([1.0, 1.0, -1.0])
+    d = decide(last, up)
+    assert (d.ground == NONE).all() and d.phantom[:n_g].all()

@@ -27,6 +27,19 @@ Each point behind the plane is decided here on its own evidence:
   tilted by less than ``continue_angle_deg`` from perpendicular is taken for its
   continuation; a continuing surface not sampled between ``q`` and the pane (hidden, one
   line of samples) is not recognised and its landing counts.
+- **ground**: outside a glass front the ground at the floor's height continues the floor
+  through the pane, so it lands, and at a brightness between R² and (1 − R)² of its source
+  (a dark ground beside a bright floor) brightness cannot tell it either. Its pulses can:
+  below the floor's level the world is solid, so a pulse that met the pane and went on down
+  past the floor's continuation with no ground there would have come back from farther
+  (lower ground) as its last echo. A point that continues a level surface below the sensor
+  (``ground_floor_deg``), is no dimmer than a reflection, and is the last echo of a pulse
+  whose nearer echo lies on or before the plane is the ground, real, where at least
+  ``ground_last_share`` of such points behind the pane are (3DRef, ground below the
+  floor's level: 8-28 %, the floor's phantoms; the simulated fronts: 93-100 %). Not used
+  for a ceiling or wall continued through the pane: its transmitted part may leave for the
+  sky. Fails where the ground outside is too dark to return an echo at all and the
+  floor's phantoms there are the last echoes of their pulses.
 - **pulse**: one pane splits a pulse into a reflected and a transmitted part, so an echo
   whose pulse has another echo behind the plane that is real (the transmitted part) is the
   reflected part; one whose other echo is a phantom is the transmitted part as likely as the
