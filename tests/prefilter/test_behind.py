@@ -500,22 +500,29 @@ def test_behind_glass_the_ground_at_the_floors_height_is_real_where_its_pulses_e
     floor's level the world is solid: had no ground stood at the floor's height the
     transmitted part would have come back from farther. So the ground is real. Where most
     of its pulses go on farther (the ground lower, the points the floor's phantoms), or
-    where the continued surface is a ceiling above the sensor (the sky beyond), it is not."""
-    room = np.vstack([ROOM, _floor(-1.0, (-1.0, 4.9))])
+    where the continued surface is a ceiling above the sensor (the sky beyond), it is not.
+    The last point, (9.5, 0, -1), reflects to (0.5, 0, -1), where the sensor measured no
+    floor (its blind cone below it): no landing, no evidence; it lies on the ground's plane,
+    the last echo of its pulse: the same ground."""
+    floor = _floor(-1.0, (-1.0, 4.9))
+    blind = np.linalg.norm(floor[:, :2] - [0.5, 0.0], axis=1) < 0.4
+    room = np.vstack([ROOM, floor[~blind]])
     room_i = np.full(len(room), 100.0, np.float32)
     ground = np.array([[x, y, -1.0] for x in (6.0, 6.5, 7.0, 7.5) for y in (-0.4, 0.0, 0.4)])
     phantoms = np.array([[8.0, y, 0.0] for y in (-0.3, 0.0, 0.3)])
     free = np.array([[9.5, 0.05, 0.0]])
-    behind = np.vstack([ground, phantoms, free])
+    unseen = np.array([[9.5, 0.0, -1.0]])
+    behind = np.vstack([ground, phantoms, free, unseen])
     n_g = len(ground)
-    intensity = np.r_[np.full(n_g, 85.0), np.full(4, 5.0)]
+    intensity = np.r_[np.full(n_g, 85.0), np.full(4, 5.0), 85.0]
     # The scan's echoes: the behind points, then each ground pulse's pane echo on x = 5.
-    pane_echo = ground * (5.0 / ground[:, :1])
+    on_ground = np.r_[np.arange(n_g), len(behind) - 1]
+    pane_echo = behind[on_ground] * (5.0 / behind[on_ground, :1])
     xyz = np.vstack([behind, pane_echo])
-    pulse = np.r_[np.arange(len(behind)), np.arange(n_g)]
+    pulse = np.r_[np.arange(len(behind)), on_ground]
     nearer = nearer_echo(xyz, ORIGIN, pulse)
     last = last_after_nearer(PLANE, xyz, nearer, np.arange(len(behind)), 0.1)
-    assert last.tolist() == [True] * n_g + [False] * 4
+    assert last.tolist() == [True] * n_g + [False] * 4 + [True]
     # Brightness alone calls no landing real here (as the spinning lidar's profile sets it).
     cfg = CFG.model_copy(update={"glass_brighter_factor": 1.0})
 
@@ -539,18 +546,18 @@ def test_behind_glass_the_ground_at_the_floors_height_is_real_where_its_pulses_e
 
     # Without the pulses: no evidence on the ground, the prior makes it phantoms.
     d = decide(None)
-    assert d.geometry.tolist() == [NONE] * n_g + [PHANTOM] * 3 + [REAL]
+    assert d.geometry.tolist() == [NONE] * n_g + [PHANTOM] * 3 + [REAL, NONE]
     assert d.phantom_share == pytest.approx(0.75)
-    assert d.phantom[:n_g].all()
+    assert d.phantom[:n_g].all() and d.phantom[-1]
     d = decide(last)
-    assert d.ground.tolist() == [REAL] * n_g + [NONE] * 4
-    assert not d.phantom[:n_g].any() and d.phantom[n_g:-1].all() and not d.phantom[-1]
+    assert d.ground.tolist() == [REAL] * n_g + [NONE] * 4 + [REAL]
+    assert d.phantom.tolist() == [False] * n_g + [True] * 3 + [False, False]
     assert d.phantom_share == pytest.approx(0.75)  # the ground is no geometric evidence
     # Most of the pulses onto the floor's continuation go on farther: no ground there.
     most_go_on = last.copy()
     most_go_on[: n_g // 2 + 1] = False
     d = decide(most_go_on)
-    assert (d.ground == NONE).all() and d.phantom[:n_g].all()
+    assert (d.ground == NONE).all() and d.phantom[:n_g].all() and d.phantom[-1]
     # A ceiling (z = +1) continued through the pane: the transmitted part may leave for the
     # sky, so its last echo says nothing.
     room = np.vstack([ROOM, _floor(1.0, (-1.0, 4.9))])

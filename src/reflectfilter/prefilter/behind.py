@@ -36,7 +36,9 @@ Each point behind the plane is decided here on its own evidence:
   (``ground_floor_deg``), is no dimmer than a reflection, and is the last echo of a pulse
   whose nearer echo lies on or before the plane is the ground, real, where at least
   ``ground_last_share`` of such points behind the pane are (3DRef, ground below the
-  floor's level: 8-28 %, the floor's phantoms; the simulated fronts: 93-100 %). Not used
+  floor's level: 8-28 %, the floor's phantoms; the simulated fronts: 93-100 %); so is a
+  last echo on the plane of those points whose reflection falls where the sensor saw no
+  floor (its blind cone, behind furniture: no landing, no evidence). Not used
   for a ceiling or wall continued through the pane: its transmitted part may leave for the
   sky. Fails where the ground outside is too dark to return an echo at all and the
   floor's phantoms there are the last echoes of their pulses.
@@ -377,6 +379,16 @@ def _glass_geometry(
             # continuation mostly end there; where it lies lower, they go on to it.
             if floor.size and np.mean(last[floor]) >= cfg.ground_last_share:
                 ground[floor[last[floor]]] = REAL
+                # The same ground where its reflection falls where the sensor saw no floor
+                # (its blind cone, behind furniture): on the ground's plane, the last echo.
+                seen = floor[last[floor]]
+                if seen.size >= cfg.continue_min_points:
+                    c = xyz[seen].mean(axis=0)
+                    normal = np.linalg.svd(xyz[seen] - c, full_matrices=False)[2][2]
+                    rest = np.flatnonzero(~r.lands & last)
+                    rng = np.linalg.norm(xyz[rest] - room.origin, axis=1)
+                    off = np.abs((xyz[rest] - c) @ normal)
+                    ground[rest[off <= landing_tolerance(rng, cfg, sensor)]] = REAL
     # A contradiction beats a landing, as in the type test.
     contradicted = r.free | (r.hidden & ~r.lands)
     geometry[contradicted] = REAL
