@@ -447,16 +447,16 @@ class BehindConfig(_Section):
     #: continuation keeps (1 − R)² of its own brightness.
     continue_dim_ratio: float = Field(0.12, ge=0)
     #: Behind glass: a point that continues a level surface below the sensor (the floor:
-    #: its fitted normal within ``ground_floor_deg`` of the vertical) through the pane, no
-    #: dimmer than a reflection can make it, and the last echo of a pulse that met the pane
-    #: (:func:`~reflectfilter.prefilter.pulse_cues.last_after_nearer`), is the ground
-    #: outside: real. Below the floor's level the world is solid, so a transmitted part that
-    #: met no ground at the floor's height would have come back from farther (lower ground)
-    #: as the pulse's last echo. 0: off. It holds where at least ``ground_last_share`` of
-    #: such points behind the pane (any echo) are such last echoes: where the ground
-    #: continues the floor every pulse onto it ends there; where it lies lower the pulses go
-    #: on to it (3DRef: 8-28 % of them are last echoes, the floor's phantoms; the dev split of
-    #: the glass fronts, ground at the floor's height: 93-100 %).
+    #: its fitted normal within ``ground_floor_deg`` of the vertical) through the pane and is
+    #: the last echo of a pulse that met the pane
+    #: (:func:`~reflectfilter.prefilter.pulse_cues.last_after_nearer`) is the ground outside,
+    #: real, where the ground continues the floor: at least ``ground_last_share`` of the
+    #: points behind the pane that continue the floor, no dimmer than a reflection, are such
+    #: last echoes. Below the floor's level the world is solid, so a transmitted part that
+    #: met no ground at the floor's height comes back from farther (lower ground) as the
+    #: pulse's last echo: where the ground continues the floor every pulse onto it ends there
+    #: (the dev split of the glass fronts: 93-100 % of such points); where it lies lower
+    #: the pulses go on to it (3DRef: 8-28 %, the floor's phantoms). One half: most. 0: off.
     ground_floor_deg: float = Field(20.0, ge=0, lt=90)
     ground_last_share: float = Field(0.5, ge=0, le=1)
     #: The prior behind glass from the geometric evidence alone, without the dim landings on

@@ -526,13 +526,15 @@ def test_behind_glass_the_ground_at_the_floors_height_is_real_where_its_pulses_e
     # Brightness alone calls no landing real here (as the spinning lidar's profile sets it).
     cfg = CFG.model_copy(update={"glass_brighter_factor": 1.0})
 
-    def decide(last: np.ndarray | None, pts: np.ndarray = behind) -> BehindDecision:
+    def decide(
+        last: np.ndarray | None, pts: np.ndarray = behind, bright: np.ndarray = intensity
+    ) -> BehindDecision:
         m = len(pts)
         return decide_behind(
             PLANE,
             ORIGIN,
             pts,
-            intensity.astype(np.float32),
+            bright.astype(np.float32),
             np.arange(m),
             IcpTarget(room, 0.01),
             SightLines(room, room_i, ORIGIN, CALIBRATED),
@@ -553,6 +555,14 @@ def test_behind_glass_the_ground_at_the_floors_height_is_real_where_its_pulses_e
     assert d.ground.tolist() == [REAL] * n_g + [NONE] * 4 + [REAL]
     assert d.phantom.tolist() == [False] * n_g + [True] * 3 + [False, False]
     assert d.phantom_share == pytest.approx(0.75)  # the ground is no geometric evidence
+    # A ground darker than the floor: its echo as dim as a reflection via glass (0.05 of its
+    # source), a phantom by its landing. Where the ground continues the floor the floor's
+    # reflection and the ground are one echo, mostly the transmitted part: the ground.
+    dark = intensity.copy()
+    dark[0] = 5.0
+    d = decide(last, bright=dark)
+    assert d.geometry[0] == PHANTOM and d.phantom_share == pytest.approx(0.8)
+    assert d.ground[0] == REAL and not d.phantom[0]
     # Most of the pulses onto the floor's continuation go on farther: no ground there.
     most_go_on = last.copy()
     most_go_on[: n_g // 2 + 1] = False

@@ -32,16 +32,19 @@ Each point behind the plane is decided here on its own evidence:
   (a dark ground beside a bright floor) brightness cannot tell it either. Its pulses can:
   below the floor's level the world is solid, so a pulse that met the pane and went on down
   past the floor's continuation with no ground there would have come back from farther
-  (lower ground) as its last echo. A point that continues a level surface below the sensor
-  (``ground_floor_deg``), is no dimmer than a reflection, and is the last echo of a pulse
-  whose nearer echo lies on or before the plane is the ground, real, where at least
-  ``ground_last_share`` of such points behind the pane are (3DRef, ground below the
-  floor's level: 8-28 %, the floor's phantoms; the simulated fronts: 93-100 %); so is a
-  last echo on the plane of those points whose reflection falls where the sensor saw no
-  floor (its blind cone, behind furniture: no landing, no evidence). Not used
-  for a ceiling or wall continued through the pane: its transmitted part may leave for the
-  sky. Fails where the ground outside is too dark to return an echo at all and the
-  floor's phantoms there are the last echoes of their pulses.
+  (lower ground) as its last echo. The ground continues the floor behind a pane where at
+  least ``ground_last_share`` of the points that continue a level surface below the sensor
+  (``ground_floor_deg``), no dimmer than a reflection, are the last echo of a pulse whose
+  nearer echo lies on or before the plane (3DRef, ground below the floor's level: 8-28 %,
+  the floor's phantoms; the simulated fronts: 93-100 %). There every such last echo on the
+  floor's continuation is the ground, real, a dim one too: the floor's reflection and the
+  ground coincide in one echo, mostly the transmitted part ((1 − R)² ≥ 3.4 R² for
+  R ≤ 0.35); and so is a last echo on the plane of those points whose reflection falls
+  where the sensor saw no floor (its blind cone, behind furniture: no landing, no
+  evidence). Not used for a ceiling or wall continued through the pane: its transmitted
+  part may leave for the sky. Fails where the ground outside is too dark to return an
+  echo and the floor's phantoms there are the last echoes of their pulses, and takes the
+  floor's phantom for the ground where the ground is more than 3.4 times darker.
 - **pulse**: one pane splits a pulse into a reflected and a transmitted part, so an echo
   whose pulse has another echo behind the plane that is real (the transmitted part) is the
   reflected part; one whose other echo is a phantom is the transmitted part as likely as the
@@ -374,14 +377,18 @@ def _glass_geometry(
         geometry[on[same & ~(known & dim)]] = NONE
         by_brightness[on[same & known & dim]] = True
         if last is not None and cfg.ground_floor_deg > 0:
-            floor = on[same & ~(known & dim) & _on_the_floor(normals, xyz[on], room.origin, cfg)]
+            level = same & _on_the_floor(normals, xyz[on], room.origin, cfg)
+            floor = on[level & ~(known & dim)]
             # The ground continues the floor where the pulses that meet the floor's
             # continuation mostly end there; where it lies lower, they go on to it.
             if floor.size and np.mean(last[floor]) >= cfg.ground_last_share:
-                ground[floor[last[floor]]] = REAL
+                # There the floor's reflection and the ground coincide in one echo, the
+                # transmitted part (1 − R)² ≥ 3.4 × the reflected R² (R ≤ 0.35): the ground
+                # also where that echo is dim (a ground darker than the floor).
+                seen = on[level & last[on]]
+                ground[seen] = REAL
                 # The same ground where its reflection falls where the sensor saw no floor
                 # (its blind cone, behind furniture): on the ground's plane, the last echo.
-                seen = floor[last[floor]]
                 if seen.size >= cfg.continue_min_points:
                     c = xyz[seen].mean(axis=0)
                     normal = np.linalg.svd(xyz[seen] - c, full_matrices=False)[2][2]
