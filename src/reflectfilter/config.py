@@ -456,7 +456,9 @@ class BehindConfig(_Section):
     #: met no ground at the floor's height comes back from farther (lower ground) as the
     #: pulse's last echo: where the ground continues the floor every pulse onto it ends there
     #: (the dev split of the glass fronts: 93-100 % of such points); where it lies lower
-    #: the pulses go on to it (3DRef: 8-28 %, the floor's phantoms). One half: most. 0: off.
+    #: the pulses go on to it (3DRef: 8-28 %, the floor's phantoms). One half: most. 20°:
+    #: the sensor's own tilt (3DRef's floor lies 8° off its vertical) and a normal fitted to
+    #: samples at grazing incidence; a ramp steeper is no floor, a wall is 90° off. 0: off.
     ground_floor_deg: float = Field(20.0, ge=0, lt=90)
     ground_last_share: float = Field(0.5, ge=0, le=1)
     #: The prior behind glass from the geometric evidence alone, without the dim landings on
