@@ -446,21 +446,6 @@ class BehindConfig(_Section):
     #: against its source, ranges taken out: R² of the most reflective glass (R ≤ 0.35). The
     #: continuation keeps (1 − R)² of its own brightness.
     continue_dim_ratio: float = Field(0.12, ge=0)
-    #: Behind glass: a point that continues a level surface below the sensor (the floor:
-    #: its fitted normal within ``ground_floor_deg`` of the vertical) through the pane and is
-    #: the last echo of a pulse that met the pane
-    #: (:func:`~reflectfilter.prefilter.pulse_cues.last_after_nearer`) is the ground outside,
-    #: real, where the ground continues the floor: at least ``ground_last_share`` of the
-    #: points behind the pane that continue the floor, no dimmer than a reflection, are such
-    #: last echoes. Below the floor's level the world is solid, so a transmitted part that
-    #: met no ground at the floor's height comes back from farther (lower ground) as the
-    #: pulse's last echo: where the ground continues the floor every pulse onto it ends there
-    #: (the dev split of the glass fronts: 93-100 % of such points); where it lies lower
-    #: the pulses go on to it (3DRef: 8-28 %, the floor's phantoms). One half: most. 20°:
-    #: the sensor's own tilt (3DRef's floor lies 8° off its vertical) and a normal fitted to
-    #: samples at grazing incidence; a ramp steeper is no floor, a wall is 90° off. 0: off.
-    ground_floor_deg: float = Field(20.0, ge=0, lt=90)
-    ground_last_share: float = Field(0.5, ge=0, le=1)
     #: The prior behind glass from the geometric evidence alone, without the dim landings on
     #: continuing surfaces. Off: those count too (on 3DRef they are the floor's phantoms
     #: that show the front reflects, and 60 % of its phantoms image places the sensor did

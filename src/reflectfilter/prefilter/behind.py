@@ -27,24 +27,8 @@ Each point behind the plane is decided here on its own evidence:
   tilted by less than ``continue_angle_deg`` from perpendicular is taken for its
   continuation; a continuing surface not sampled between ``q`` and the pane (hidden, one
   line of samples) is not recognised and its landing counts.
-- **ground**: outside a glass front the ground at the floor's height continues the floor
-  through the pane, so it lands, and at a brightness between R² and (1 − R)² of its source
-  (a dark ground beside a bright floor) brightness cannot tell it either. Its pulses can:
-  below the floor's level the world is solid, so a pulse that met the pane and went on down
-  past the floor's continuation with no ground there would have come back from farther
-  (lower ground) as its last echo. The ground continues the floor behind a pane where at
-  least ``ground_last_share`` of the points that continue a level surface below the sensor
-  (``ground_floor_deg``), no dimmer than a reflection, are the last echo of a pulse whose
-  nearer echo lies on or before the plane (3DRef, ground below the floor's level: 8-28 %,
-  the floor's phantoms; the simulated fronts: 93-100 %). There every such last echo on the
-  floor's continuation is the ground, real, a dim one too: the floor's reflection and the
-  ground coincide in one echo, mostly the transmitted part ((1 − R)² ≥ 3.4 R² for
-  R ≤ 0.35); and so is a last echo on the plane of those points whose reflection falls
-  where the sensor saw no floor (its blind cone, behind furniture: no landing, no
-  evidence). Not used for a ceiling or wall continued through the pane: its transmitted
-  part may leave for the sky. Fails where the ground outside is too dark to return an
-  echo and the floor's phantoms there are the last echoes of their pulses, and takes the
-  floor's phantom for the ground where the ground is more than 3.4 times darker.
+- **ground**: the ground outside a glass front at the floor's height continues the floor
+  through the pane; its pulses tell it (:mod:`reflectfilter.prefilter.ground`).
 - **pulse**: one pane splits a pulse into a reflected and a transmitted part, so an echo
   whose pulse has another echo behind the plane that is real (the transmitted part) is the
   reflected part; one whose other echo is a phantom is the transmitted part as likely as the
@@ -58,7 +42,8 @@ Each point behind the plane is decided here on its own evidence:
   is, a raw amplitude by the sensor's curve). Behind glass (R ≤ 0.35) a landing point as
   bright as ``glass_brighter_factor`` × its source is real; behind a mirror (R² ≈ 0.8) only
   a calibrated one brighter than its source is, the source carried to the incidence at which
-  the phantom's beam meets it where that is squarer (:func:`source_at_phantom_incidence`).
+  the phantom's beam meets it where that is squarer
+  (:func:`~reflectfilter.prefilter.pulse_cues.source_at_phantom_incidence`).
   On a raw sensor a point behind glass brighter than R² of a white target is real whatever
   its source
   (:func:`~reflectfilter.prefilter.pulse_cues.brighter_than_glass_reflects`). Fails
@@ -103,13 +88,16 @@ from numpy.typing import NDArray
 from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.continuation import continues_surface, surface_normals
+from reflectfilter.prefilter.ground import ground_evidence
 from reflectfilter.prefilter.pulse_cues import (
     NONE,
     PHANTOM,
     REAL,
+    brighter_limit,
     brighter_than_glass_reflects,
     pulse_evidence,
     range_free,
+    source_at_phantom_incidence,
     transmitted_evidence,
 )
 from reflectfilter.prefilter.room import IcpTarget
@@ -244,74 +232,12 @@ class BehindDecision:
     #: −1 behind glass: the only echo of its pulse behind the plane, the transmitted part
     transmitted: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, np.int8))
     #: −1 behind glass: the ground the floor continues through the pane, the last echo of
-    #: its pulse (see the module text)
+    #: its pulse (:mod:`reflectfilter.prefilter.ground`)
     ground: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, np.int8))
 
     @property
     def n_phantom(self) -> int:
         return int(self.phantom.sum())
-
-
-def brighter_limit(kind: ObjectType, cfg: BehindConfig, sensor: SensorProfile) -> float | None:
-    """How much brighter than its source (range taken out) a phantom behind a plane of this
-    type can be; None where that is no evidence.
-
-    Glass reflects little, so a landing point as bright as its source is real, whatever the
-    sensor. A mirror returns its source nearly whole; then only a calibrated reflectivity
-    is sharp enough to call a brighter point real (a raw amplitude varies with the
-    incidence, which differs between the phantom's view and the direct one).
-    """
-    if kind is ObjectType.GLASS:
-        return cfg.glass_brighter_factor
-    if sensor.intensity_calibrated:
-        return cfg.brighter_factor
-    return None
-
-
-def source_at_phantom_incidence(
-    plane: Plane,
-    origin: FloatArray,
-    q: FloatArray,
-    source: FloatArray,
-    tol: FloatArray,
-    room: FloatArray,
-    cfg: BehindConfig,
-) -> FloatArray:
-    """How bright a phantom of the room at each reflected point ``q`` can be at most, from the
-    brightness ``source`` the sensor measured there directly.
-
-    A calibrated reflectivity takes the range out but not the incidence: a diffuse surface
-    returns ρ cos θ. The direct beam meets the source at ``q`` from the sensor, the one
-    reflected by the plane from the sensor's mirror image ``o'`` (the origin reflected across
-    the plane), so a phantom returns R² ρ cos θ' (R ≤ 1) where the direct view returns
-    ρ cos θ: seen squarely via the mirror and obliquely directly, a phantom is brighter than
-    its source. Where the phantom's beam meets the source more obliquely, the source itself
-    stays the bound: near grazing incidence a normal fitted a degree or two off (to the room
-    points within ``continue_tolerances`` landing tolerances of ``q``,
-    :func:`surface_normals`) moves cos θ' by tens of per cent, and the sensor's own noise
-    and rounding of a faint return too. So does it where the room gives no normal at ``q``.
-
-    >>> plane = Plane(np.array([-1.0, 0, 0]), 5.0)  # x = 5; the sensor's image at x = 10
-    >>> g = np.arange(-1.0, 1.01, 0.05)
-    >>> wall = np.array([[-1.0, y, z] for y in g for z in g])  # a wall x = -1 behind it
-    >>> q = np.array([[-1.0, 0.9, 0.0]])  # seen at cos θ = 0.743 directly, 0.997 via the plane
-    >>> out = source_at_phantom_incidence(plane, np.zeros(3), q, np.array([100.0]),
-    ...                                   np.array([0.1]), wall, BehindConfig())
-    >>> round(float(out[0]), 1)
-    134.1
-    """
-    out = np.array(source, np.float64)
-    if q.shape[0] == 0:
-        return out
-    normal, planar = surface_normals(
-        q, cfg.continue_tolerances * tol, room, cfg.continue_min_points
-    )
-    image = plane.reflect(origin[None, :])[0]
-    cos_direct = np.abs(np.sum(normal * _unit(q - origin), axis=1))
-    cos_image = np.abs(np.sum(normal * _unit(q - image), axis=1))
-    ok = planar & (cos_direct > 1e-3)
-    out[ok] = source[ok] * np.maximum(cos_image[ok] / cos_direct[ok], 1.0)
-    return out
 
 
 def _type_sign(kind: ObjectType) -> float:
@@ -337,11 +263,9 @@ def _glass_geometry(
 ) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int8]]:
     """The geometric evidence behind glass (see the module text), which points land, which
     landings count only by their brightness (on a continuing surface), and the ground's
-    transmission (−1: the ground the floor continues through the pane, see the module
-    text). ``landing``: the reflected points' distances to the room, if asked already (as
-    :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them); ``last``: per
-    point, whether it is the last echo of a pulse that met the plane
-    (:func:`~reflectfilter.prefilter.pulse_cues.last_after_nearer`)."""
+    transmission (−1: :func:`~reflectfilter.prefilter.ground.ground_evidence`, with
+    ``last``). ``landing``: the reflected points' distances to the room, if asked already
+    (as :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them)."""
     r = reflect_and_look(plane, xyz, room, target.nearest_distance, checks, sensor, landing)
     geometry = np.zeros(xyz.shape[0], np.int8)
     geometry[r.lands] = PHANTOM
@@ -376,45 +300,16 @@ def _glass_geometry(
         dim = own <= cfg.continue_dim_ratio * theirs
         geometry[on[same & ~(known & dim)]] = NONE
         by_brightness[on[same & known & dim]] = True
-        if last is not None and cfg.ground_floor_deg > 0:
-            level = same & _on_the_floor(normals, xyz[on], room.origin, cfg)
-            floor = on[level & ~(known & dim)]
-            # The ground continues the floor where the pulses that meet the floor's
-            # continuation mostly end there; where it lies lower, they go on to it.
-            if floor.size and np.mean(last[floor]) >= cfg.ground_last_share:
-                # There the floor's reflection and the ground coincide in one echo, the
-                # transmitted part (1 − R)² ≥ 3.4 × the reflected R² (R ≤ 0.35): the ground
-                # also where that echo is dim (a ground darker than the floor).
-                seen = on[level & last[on]]
-                ground[seen] = REAL
-                # The same ground where its reflection falls where the sensor saw no floor
-                # (its blind cone, behind furniture): on the ground's plane, the last echo.
-                if seen.size >= cfg.continue_min_points:
-                    c = xyz[seen].mean(axis=0)
-                    normal = np.linalg.svd(xyz[seen] - c, full_matrices=False)[2][2]
-                    rest = np.flatnonzero(~r.lands & last)
-                    rng = np.linalg.norm(xyz[rest] - room.origin, axis=1)
-                    off = np.abs((xyz[rest] - c) @ normal)
-                    ground[rest[off <= landing_tolerance(rng, cfg, sensor)]] = REAL
+        if last is not None:
+            tolerance = landing_tolerance(np.linalg.norm(xyz - room.origin, axis=1), cfg, sensor)
+            ground = ground_evidence(
+                xyz, room.origin, on, same, known & dim, normals, r.lands, last, tolerance, cfg
+            )
     # A contradiction beats a landing, as in the type test.
     contradicted = r.free | (r.hidden & ~r.lands)
     geometry[contradicted] = REAL
     ground[contradicted] = NONE
     return geometry, r.lands, by_brightness & ~contradicted, ground
-
-
-def _on_the_floor(
-    normals: tuple[FloatArray, NDArray[np.bool_]],
-    xyz: FloatArray,
-    origin: FloatArray,
-    cfg: BehindConfig,
-) -> NDArray[np.bool_]:
-    """Which points continue a level surface below the sensor (its fitted normal within
-    ``ground_floor_deg`` of the sensor's vertical): the floor going on through the pane."""
-    m, planar = normals
-    level = np.abs(m[:, 2]) >= np.cos(np.deg2rad(cfg.ground_floor_deg))
-    out: NDArray[np.bool_] = planar & level & (xyz[:, 2] < origin[2])
-    return out
 
 
 def decide_behind(
@@ -448,7 +343,7 @@ def decide_behind(
     a mirror, inside the wall it stands against (:func:`walls.beside_on_its_wall`): real;
     ``last``: per point, whether it is the last echo of a pulse that met the plane, its
     only echo behind it (:func:`~reflectfilter.prefilter.pulse_cues.last_after_nearer`),
-    for the ground's transmission behind glass (see the module text).
+    for the ground seen through glass (:mod:`reflectfilter.prefilter.ground`).
     """
     n = xyz.shape[0]
     if n == 0:

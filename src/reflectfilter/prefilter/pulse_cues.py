@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import BehindConfig, SensorProfile
 from reflectfilter.labels import ObjectType
+from reflectfilter.prefilter.continuation import surface_normals
 from reflectfilter.spatial.geometry import FloatArray, Plane
 
 #: Evidence values: for a phantom, none, for a real surface.
@@ -185,4 +186,71 @@ def last_after_nearer(
     has = before >= 0
     out = np.zeros(behind.size, np.bool_)
     out[has] = plane.signed_distance(xyz[before[has]]) >= -depth
+    return out
+
+
+def brighter_limit(kind: ObjectType, cfg: BehindConfig, sensor: SensorProfile) -> float | None:
+    """How much brighter than its source (range taken out) a phantom behind a plane of this
+    type can be; None where that is no evidence.
+
+    Glass reflects little, so a landing point as bright as its source is real, whatever the
+    sensor. A mirror returns its source nearly whole; then only a calibrated reflectivity
+    is sharp enough to call a brighter point real (a raw amplitude varies with the
+    incidence, which differs between the phantom's view and the direct one).
+    """
+    if kind is ObjectType.GLASS:
+        return cfg.glass_brighter_factor
+    if sensor.intensity_calibrated:
+        return cfg.brighter_factor
+    return None
+
+
+def source_at_phantom_incidence(
+    plane: Plane,
+    origin: FloatArray,
+    q: FloatArray,
+    source: FloatArray,
+    tol: FloatArray,
+    room: FloatArray,
+    cfg: BehindConfig,
+) -> FloatArray:
+    """How bright a phantom of the room at each reflected point ``q`` can be at most, from the
+    brightness ``source`` the sensor measured there directly.
+
+    A calibrated reflectivity takes the range out but not the incidence: a diffuse surface
+    returns ρ cos θ. The direct beam meets the source at ``q`` from the sensor, the one
+    reflected by the plane from the sensor's mirror image ``o'`` (the origin reflected across
+    the plane), so a phantom returns R² ρ cos θ' (R ≤ 1) where the direct view returns
+    ρ cos θ: seen squarely via the mirror and obliquely directly, a phantom is brighter than
+    its source. Where the phantom's beam meets the source more obliquely, the source itself
+    stays the bound: near grazing incidence a normal fitted a degree or two off (to the room
+    points within ``continue_tolerances`` landing tolerances of ``q``,
+    :func:`surface_normals`) moves cos θ' by tens of per cent, and the sensor's own noise
+    and rounding of a faint return too. So does it where the room gives no normal at ``q``.
+
+    >>> plane = Plane(np.array([-1.0, 0, 0]), 5.0)  # x = 5; the sensor's image at x = 10
+    >>> g = np.arange(-1.0, 1.01, 0.05)
+    >>> wall = np.array([[-1.0, y, z] for y in g for z in g])  # a wall x = -1 behind it
+    >>> q = np.array([[-1.0, 0.9, 0.0]])  # seen at cos θ = 0.743 directly, 0.997 via the plane
+    >>> out = source_at_phantom_incidence(plane, np.zeros(3), q, np.array([100.0]),
+    ...                                   np.array([0.1]), wall, BehindConfig())
+    >>> round(float(out[0]), 1)
+    134.1
+    """
+    out = np.array(source, np.float64)
+    if q.shape[0] == 0:
+        return out
+    normal, planar = surface_normals(
+        q, cfg.continue_tolerances * tol, room, cfg.continue_min_points
+    )
+    image = plane.reflect(origin[None, :])[0]
+    cos_direct = np.abs(np.sum(normal * _unit(q - origin), axis=1))
+    cos_image = np.abs(np.sum(normal * _unit(q - image), axis=1))
+    ok = planar & (cos_direct > 1e-3)
+    out[ok] = source[ok] * np.maximum(cos_image[ok] / cos_direct[ok], 1.0)
+    return out
+
+
+def _unit(v: FloatArray) -> FloatArray:
+    out: FloatArray = v / np.maximum(np.linalg.norm(v, axis=1), 1e-12)[:, None]
     return out
