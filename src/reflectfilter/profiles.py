@@ -66,6 +66,10 @@ PROFILES: dict[str, Profile] = {
                 "intensity_max": 255.0,
                 "intensity_calibrated": True,
             },
+            # The QT64 measures to 60 m (its datasheet; 20 m at 10 % reflectivity): the
+            # paper's 30 m cut is the Hokuyo's range, and would drop all that a glass front
+            # lets through beyond 30 m (outside buildings, trees).
+            "range_filter": {"d_max": 60.0},
             "outlier": {"n_inlier": _scaled(15)},
             "surface_outlier": {"n_inlier": _scaled(20)},
             # The QT64's echoes of a pane spread wider about its plane than the Hokuyo's
