@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import BehindConfig, SensorProfile
 from reflectfilter.labels import ObjectType
+from reflectfilter.prefilter.continuation import surface_normals
 from reflectfilter.spatial.geometry import FloatArray, Plane
 
 #: Evidence values: for a phantom, none, for a real surface.
@@ -133,4 +134,123 @@ def alone_behind(
     deep = plane.behind(xyz, np.arange(xyz.shape[0]), depth)
     ids, count = np.unique(pulse[deep], return_counts=True)
     out: NDArray[np.bool_] = ~np.isin(pulse[behind], ids[count >= 2])
+    return out
+
+
+def nearer_echo(xyz: FloatArray, origin: FloatArray, pulse: NDArray[np.int64]) -> NDArray[np.intp]:
+    """Per echo, the index of the next nearer echo of its pulse where it is its pulse's
+    last (farthest) echo and the pulse has another; −1 elsewhere.
+
+    >>> xyz = np.array([[3.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0], [5.0, 0, 0]])
+    >>> nearer_echo(xyz, np.zeros(3), np.array([7, 7, 7, 9])).tolist()
+    [2, -1, -1, -1]
+    """
+    n = xyz.shape[0]
+    out = np.full(n, -1, np.intp)
+    if n < 2:
+        return out
+    rng = np.linalg.norm(xyz - origin, axis=1)
+    order = np.lexsort((rng, pulse))
+    p = pulse[order]
+    # In pulse and range order: the last of a run of one pulse is its farthest echo, the one
+    # before it (same pulse) the next nearer.
+    last = np.append(p[1:] != p[:-1], True)
+    pair = np.flatnonzero(last[1:] & (p[1:] == p[:-1])) + 1
+    out[order[pair]] = order[pair - 1]
+    return out
+
+
+def last_after_nearer(
+    plane: Plane,
+    xyz: FloatArray,
+    nearer: NDArray[np.intp],
+    behind: NDArray[np.intp],
+    depth: float,
+) -> NDArray[np.bool_]:
+    """Per point of ``behind``, whether it is the last echo of a pulse whose next nearer
+    echo (``nearer``, :func:`nearer_echo`) lies at most ``depth`` behind ``plane``: the pulse
+    met the plane (that echo is the pane's, or in front of it), nothing came back from
+    farther on, and the point is its only echo behind the plane (the echoes of one pulse lie
+    on one ray, so a nearer one lies less deep). Every echo counts, also one the filters
+    dropped: it was returned all the same.
+
+    >>> plane = Plane(np.array([-1.0, 0, 0]), 2.0)  # x = 2
+    >>> xyz = np.array([[2.0, 0, 0], [3.0, 0, 0], [3.0, 0, 0], [4.0, 0, 0], [5.0, 0, 0]])
+    >>> nearer = nearer_echo(xyz, np.zeros(3), np.array([0, 0, 1, 1, 2]))
+    >>> last_after_nearer(plane, xyz, nearer, np.array([1, 2, 3, 4]), 0.1).tolist()
+    [True, False, False, False]
+    """
+    if behind.size == 0:
+        return np.zeros(0, np.bool_)
+    before = nearer[behind]
+    has = before >= 0
+    out = np.zeros(behind.size, np.bool_)
+    out[has] = plane.signed_distance(xyz[before[has]]) >= -depth
+    return out
+
+
+def brighter_limit(kind: ObjectType, cfg: BehindConfig, sensor: SensorProfile) -> float | None:
+    """How much brighter than its source (range taken out) a phantom behind a plane of this
+    type can be; None where that is no evidence.
+
+    Glass reflects little, so a landing point as bright as its source is real, whatever the
+    sensor. A mirror returns its source nearly whole; then only a calibrated reflectivity
+    is sharp enough to call a brighter point real (a raw amplitude varies with the
+    incidence, which differs between the phantom's view and the direct one).
+    """
+    if kind is ObjectType.GLASS:
+        return cfg.glass_brighter_factor
+    if sensor.intensity_calibrated:
+        return cfg.brighter_factor
+    return None
+
+
+def source_at_phantom_incidence(
+    plane: Plane,
+    origin: FloatArray,
+    q: FloatArray,
+    source: FloatArray,
+    tol: FloatArray,
+    room: FloatArray,
+    cfg: BehindConfig,
+) -> FloatArray:
+    """How bright a phantom of the room at each reflected point ``q`` can be at most, from the
+    brightness ``source`` the sensor measured there directly.
+
+    A calibrated reflectivity takes the range out but not the incidence: a diffuse surface
+    returns ρ cos θ. The direct beam meets the source at ``q`` from the sensor, the one
+    reflected by the plane from the sensor's mirror image ``o'`` (the origin reflected across
+    the plane), so a phantom returns R² ρ cos θ' (R ≤ 1) where the direct view returns
+    ρ cos θ: seen squarely via the mirror and obliquely directly, a phantom is brighter than
+    its source. Where the phantom's beam meets the source more obliquely, the source itself
+    stays the bound: near grazing incidence a normal fitted a degree or two off (to the room
+    points within ``continue_tolerances`` landing tolerances of ``q``,
+    :func:`surface_normals`) moves cos θ' by tens of per cent, and the sensor's own noise
+    and rounding of a faint return too. So does it where the room gives no normal at ``q``.
+
+    >>> plane = Plane(np.array([-1.0, 0, 0]), 5.0)  # x = 5; the sensor's image at x = 10
+    >>> g = np.arange(-1.0, 1.01, 0.05)
+    >>> wall = np.array([[-1.0, y, z] for y in g for z in g])  # a wall x = -1 behind it
+    >>> q = np.array([[-1.0, 0.9, 0.0]])  # seen at cos θ = 0.743 directly, 0.997 via the plane
+    >>> out = source_at_phantom_incidence(plane, np.zeros(3), q, np.array([100.0]),
+    ...                                   np.array([0.1]), wall, BehindConfig())
+    >>> round(float(out[0]), 1)
+    134.1
+    """
+    out = np.array(source, np.float64)
+    if q.shape[0] == 0:
+        return out
+    normal, planar = surface_normals(
+        q, cfg.continue_tolerances * tol, room, cfg.continue_min_points
+    )
+    image = plane.reflect(origin[None, :])[0]
+    cos_direct = np.abs(np.sum(normal * _unit(q - origin), axis=1))
+    cos_image = np.abs(np.sum(normal * _unit(q - image), axis=1))
+    ok = planar & (cos_direct > 1e-3)
+    out[ok] = source[ok] * np.maximum(cos_image[ok] / cos_direct[ok], 1.0)
+    return out
+
+
+def _unit(v: FloatArray) -> FloatArray:
+    out: FloatArray = v / np.maximum(np.linalg.norm(v, axis=1), 1e-12)[:, None]
     return out
