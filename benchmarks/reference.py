@@ -42,7 +42,7 @@ from reflectfilter.spatial.nearest import nearest_within_reference
 from reflectfilter.spatial.outline import nearest_along_reference, rectangle_in_plane_reference
 from reflectfilter.spatial.radius import count_neighbours_reference
 from reflectfilter.spatial.registration import ReachGridReference
-from reflectfilter.spatial.sight import DirectionGridReference, unit_rays_reference
+from reflectfilter.spatial.sight_reference import DirectionGridReference, unit_rays_reference
 
 
 def _distance_threshold(ranges: NDArray[np.float64], cfg: RangeFilterConfig) -> NDArray[np.bool_]:

@@ -4,12 +4,8 @@ import numpy as np
 import pytest
 
 from reflectfilter.spatial.nearest import nearest_within
-from reflectfilter.spatial.sight import (
-    DirectionGrid,
-    DirectionGridReference,
-    unit_rays,
-    unit_rays_reference,
-)
+from reflectfilter.spatial.sight import DirectionGrid, unit_rays
+from reflectfilter.spatial.sight_reference import DirectionGridReference, unit_rays_reference
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

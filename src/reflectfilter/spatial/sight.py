@@ -24,7 +24,6 @@ from reflectfilter.spatial.nearest import (
     PARALLEL_QUERIES,
     _earlier,
     cell_gaps,
-    nearest_within_reference,
     offset_gap2,
     sort_found,
     take_cell,
@@ -64,16 +63,6 @@ def unit_rays(
         directions[m, 0], directions[m, 1], directions[m, 2] = x / r, y / r, z / r
         m += 1
     return directions[:m], ranges[:m], kept[:m]
-
-
-def unit_rays_reference(
-    xyz: FloatArray, origin: FloatArray
-) -> tuple[FloatArray, FloatArray, NDArray[np.int64]]:
-    """:func:`unit_rays` in numpy."""
-    rays = np.asarray(xyz, np.float64) - origin
-    rng = np.linalg.norm(rays, axis=1)
-    ok = np.isfinite(rng) & (rng > 0)
-    return rays[ok] / rng[ok, None], rng[ok], np.flatnonzero(ok).astype(np.int64)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -425,39 +414,6 @@ class DirectionGrid:
             s.shape[0] * (samples + 1) >= PARALLEL_QUERIES,
         )
         return out
-
-
-class DirectionGridReference:
-    """:class:`DirectionGrid` by scipy's k-d tree (:func:`nearest_within_reference`)."""
-
-    def __init__(self, directions: FloatArray, radius: float) -> None:
-        self.directions = np.ascontiguousarray(directions, dtype=np.float64).reshape(-1, 3)
-        self.radius = float(radius)
-
-    def look(
-        self, query: FloatArray, ranges: FloatArray, k: int
-    ) -> tuple[NDArray[np.int64], FloatArray]:
-        _, index = nearest_within_reference(query, self.directions, self.radius, k)
-        n = self.directions.shape[0]
-        found = index < n
-        first = np.where(found, np.asarray(ranges)[np.minimum(index, max(n - 1, 0))], np.inf)
-        low: FloatArray = first.min(axis=1) if k else np.full(index.shape[0], np.inf)
-        return index, low
-
-    def summary(
-        self, query: FloatArray, query_ranges: FloatArray, ranges: FloatArray, k: int
-    ) -> tuple[FloatArray, FloatArray, NDArray[np.int64], FloatArray]:
-        index, _ = self.look(query, ranges, k)
-        n = self.directions.shape[0]
-        found = index < n
-        nbr = np.where(found, np.asarray(ranges)[np.minimum(index, max(n - 1, 0))], np.nan)
-        low = np.where(found, nbr, np.inf).min(axis=1)
-        high = np.where(found, nbr, -np.inf).max(axis=1)
-        gap = np.abs(np.where(found, nbr, np.inf) - np.asarray(query_ranges)[:, None])
-        best = np.argmin(gap, axis=1)
-        rows = np.arange(index.shape[0])
-        src = np.where(found.any(axis=1), index[rows, best], -1).astype(np.int64)
-        return low, high, src, gap[rows, best]
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
