@@ -24,6 +24,7 @@ from reflectfilter.prefilter.behind import (
     point_evidence,
 )
 from reflectfilter.prefilter.evidence_cache import EvidenceCache, PointEvidence
+from reflectfilter.prefilter.glass_evidence import ground_of
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight
 from reflectfilter.spatial.geometry import Plane
@@ -166,3 +167,68 @@ def test_only_the_latest_planes_are_kept() -> None:
     first = _Counted(ObjectType.MIRROR)
     cache.evidence(PLANE, ObjectType.MIRROR, SMALL, first)
     assert first.asked == [SMALL.tolist()]  # the oldest plane was let go
+
+
+def test_the_grounds_cue_is_the_sets_though_its_inputs_are_kept() -> None:
+    """The sensor 1 m above a floor z = -1 up to the pane; outside, the ground at the
+    floor's height (12 points, reflected onto the floor: they land on a surface continued
+    through the pane). The ground is told where most of the pulses onto the floor's
+    continuation end there (:mod:`reflectfilter.prefilter.ground`): with only the last five
+    ground points' pulses ending there, a set of those five is the ground, the set of all
+    twelve is not. Kept per-point inputs must give each set its own answer."""
+    g = np.arange(-1.0, 4.9 + 1e-9, 0.02)
+    xx, yy = np.meshgrid(g, np.arange(-1.0, 1.0 + 1e-9, 0.02))
+    floor = np.c_[xx.ravel(), yy.ravel(), np.full(xx.size, -1.0)]
+    room = np.vstack([ROOM, floor])
+    room_i = np.full(len(room), 100.0, np.float32)
+    ground = np.array([[x, y, -1.0] for x in (6.0, 6.5, 7.0, 7.5) for y in (-0.4, 0.0, 0.4)])
+    xyz = np.vstack([ground, np.array([[8.0, y, 0.0] for y in (-0.3, 0.0, 0.3)])])
+    bright = np.r_[np.full(12, 85.0), np.full(3, 5.0)].astype(np.float32)
+    last = np.r_[np.zeros(7, bool), np.ones(5, bool), np.zeros(3, bool)]
+    sensor = SensorProfile(intensity_calibrated=True)
+    cfg = CFG.model_copy(update={"glass_brighter_factor": 1.0})
+    target, sight = IcpTarget(room, 0.01), SightLines(room, room_i, ORIGIN, sensor)
+    room_sight, kind = RoomSight.of(room, room_i, ORIGIN), ObjectType.GLASS
+
+    def fresh(idx: np.ndarray) -> BehindDecision:
+        return decide_behind(
+            PLANE,
+            ORIGIN,
+            xyz[idx],
+            bright[idx],
+            idx,
+            target,
+            sight,
+            cfg,
+            sensor,
+            kind,
+            room_sight,
+            CheckConfig(),
+            last=last[idx],
+        )
+
+    def compute(idx: np.ndarray) -> PointEvidence:
+        return point_evidence(
+            PLANE,
+            ORIGIN,
+            xyz[idx],
+            bright[idx],
+            target,
+            sight,
+            cfg,
+            sensor,
+            kind,
+            True,
+            room_sight,
+            CheckConfig(),
+        )
+
+    cache = EvidenceCache()
+    for idx in (np.r_[7:15], np.arange(15)):
+        ev = cache.evidence(PLANE, kind, idx, compute)
+        ground = ground_of(xyz[idx], ORIGIN, ev.lands, ev.floor, last[idx], cfg, sensor)
+        kept = decide_from_evidence(ev, idx, cfg, kind, ground=ground)
+        _same(kept, fresh(idx))
+        np.testing.assert_array_equal(kept.ground, fresh(idx).ground)
+    assert fresh(np.r_[7:15]).ground[:5].tolist() == [-1] * 5
+    assert (fresh(np.arange(15)).ground == 0).all()

@@ -15,8 +15,9 @@ Each point behind the plane is decided here on its own evidence:
   (real) when the sensor saw through ``q`` or the ray from the plane to ``q`` crosses a
   surface the sensor saw (a reflected ray cannot have passed there). A landing is evidence
   of a phantom only where the point does not *continue* the surface it lands on
-  (:func:`continues_surface`): the walls, floor and ceiling of a corridor perpendicular to
-  the pane reflect onto themselves, so every real point on them behind the pane lands, and
+  (:func:`~reflectfilter.prefilter.continuation.continues_surface`): the walls, floor and
+  ceiling of a corridor perpendicular to the pane reflect onto themselves, so every real
+  point on them behind the pane lands, and
   a phantom of them would lie exactly where the real surface does. There only brightness
   tells them: a phantom is at most R² ≤ ``continue_dim_ratio`` of its source (ranges, and
   for raw amplitudes the incidence, taken out), the continuation (1 − R)² of its own; a
@@ -27,6 +28,8 @@ Each point behind the plane is decided here on its own evidence:
   tilted by less than ``continue_angle_deg`` from perpendicular is taken for its
   continuation; a continuing surface not sampled between ``q`` and the pane (hidden, one
   line of samples) is not recognised and its landing counts.
+- **ground**: the ground outside a glass front at the floor's height continues the floor
+  through the pane; its pulses tell it (:mod:`reflectfilter.prefilter.ground`).
 - **pulse**: one pane splits a pulse into a reflected and a transmitted part, so an echo
   whose pulse has another echo behind the plane that is real (the transmitted part) is the
   reflected part; one whose other echo is a phantom is the transmitted part as likely as the
@@ -40,7 +43,8 @@ Each point behind the plane is decided here on its own evidence:
   is, a raw amplitude by the sensor's curve). Behind glass (R ≤ 0.35) a landing point as
   bright as ``glass_brighter_factor`` × its source is real; behind a mirror (R² ≈ 0.8) only
   a calibrated one brighter than its source is, the source carried to the incidence at which
-  the phantom's beam meets it where that is squarer (:func:`source_at_phantom_incidence`).
+  the phantom's beam meets it where that is squarer
+  (:func:`~reflectfilter.prefilter.pulse_cues.source_at_phantom_incidence`).
   On a raw sensor a point behind glass brighter than R² of a white target is real whatever
   its source
   (:func:`~reflectfilter.prefilter.pulse_cues.brighter_than_glass_reflects`). Fails
@@ -84,33 +88,27 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
 from reflectfilter.labels import ObjectType
-from reflectfilter.prefilter.continuation import glass_geometry, surface_normals, unit_rows
 from reflectfilter.prefilter.evidence_cache import PointEvidence
+from reflectfilter.prefilter.glass_evidence import (
+    glass_point_geometry,
+    ground_of,
+    landing_tolerance,
+)
 from reflectfilter.prefilter.pulse_cues import (
     NONE,
     PHANTOM,
     REAL,
+    brighter_limit,
     brighter_than_glass_reflects,
     pulse_evidence,
     range_free,
+    source_at_phantom_incidence,
     transmitted_evidence,
 )
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight, Walls
 from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.spatial.sight import DirectionGrid
-
-
-def landing_tolerance(ranges: FloatArray, cfg: BehindConfig, sensor: SensorProfile) -> FloatArray:
-    """How near a valid point must lie to a reflected point at these ranges for it to land.
-
-    The room is sampled one beam spacing apart at the reflected point's range, so its
-    nearest sample can be that far away (3DRef, reflected across the fitted glass plane: the
-    phantoms land a median 0.14 m from a valid point, at 5–10 m, where the QT64's beams lie
-    0.15–0.3 m apart).
-    """
-    out: FloatArray = np.maximum(cfg.land_distance, cfg.land_spacings * ranges * sensor.beam_step)
-    return out
 
 
 def lands_on_room(
@@ -226,72 +224,13 @@ class BehindDecision:
     phantom_share: float
     #: −1 behind glass: the only echo of its pulse behind the plane, the transmitted part
     transmitted: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, np.int8))
+    #: −1 behind glass: the ground the floor continues through the pane, the last echo of
+    #: its pulse (:mod:`reflectfilter.prefilter.ground`)
+    ground: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, np.int8))
 
     @property
     def n_phantom(self) -> int:
         return int(self.phantom.sum())
-
-
-def brighter_limit(kind: ObjectType, cfg: BehindConfig, sensor: SensorProfile) -> float | None:
-    """How much brighter than its source (range taken out) a phantom behind a plane of this
-    type can be; None where that is no evidence.
-
-    Glass reflects little, so a landing point as bright as its source is real, whatever the
-    sensor. A mirror returns its source nearly whole; then only a calibrated reflectivity
-    is sharp enough to call a brighter point real (a raw amplitude varies with the
-    incidence, which differs between the phantom's view and the direct one).
-    """
-    if kind is ObjectType.GLASS:
-        return cfg.glass_brighter_factor
-    if sensor.intensity_calibrated:
-        return cfg.brighter_factor
-    return None
-
-
-def source_at_phantom_incidence(
-    plane: Plane,
-    origin: FloatArray,
-    q: FloatArray,
-    source: FloatArray,
-    tol: FloatArray,
-    room: FloatArray,
-    cfg: BehindConfig,
-) -> FloatArray:
-    """How bright a phantom of the room at each reflected point ``q`` can be at most, from the
-    brightness ``source`` the sensor measured there directly.
-
-    A calibrated reflectivity takes the range out but not the incidence: a diffuse surface
-    returns ρ cos θ. The direct beam meets the source at ``q`` from the sensor, the one
-    reflected by the plane from the sensor's mirror image ``o'`` (the origin reflected across
-    the plane), so a phantom returns R² ρ cos θ' (R ≤ 1) where the direct view returns
-    ρ cos θ: seen squarely via the mirror and obliquely directly, a phantom is brighter than
-    its source. Where the phantom's beam meets the source more obliquely, the source itself
-    stays the bound: near grazing incidence a normal fitted a degree or two off (to the room
-    points within ``continue_tolerances`` landing tolerances of ``q``,
-    :func:`surface_normals`) moves cos θ' by tens of per cent, and the sensor's own noise
-    and rounding of a faint return too. So does it where the room gives no normal at ``q``.
-
-    >>> plane = Plane(np.array([-1.0, 0, 0]), 5.0)  # x = 5; the sensor's image at x = 10
-    >>> g = np.arange(-1.0, 1.01, 0.05)
-    >>> wall = np.array([[-1.0, y, z] for y in g for z in g])  # a wall x = -1 behind it
-    >>> q = np.array([[-1.0, 0.9, 0.0]])  # seen at cos θ = 0.743 directly, 0.997 via the plane
-    >>> out = source_at_phantom_incidence(plane, np.zeros(3), q, np.array([100.0]),
-    ...                                   np.array([0.1]), wall, BehindConfig())
-    >>> round(float(out[0]), 1)
-    134.1
-    """
-    out = np.array(source, np.float64)
-    if q.shape[0] == 0:
-        return out
-    normal, planar = surface_normals(
-        q, cfg.continue_tolerances * tol, room, cfg.continue_min_points
-    )
-    image = plane.reflect(origin[None, :])[0]
-    cos_direct = np.abs(np.sum(normal * unit_rows(q - origin), axis=1))
-    cos_image = np.abs(np.sum(normal * unit_rows(q - image), axis=1))
-    ok = planar & (cos_direct > 1e-3)
-    out[ok] = source[ok] * np.maximum(cos_image[ok] / cos_direct[ok], 1.0)
-    return out
 
 
 def _type_sign(kind: ObjectType) -> float:
@@ -314,6 +253,7 @@ def decide_behind(
     alone: NDArray[np.bool_] | None = None,
     beside: NDArray[np.bool_] | None = None,
     walls: Walls | None = None,
+    last: NDArray[np.bool_] | None = None,
 ) -> BehindDecision:
     """Decide, for each point ``xyz`` behind ``plane``, phantom or real surface.
 
@@ -327,12 +267,19 @@ def decide_behind(
     the scan's echoes), given only for a sensor that reports the nearest echoes of a pulse
     (:func:`transmitted_evidence`); ``beside``: per point, whether it is the room seen beside
     a mirror, inside the wall it stands against (:func:`walls.beside_on_its_wall`): real;
-    ``walls``: the room's largest planes, asked behind glass where the room gives no evidence.
+    ``walls``: the room's largest planes, asked behind glass where the room gives no evidence;
+    ``last``: per point, whether it is the last echo of a pulse that met the plane, its
+    only echo behind it (:func:`~reflectfilter.prefilter.pulse_cues.last_after_nearer`),
+    for the ground seen through glass (:mod:`reflectfilter.prefilter.ground`).
     """
     glass_test = kind is ObjectType.GLASS and room is not None and checks is not None
     args = (target, sight, cfg, sensor, kind, glass_test, room, checks, walls)
     evidence = point_evidence(plane, origin, xyz, intensity, *args)
-    return decide_from_evidence(evidence, pulse, cfg, kind, alone, beside)
+    ground = None
+    if glass_test:
+        assert room is not None
+        ground = ground_of(xyz, room.origin, evidence.lands, evidence.floor, last, cfg, sensor)
+    return decide_from_evidence(evidence, pulse, cfg, kind, alone, beside, ground)
 
 
 def point_evidence(
@@ -355,8 +302,9 @@ def point_evidence(
     decision depends on the set of points (:func:`decide_from_evidence`)."""
     n = xyz.shape[0]
     if n == 0:
-        e_b, e_i = np.zeros(0, np.bool_), np.zeros(0, np.int8)
-        return PointEvidence(np.zeros(0), e_b, e_i, e_b, e_i, e_b, glass_test)
+        e_b, e_i, e_f = np.zeros(0, np.bool_), np.zeros(0, np.int8), np.zeros(0)
+        e_n = np.zeros((0, 3))
+        return PointEvidence(e_f, e_b, e_i, e_b, e_i, e_b, glass_test, e_b, e_b, e_n, e_b, e_b)
     q = plane.reflect(xyz)
     rng = np.linalg.norm(q - sight.origin, axis=1)  # as ``sight.look`` measures it
     tol = landing_tolerance(rng, cfg, sensor)
@@ -373,9 +321,11 @@ def point_evidence(
     lands = landing <= tol
     geometry = np.zeros(n, np.int8)
     by_brightness = np.zeros(n, np.bool_)
+    e_b = np.zeros(n, np.bool_)
+    floor = (e_b, e_b, np.zeros((n, 3)), e_b, e_b)  # the ground's inputs: behind glass only
     if glass_test:
         assert room is not None and checks is not None
-        geometry, lands, by_brightness = glass_geometry(
+        geometry, lands, by_brightness, floor = glass_point_geometry(
             plane, xyz, intensity, target, room, cfg, checks, sensor, landing, walls
         )
         # The returns in a reflected point's direction are read only by the intensity cue,
@@ -425,7 +375,7 @@ def point_evidence(
     too_bright = brighter_than_glass_reflects(intensity, xyz, origin, kind, cfg, sensor)
     intensity_cue[too_bright] = REAL
     return PointEvidence(
-        landing, lands, geometry, by_brightness, intensity_cue, too_bright, glass_test
+        landing, lands, geometry, by_brightness, intensity_cue, too_bright, glass_test, *floor
     )
 
 
@@ -436,9 +386,11 @@ def decide_from_evidence(
     kind: ObjectType,
     alone: NDArray[np.bool_] | None = None,
     beside: NDArray[np.bool_] | None = None,
+    ground: NDArray[np.int8] | None = None,
 ) -> BehindDecision:
     """The decision of :func:`decide_behind` from the points' own evidence ``ev`` and what
-    depends on the set: the pulse partners among the points, the prior, the weights."""
+    depends on the set: the pulse partners among the points, the prior, the weights, and
+    the ``ground``'s cue (:func:`~reflectfilter.prefilter.glass_evidence.ground_of`)."""
     n = ev.geometry.shape[0]
     if n == 0:
         empty_i = np.zeros(0, np.int8)
@@ -453,6 +405,8 @@ def decide_from_evidence(
         geometry = geometry.copy()
         geometry[beside] = NONE
     pulse_cue = pulse_evidence(pulse, geometry)
+    if ground is None:
+        ground = np.zeros(n, np.int8)
 
     transmitted = transmitted_evidence(kind, alone, n)
     decided = geometry != NONE
@@ -482,6 +436,7 @@ def decide_from_evidence(
         + pulse_weight * pulse_cue
         + cfg.weight_intensity * intensity_cue
         + cfg.weight_alone * transmitted
+        + cfg.weight_real * ground
         - cfg.weight_too_bright * too_bright
     ).astype(np.float64)
     if glass_test:
@@ -494,6 +449,7 @@ def decide_from_evidence(
         # prior (a phantom partner is weighed by the share above). Fails for a phantom known
         # by its pulse alone behind a pane of few phantoms: taken for real.
         only_pulse = (geometry == NONE) & (intensity_cue == NONE) & (transmitted == NONE)
+        only_pulse &= ground == NONE
         only_pulse &= (pulse_cue > 0) & ~too_bright
         score[only_pulse] += cfg.weight_prior * prior
     else:
@@ -504,5 +460,5 @@ def decide_from_evidence(
     if beside is not None:
         phantom &= ~beside
     return BehindDecision(
-        phantom, score, landing, geometry, pulse_cue, intensity_cue, share, transmitted
+        phantom, score, landing, geometry, pulse_cue, intensity_cue, share, transmitted, ground
     )

@@ -41,9 +41,10 @@ from reflectfilter.prefilter.extent import (
     grow_until_stable,
     joinable_near,
 )
+from reflectfilter.prefilter.glass_evidence import ground_of
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
 from reflectfilter.prefilter.pane_echoes import pane_echoes
-from reflectfilter.prefilter.pulse_cues import alone_behind
+from reflectfilter.prefilter.pulse_cues import alone_behind, last_after_nearer, nearer_echo
 from reflectfilter.prefilter.room import IcpTarget, room_planes, room_sight
 from reflectfilter.prefilter.walls import beside_on_its_wall, stands_against_a_wall
 from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
@@ -220,6 +221,7 @@ class PerPointRule:
     def __init__(self, cands: Candidates, target: IcpTarget, cfg: Config) -> None:
         self.cands, self.target, self.cfg = cands, target, cfg
         self._sight: SightLines | None = None
+        self._nearer: NDArray[np.intp] | None = None
         self._evidence = EvidenceCache()
 
     def grows(self, kind: ObjectType) -> bool:
@@ -271,7 +273,13 @@ class PerPointRule:
             # and the reflected part all fit (see ``behind.transmitted_evidence``).
             depth = cfg.clean.behind_distance
             alone = alone_behind(rect.plane, scan.xyz, self.cands.pulse, behind, depth)
-        sight = self._sight
+        last = ground = None
+        if kind is ObjectType.GLASS:
+            if self._nearer is None:
+                self._nearer = nearer_echo(scan.xyz, scan.origin, self.cands.pulse)
+            depth = cfg.clean.behind_distance
+            last = last_after_nearer(rect.plane, scan.xyz, self._nearer, behind, depth)
+        sight, room = self._sight, room_sight(scan, self.target)
 
         def evidence(idx: NDArray[np.intp]) -> PointEvidence:
             return point_evidence(
@@ -285,14 +293,18 @@ class PerPointRule:
                 cfg.sensor,
                 kind,
                 kind is ObjectType.GLASS,  # the type test's geometry: the room's sight given
-                room_sight(scan, self.target),
+                room,
                 cfg.checks,
                 lambda: room_planes(scan, self.target, cfg),
             )
 
         # Each point's own evidence on this plane is asked once (see ``evidence_cache``).
         ev = self._evidence.evidence(rect.plane, kind, behind, evidence)
-        return decide_from_evidence(ev, self.cands.pulse[behind], cfg.behind, kind, alone, beside)
+        if kind is ObjectType.GLASS:
+            xyz = scan.xyz[behind]
+            ground = ground_of(xyz, room.origin, ev.lands, ev.floor, last, cfg.behind, cfg.sensor)
+        pulse = self.cands.pulse[behind]
+        return decide_from_evidence(ev, pulse, cfg.behind, kind, alone, beside, ground)
 
     def beside(self, rect: Rectangle, points: FloatArray) -> NDArray[np.bool_]:
         """Which points behind a mirror are the room seen beside it

@@ -14,7 +14,8 @@ points decided before is kept per plane and only the new points' is computed.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,31 +36,41 @@ class PointEvidence:
     intensity: NDArray[np.int8]  #: −1 brighter than its reflection can be
     too_bright: NDArray[np.bool_]  #: brighter than glass reflects
     glass_test: bool  #: the geometry behind glass is the type test's
+    #: Behind glass, each point's inputs to the ground's cue, which depends on the set
+    #: (:func:`~reflectfilter.prefilter.glass_evidence.ground_of`): a landing on a surface
+    #: continued through the pane, as dim as a reflection there, that surface's normal and
+    #: whether it is planar, and contradicted.
+    continues: NDArray[np.bool_]
+    dim: NDArray[np.bool_]
+    normal: FloatArray
+    planar: NDArray[np.bool_]
+    contradicted: NDArray[np.bool_]
+
+    @property
+    def floor(
+        self,
+    ) -> tuple[
+        NDArray[np.bool_], NDArray[np.bool_], FloatArray, NDArray[np.bool_], NDArray[np.bool_]
+    ]:
+        """The ground's inputs as :func:`~reflectfilter.prefilter.glass_evidence.ground_of`
+        takes them."""
+        return self.continues, self.dim, self.normal, self.planar, self.contradicted
 
     def take(self, idx: NDArray[np.intp]) -> PointEvidence:
         """The evidence of the points ``idx`` (new arrays)."""
-        return PointEvidence(
-            self.landing[idx],
-            self.lands[idx],
-            self.geometry[idx],
-            self.by_brightness[idx],
-            self.intensity[idx],
-            self.too_bright[idx],
-            self.glass_test,
-        )
+        rows: dict[str, Any] = {k: getattr(self, k)[idx] for k in _PER_POINT}
+        return replace(self, **rows)
 
     def join(self, other: PointEvidence) -> PointEvidence:
         """This evidence followed by ``other``'s."""
-        return PointEvidence(
-            np.concatenate([self.landing, other.landing]),
-            np.concatenate([self.lands, other.lands]),
-            np.concatenate([self.geometry, other.geometry]),
-            np.concatenate([self.by_brightness, other.by_brightness]),
-            np.concatenate([self.intensity, other.intensity]),
-            np.concatenate([self.too_bright, other.too_bright]),
-            self.glass_test,
-        )
+        both: dict[str, Any] = {
+            k: np.concatenate([getattr(self, k), getattr(other, k)]) for k in _PER_POINT
+        }
+        return replace(self, **both)
 
+
+#: The fields of :class:`PointEvidence` with one row per point.
+_PER_POINT = tuple(f.name for f in fields(PointEvidence) if f.name != "glass_test")
 
 #: Planes whose evidence is kept: the repeated questions about one plane follow each other
 #: closely (a pane's screen, checks and decision; a merge right after its test).

@@ -1,0 +1,190 @@
+"""Beyond the paper: the geometric evidence for each point behind a pane.
+
+Each point is reflected across the pane's plane and what the room shows there is read
+(:func:`~reflectfilter.prefilter.type_cues.reflect_and_look`): a landing is evidence of a
+phantom, a place seen free or a reflected ray through a seen surface evidence of a real
+point. On a surface of the room continued through the pane
+(:mod:`reflectfilter.prefilter.continuation`) a landing counts only by its brightness;
+where the room's points give no evidence, the room's walls are asked; and the ground seen
+through the pane at the floor's height is told by its pulses
+(:mod:`reflectfilter.prefilter.ground`). The decision (:mod:`reflectfilter.prefilter.behind`)
+weighs it with the other cues.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
+from reflectfilter.prefilter.continuation import continues_surface, surface_normals
+from reflectfilter.prefilter.ground import ground_evidence
+from reflectfilter.prefilter.pulse_cues import NONE, PHANTOM, REAL, range_free
+from reflectfilter.prefilter.room import IcpTarget
+from reflectfilter.prefilter.type_cues import RoomSight, Walls, reflect_and_look
+from reflectfilter.prefilter.walls import wall_normals
+from reflectfilter.spatial.geometry import FloatArray, Plane
+
+
+def landing_tolerance(ranges: FloatArray, cfg: BehindConfig, sensor: SensorProfile) -> FloatArray:
+    """How near a valid point must lie to a reflected point at these ranges for it to land.
+
+    The room is sampled one beam spacing apart at the reflected point's range, so its
+    nearest sample can be that far away (3DRef, reflected across the fitted glass plane: the
+    phantoms land a median 0.14 m from a valid point, at 5–10 m, where the QT64's beams lie
+    0.15–0.3 m apart).
+    """
+    out: FloatArray = np.maximum(cfg.land_distance, cfg.land_spacings * ranges * sensor.beam_step)
+    return out
+
+
+def _unit(v: FloatArray) -> FloatArray:
+    out: FloatArray = v / np.maximum(np.linalg.norm(v, axis=1), 1e-12)[:, None]
+    return out
+
+
+def glass_geometry(
+    plane: Plane,
+    xyz: FloatArray,
+    intensity: NDArray[np.float32],
+    target: IcpTarget,
+    room: RoomSight,
+    cfg: BehindConfig,
+    checks: CheckConfig,
+    sensor: SensorProfile,
+    landing: FloatArray | None = None,
+    walls: Walls | None = None,
+    last: NDArray[np.bool_] | None = None,
+) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int8]]:
+    """The geometric evidence behind glass (see :mod:`reflectfilter.prefilter.behind`), which
+    points land, which landings count only by their brightness (on a continuing surface),
+    and the ground's transmission (−1: :func:`~reflectfilter.prefilter.ground.ground_evidence`,
+    with ``last``). ``landing``: the reflected points' distances to the room, if asked
+    already (as :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them).
+    ``walls``: the room's largest planes, asked where the room's points give no evidence.
+    ``last``: per point, whether it is the last echo of a pulse that met the plane, its only
+    echo behind it."""
+    geometry, lands, by_brightness, floor = glass_point_geometry(
+        plane, xyz, intensity, target, room, cfg, checks, sensor, landing, walls
+    )
+    return (
+        geometry,
+        lands,
+        by_brightness,
+        ground_of(xyz, room.origin, lands, floor, last, cfg, sensor),
+    )
+
+
+#: Per point behind glass, what the ground's cue reads of it: whether it lands on a surface
+#: continued through the pane, is as dim as a reflection there, the fitted normal of that
+#: surface and whether it is planar, and whether the point is contradicted.
+FloorInputs = tuple[
+    NDArray[np.bool_], NDArray[np.bool_], FloatArray, NDArray[np.bool_], NDArray[np.bool_]
+]
+
+
+def ground_of(
+    xyz: FloatArray,
+    origin: FloatArray,
+    lands: NDArray[np.bool_],
+    floor: FloorInputs,
+    last: NDArray[np.bool_] | None,
+    cfg: BehindConfig,
+    sensor: SensorProfile,
+) -> NDArray[np.int8]:
+    """The ground's transmission (:func:`~reflectfilter.prefilter.ground.ground_evidence`)
+    over the points ``xyz`` behind glass, from each point's own ``floor`` inputs
+    (:func:`glass_point_geometry`): unlike those, it depends on the set (the share of last
+    echoes among the points continuing the floor, the ground's plane fitted to them)."""
+    ground = np.zeros(xyz.shape[0], np.int8)
+    if cfg.continue_surfaces and last is not None:
+        continues, dim, normal, planar, contradicted = floor
+        on = np.flatnonzero(lands)
+        tolerance = landing_tolerance(np.linalg.norm(xyz - origin, axis=1), cfg, sensor)
+        ground = ground_evidence(
+            xyz,
+            origin,
+            on,
+            continues[on],
+            dim[on],
+            (normal[on], planar[on]),
+            lands,
+            last,
+            tolerance,
+            cfg,
+        )
+        ground[contradicted] = NONE
+    return ground
+
+
+def glass_point_geometry(
+    plane: Plane,
+    xyz: FloatArray,
+    intensity: NDArray[np.float32],
+    target: IcpTarget,
+    room: RoomSight,
+    cfg: BehindConfig,
+    checks: CheckConfig,
+    sensor: SensorProfile,
+    landing: FloatArray | None = None,
+    walls: Walls | None = None,
+) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_], FloorInputs]:
+    """:func:`glass_geometry` without the ground's cue, which depends on the set: per point,
+    its geometric evidence, whether it lands, whether its landing counts by its brightness
+    only, and its inputs to the ground's cue (:func:`ground_of`)."""
+    r = reflect_and_look(plane, xyz, room, target.nearest_distance, checks, sensor, landing)
+    geometry = np.zeros(xyz.shape[0], np.int8)
+    geometry[r.lands] = PHANTOM
+    if walls is not None:
+        # Neither landing nor contradicted: the sensor's view of the reflected place was
+        # blocked (a desk before the wall behind it) or missing. A pane's mirror image sees
+        # the wall from elsewhere, and the wall's plane is known beyond its samples; a
+        # point continuing that wall through the pane lies 2 h |m · n| off it, within the
+        # tolerance or at a normal within ``continue_angle_deg`` of the pane's plane, as
+        # :func:`continues_surface` tells it: no evidence there.
+        loose = np.flatnonzero(~r.lands & ~r.free & ~r.hidden)
+        if loose.size:
+            m, on_wall = wall_normals(r.q[loose], r.tolerance[loose], walls())
+            depth = np.abs(plane.signed_distance(xyz[loose]))
+            off = 2.0 * depth * np.abs(m @ plane.normal)
+            slack = 2.0 * depth * np.sin(np.deg2rad(cfg.continue_angle_deg))
+            geometry[loose[on_wall & (off > np.maximum(r.tolerance[loose], slack))]] = PHANTOM
+    by_brightness = np.zeros(xyz.shape[0], np.bool_)
+    n = xyz.shape[0]
+    continues, dim_on, planar = np.zeros(n, np.bool_), np.zeros(n, np.bool_), np.zeros(n, np.bool_)
+    normal = np.zeros((n, 3))
+    if cfg.continue_surfaces:
+        on = np.flatnonzero(r.lands)
+        tol = r.tolerance[on]
+        normals = surface_normals(
+            r.q[on], cfg.continue_tolerances * tol, target.points, cfg.continue_min_points
+        )
+        same = continues_surface(
+            plane, xyz[on], r.q[on], tol, target.points, cfg, normals, target.nearest_distance
+        )
+        # On a continuing surface a phantom lies where the real continuation would: only its
+        # brightness tells them, R² of its source at most (ranges taken out) against the
+        # continuation's (1 − R)² of its own. A landing that dim stays evidence of a phantom;
+        # a brighter one is none (the intensity cue calls it real if bright enough).
+        src = r.source[on]
+        own = range_free(intensity[on], np.linalg.norm(xyz[on] - room.origin, axis=1), sensor)
+        theirs = range_free(room.intensity[np.maximum(src, 0)], room.ranges[src], sensor)
+        known = (src >= 0) & np.isfinite(theirs) & np.isfinite(own)
+        if not sensor.intensity_calibrated:
+            # A raw amplitude also follows the cosine of incidence. The reflected beam meets
+            # a continuing surface at ``q`` as the direct one meets it at the point (its
+            # mirror image), not as the sensor sees ``q``: the source's brightness is
+            # carried over to the point's incidence.
+            m = normals[0]
+            cos_p = np.abs(np.sum(m * _unit(xyz[on] - room.origin), axis=1))
+            cos_q = np.abs(np.sum(m * _unit(r.q[on] - room.origin), axis=1))
+            theirs = theirs * cos_p / np.maximum(cos_q, 1e-3)
+        dim = own <= cfg.continue_dim_ratio * theirs
+        geometry[on[same & ~(known & dim)]] = NONE
+        by_brightness[on[same & known & dim]] = True
+        continues[on], dim_on[on], normal[on], planar[on] = same, known & dim, *normals
+    # A contradiction beats a landing, as in the type test.
+    contradicted = r.free | (r.hidden & ~r.lands)
+    geometry[contradicted] = REAL
+    floor = (continues, dim_on, normal, planar, contradicted)
+    return geometry, r.lands, by_brightness & ~contradicted, floor
