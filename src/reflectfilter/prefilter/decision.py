@@ -215,7 +215,9 @@ class PaperRule:
 class PerPointRule:
     """Each point behind a plane decided on its own evidence; see the module text.
 
-    The scan's returns by direction are gathered on the first decision, once per scan.
+    The scan's returns by direction are gathered on the first decision, once per scan; each
+    point's own evidence behind a plane is kept for the next decision on that plane
+    (:class:`~reflectfilter.prefilter.evidence_cache.EvidenceCache`).
     """
 
     def __init__(self, cands: Candidates, target: IcpTarget, cfg: Config) -> None:
