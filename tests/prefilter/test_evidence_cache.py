@@ -232,3 +232,12 @@ def test_the_grounds_cue_is_the_sets_though_its_inputs_are_kept() -> None:
         np.testing.assert_array_equal(kept.ground, fresh(idx).ground)
     assert fresh(np.r_[7:15]).ground[:5].tolist() == [-1] * 5
     assert (fresh(np.arange(15)).ground == 0).all()
+
+
+@pytest.mark.parametrize("kind", [ObjectType.MIRROR, ObjectType.GLASS])
+def test_points_asked_out_of_order_or_twice(kind: ObjectType) -> None:
+    cache, compute = EvidenceCache(), _Counted(kind)
+    idx = np.array([13, 0, 13, 5, 2])
+    ev = cache.evidence(PLANE, kind, idx, compute)
+    _same(decide_from_evidence(ev, PULSE[idx], CFG, kind), _fresh(idx, kind))
+    assert compute.asked == [[0, 2, 5, 13]]  # each point's evidence computed once

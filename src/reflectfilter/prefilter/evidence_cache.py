@@ -99,13 +99,13 @@ class EvidenceCache:
         key = (np.asarray(plane.normal, np.float64).tobytes(), float(plane.d), kind)
         entry = self._known.pop(key, None)
         if entry is None:
-            new = np.unique(idx)
+            new = _ascending(idx)
             known, ev = new, compute(new)
         else:
             known, ev = entry
             pos = np.minimum(np.searchsorted(known, idx), max(known.size - 1, 0))
             have = known[pos] == idx if known.size else np.zeros(idx.size, np.bool_)
-            new = np.unique(idx[~have])
+            new = _ascending(idx[~have])
             if new.size:
                 both = np.concatenate([known, new])
                 order = np.argsort(both, kind="stable")
@@ -114,3 +114,12 @@ class EvidenceCache:
         while len(self._known) > self.planes:
             del self._known[next(iter(self._known))]
         return ev.take(np.searchsorted(known, idx))
+
+
+def _ascending(idx: NDArray[np.intp]) -> NDArray[np.intp]:
+    """The indices sorted, each once; as they are when they already are (the common case:
+    a set of points behind a plane is asked in ascending order), without sorting again."""
+    if idx.size < 2 or bool(np.all(idx[1:] > idx[:-1])):
+        return idx
+    out: NDArray[np.intp] = np.unique(idx)
+    return out
