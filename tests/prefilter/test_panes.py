@@ -370,3 +370,34 @@ def test_a_pane_transmits_to_a_real_surface_seen_through_it_not_to_an_image() ->
         rule.cfg = Config()
         assert PerPointRule.seen_through(rule, pane.rectangle, seen)
         assert PerPointRule.transmits_to(rule, pane.rectangle, seen) is transmits
+
+
+class _LandsOnWall:
+    """A rule whose landing test is geometry by hand: a point lands when its reflection
+    across the plane lies on the room's wall x = -1 (|y|, |z| <= 1)."""
+
+    @staticmethod
+    def explained(plane: Plane, pts: np.ndarray) -> np.ndarray:
+        q = plane.reflect(pts)
+        on: np.ndarray = (np.abs(q[:, 0] + 1.0) < 0.05) & (np.abs(q[:, 1:]) <= 1.0).all(axis=1)
+        return on
+
+
+def test_a_room_plane_is_the_pane_only_where_the_points_behind_are_its_images() -> None:
+    """The room's wall at x = -1. Seen through a tinted pane x = 5, the wall beyond at x = 9
+    has the pane's phantoms behind it at x = 11 (reflected across x = 5 they fall on the
+    wall; across x = 9, at x = 7, on nothing): the room plane x = 5 is the pane. A pane found
+    on its own echoes at x = 9 has its own phantoms at x = 19 (across x = 9: the wall);
+    a room plane 0.8 m before it, x = 8.2, puts them at x = -2.6: not the pane."""
+    from reflectfilter.prefilter.separate import _explains_more
+
+    g = np.arange(-0.8, 0.81, 0.2)
+    yy, zz = (a.ravel() for a in np.meshgrid(g, g))
+    rule: Any = _LandsOnWall()
+    for x_behind, x_room, expected in ((11.0, 5.0, True), (19.0, 8.2, False)):
+        behind = np.c_[np.full(yy.size, x_behind), yy, zz]
+        wall = np.c_[np.full(yy.size, 9.0), yy, zz]
+        xyz = np.vstack([wall, behind])
+        seen = _object(1, 9.0, (1.0, 1.0), np.arange(yy.size), yy.size + np.arange(yy.size))
+        room_plane = Plane(np.array([-1.0, 0.0, 0.0]), x_room)
+        assert _explains_more(room_plane, [seen], xyz, rule) is expected

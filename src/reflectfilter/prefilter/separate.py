@@ -187,6 +187,8 @@ def _panes_on_room_planes(
         if crossings.shape[0] < cfg.objects.n_object:
             continue
         plane = _glass_behind_its_frame(wall.plane, xyz[echoes], target, cfg)
+        if not _explains_more(plane, seen, xyz, rule):
+            continue
         crossings = plane.ray_crossings(origin, xyz[echoes])
         # No extent test: what is seen through it passed identifyObjects' own, and the
         # rays to it cross a pane nearer the sensor over a smaller patch.
@@ -200,6 +202,34 @@ def _panes_on_room_planes(
         out.append(obj)
         taken = taken + seen
     return out
+
+
+#: At most this many phantoms of its own (landing across its plane only) an object seen
+#: through a pane may show per phantom of the pane (landing across the pane's only): an
+#: opaque wall makes none; a few landings by coincidence are allowed.
+OWN_PHANTOMS = 0.1
+
+
+def _explains_more(
+    plane: Plane, seen: list[DetectedObject], xyz: FloatArray, rule: BehindRule
+) -> bool:
+    """Whether the points behind the objects ``seen`` are the images across ``plane`` rather
+    than across their own planes.
+
+    Phantoms are images across the plane that made them. Behind the wall seen through a
+    tinted pane they land across the pane and none across the wall (it reflects nothing).
+    Behind a pane found on its own echoes, some land across it only: it reflects, it is a
+    pane itself, and a room plane before it (through furniture before a glass front) is not
+    the pane it is seen through. Points that land across both (the floor continued through
+    a vertical pane lands across any vertical plane) say nothing.
+    """
+    for o in seen:
+        pts = xyz[o.behind[even_sample(xyz[o.behind], FRAME_POINTS)]]
+        across = rule.explained(plane, pts)
+        own = rule.explained(o.rectangle.plane, pts)
+        if (own & ~across).sum() > OWN_PHANTOMS * (across & ~own).sum():
+            return False
+    return True
 
 
 def _points(obj: DetectedObject) -> NDArray[np.intp]:
