@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from reflectfilter.config import CheckConfig
 from reflectfilter.prefilter.walls import Wall, wall_against
-from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle, unit_rows
 
 
 def wall_plane(
@@ -94,14 +94,9 @@ def at_phantom_incidence(
     [1.341, 1.0]
     """
     image = plane.reflect(origin[None, :])[0]
-    cos_direct = np.abs(np.sum(normal * _unit(q - origin), axis=1))
-    cos_image = np.abs(np.sum(normal * _unit(q - image), axis=1))
+    cos_direct = np.abs(np.sum(normal * unit_rows(q - origin), axis=1))
+    cos_image = np.abs(np.sum(normal * unit_rows(q - image), axis=1))
     ok = planar & (np.minimum(cos_direct, cos_image) >= GRAZING_COS)
     out = np.ones(q.shape[0])
     out[ok] = cos_image[ok] / cos_direct[ok]
-    return out
-
-
-def _unit(v: FloatArray) -> FloatArray:
-    out: FloatArray = v / np.maximum(np.linalg.norm(v, axis=1), 1e-12)[:, None]
     return out

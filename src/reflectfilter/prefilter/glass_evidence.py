@@ -23,7 +23,7 @@ from reflectfilter.prefilter.pulse_cues import NONE, PHANTOM, REAL, range_free
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight, Walls, reflect_and_look
 from reflectfilter.prefilter.walls import wall_normals
-from reflectfilter.spatial.geometry import FloatArray, Plane
+from reflectfilter.spatial.geometry import FloatArray, Plane, unit_rows
 
 
 def landing_tolerance(ranges: FloatArray, cfg: BehindConfig, sensor: SensorProfile) -> FloatArray:
@@ -36,43 +36,6 @@ def landing_tolerance(ranges: FloatArray, cfg: BehindConfig, sensor: SensorProfi
     """
     out: FloatArray = np.maximum(cfg.land_distance, cfg.land_spacings * ranges * sensor.beam_step)
     return out
-
-
-def _unit(v: FloatArray) -> FloatArray:
-    out: FloatArray = v / np.maximum(np.linalg.norm(v, axis=1), 1e-12)[:, None]
-    return out
-
-
-def glass_geometry(
-    plane: Plane,
-    xyz: FloatArray,
-    intensity: NDArray[np.float32],
-    target: IcpTarget,
-    room: RoomSight,
-    cfg: BehindConfig,
-    checks: CheckConfig,
-    sensor: SensorProfile,
-    landing: FloatArray | None = None,
-    walls: Walls | None = None,
-    last: NDArray[np.bool_] | None = None,
-) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int8]]:
-    """The geometric evidence behind glass (see :mod:`reflectfilter.prefilter.behind`), which
-    points land, which landings count only by their brightness (on a continuing surface),
-    and the ground's transmission (−1: :func:`~reflectfilter.prefilter.ground.ground_evidence`,
-    with ``last``). ``landing``: the reflected points' distances to the room, if asked
-    already (as :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them).
-    ``walls``: the room's largest planes, asked where the room's points give no evidence.
-    ``last``: per point, whether it is the last echo of a pulse that met the plane, its only
-    echo behind it."""
-    geometry, lands, by_brightness, floor = glass_point_geometry(
-        plane, xyz, intensity, target, room, cfg, checks, sensor, landing, walls
-    )
-    return (
-        geometry,
-        lands,
-        by_brightness,
-        ground_of(xyz, room.origin, lands, floor, last, cfg, sensor),
-    )
 
 
 #: Per point behind glass, what the ground's cue reads of it: whether it lands on a surface
@@ -129,9 +92,13 @@ def glass_point_geometry(
     landing: FloatArray | None = None,
     walls: Walls | None = None,
 ) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_], FloorInputs]:
-    """:func:`glass_geometry` without the ground's cue, which depends on the set: per point,
-    its geometric evidence, whether it lands, whether its landing counts by its brightness
-    only, and its inputs to the ground's cue (:func:`ground_of`)."""
+    """The geometric evidence behind glass (see :mod:`reflectfilter.prefilter.behind`) but
+    the ground's cue, which depends on the set: per point, its geometric evidence, whether
+    it lands, whether its landing counts by its brightness only (on a continuing surface),
+    and its inputs to the ground's cue (:func:`ground_of`). ``landing``: the reflected
+    points' distances to the room, if asked already (as
+    :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them). ``walls``: the
+    room's largest planes, asked where the room's points give no evidence."""
     r = reflect_and_look(plane, xyz, room, target.nearest_distance, checks, sensor, landing)
     geometry = np.zeros(xyz.shape[0], np.int8)
     geometry[r.lands] = PHANTOM
@@ -176,8 +143,8 @@ def glass_point_geometry(
             # mirror image), not as the sensor sees ``q``: the source's brightness is
             # carried over to the point's incidence.
             m = normals[0]
-            cos_p = np.abs(np.sum(m * _unit(xyz[on] - room.origin), axis=1))
-            cos_q = np.abs(np.sum(m * _unit(r.q[on] - room.origin), axis=1))
+            cos_p = np.abs(np.sum(m * unit_rows(xyz[on] - room.origin), axis=1))
+            cos_q = np.abs(np.sum(m * unit_rows(r.q[on] - room.origin), axis=1))
             theirs = theirs * cos_p / np.maximum(cos_q, 1e-3)
         dim = own <= cfg.continue_dim_ratio * theirs
         geometry[on[same & ~(known & dim)]] = NONE

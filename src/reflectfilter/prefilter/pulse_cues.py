@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import BehindConfig, SensorProfile
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.continuation import surface_normals
-from reflectfilter.spatial.geometry import FloatArray, Plane
+from reflectfilter.spatial.geometry import FloatArray, Plane, unit_rows
 
 #: Evidence values: for a phantom, none, for a real surface.
 PHANTOM, NONE, REAL = 1, 0, -1
@@ -244,13 +244,8 @@ def source_at_phantom_incidence(
         q, cfg.continue_tolerances * tol, room, cfg.continue_min_points
     )
     image = plane.reflect(origin[None, :])[0]
-    cos_direct = np.abs(np.sum(normal * _unit(q - origin), axis=1))
-    cos_image = np.abs(np.sum(normal * _unit(q - image), axis=1))
+    cos_direct = np.abs(np.sum(normal * unit_rows(q - origin), axis=1))
+    cos_image = np.abs(np.sum(normal * unit_rows(q - image), axis=1))
     ok = planar & (cos_direct > 1e-3)
     out[ok] = source[ok] * np.maximum(cos_image[ok] / cos_direct[ok], 1.0)
-    return out
-
-
-def _unit(v: FloatArray) -> FloatArray:
-    out: FloatArray = v / np.maximum(np.linalg.norm(v, axis=1), 1e-12)[:, None]
     return out

@@ -14,6 +14,16 @@ from reflectfilter.spatial.outline import FloatArray as FloatArray
 from reflectfilter.spatial.outline import rectangle_in_plane
 
 
+def unit_rows(v: FloatArray) -> FloatArray:
+    """Each row of ``v`` scaled to unit length (a zero row stays zero).
+
+    >>> unit_rows(np.array([[3.0, 0, 4], [0, 0, 0]])).tolist()
+    [[0.6, 0.0, 0.8], [0.0, 0.0, 0.0]]
+    """
+    out: FloatArray = v / np.maximum(np.linalg.norm(v, axis=1), 1e-12)[:, None]
+    return out
+
+
 @dataclass(frozen=True, slots=True)
 class Plane:
     """The plane n·x + d = 0 with unit normal n."""
