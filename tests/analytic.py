@@ -72,6 +72,14 @@ class Rect:
         return out
 
 
+def wall_grid(x: float, half: float = 1.0, step: float = 0.02) -> F64:
+    """Points of a wall x = ``x``, a square |y|, |z| <= ``half`` sampled every ``step``."""
+    g = np.arange(-half, half + 1e-9, step)
+    yy, zz = np.meshgrid(g, g)
+    out: F64 = np.c_[np.full(yy.size, x), yy.ravel(), zz.ravel()]
+    return out
+
+
 def room_hit(origin: F64, dirs: F64) -> tuple[F64, F64]:
     """Distance from ``origin`` (inside the room) along each ray to the wall it meets, and
     that wall's Lambert intensity factor ρ·cos θ."""

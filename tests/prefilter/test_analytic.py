@@ -267,6 +267,20 @@ def _check_tinted_pane(
     assert np.median(err) < 0.05
 
 
+def _check_pane_found_as_glass(scene: analytic.AnalyticScan) -> None:
+    """The pane found on its own plane (within 2 cm at its centre, 1° in its normal), one
+    object, typed glass, and what it reflects and transmits as :func:`_check_tinted_pane`."""
+    res = PreFilter().process(scene.scan)
+    on_pane = [
+        o
+        for o in res.objects
+        if abs(o.rectangle.plane.signed_distance(scene.rect.centre[None, :])[0]) < 0.02
+    ]
+    assert [o.type for o in on_pane] == [ObjectType.GLASS]
+    assert abs(on_pane[0].rectangle.plane.normal @ scene.rect.normal) > np.cos(np.deg2rad(1.0))
+    _check_tinted_pane(scene, res.labels, res.corrected)
+
+
 def test_a_tinted_pane_seen_through_to_the_wall_behind_it_is_found() -> None:
     """A pane of normal reflectance R = 0.3: its phantoms return R² = 0.09 of their source
     (out and back by the pane). It echoes only within 4° of its normal (a spot about 0.2 m
@@ -277,15 +291,7 @@ def test_a_tinted_pane_seen_through_to_the_wall_behind_it_is_found() -> None:
     scene = analytic.pane_scene(reflectance=0.09)
     want = scene.label == Label.MIRRORED
     assert want.sum() > 1000
-    res = PreFilter().process(scene.scan)
-    on_pane = [
-        o
-        for o in res.objects
-        if abs(o.rectangle.plane.signed_distance(scene.rect.centre[None, :])[0]) < 0.02
-    ]
-    assert [o.type for o in on_pane] == [ObjectType.GLASS]
-    assert abs(on_pane[0].rectangle.plane.normal @ scene.rect.normal) > np.cos(np.deg2rad(1.0))
-    _check_tinted_pane(scene, res.labels, res.corrected)
+    _check_pane_found_as_glass(scene)
 
 
 def test_a_tinted_window_without_an_echo_of_its_own_is_found_on_its_wall() -> None:
@@ -298,15 +304,7 @@ def test_a_tinted_window_without_an_echo_of_its_own_is_found_on_its_wall() -> No
     scene = analytic.pane_scene(reflectance=0.09, lobe_deg=0.0, partition=True)
     assert not (scene.label == Label.GLASS_SURFACE).any()
     assert (scene.label == Label.MIRRORED).sum() > 1000
-    res = PreFilter().process(scene.scan)
-    on_pane = [
-        o
-        for o in res.objects
-        if abs(o.rectangle.plane.signed_distance(scene.rect.centre[None, :])[0]) < 0.02
-    ]
-    assert [o.type for o in on_pane] == [ObjectType.GLASS]
-    assert abs(on_pane[0].rectangle.plane.normal @ scene.rect.normal) > np.cos(np.deg2rad(1.0))
-    _check_tinted_pane(scene, res.labels, res.corrected)
+    _check_pane_found_as_glass(scene)
 
 
 @pytest.mark.xfail(

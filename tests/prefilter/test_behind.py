@@ -7,6 +7,9 @@ sensor). A point behind the plane is a phantom when its reflection lands on a wa
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -35,17 +38,14 @@ from reflectfilter.prefilter.type_cues import RoomSight
 from reflectfilter.prefilter.walls import Wall
 from reflectfilter.spatial.geometry import Plane
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from analytic import wall_grid as _wall
+
 PLANE = Plane(np.array([-1.0, 0.0, 0.0]), 5.0)  # x = 5, normal towards the sensor
 ORIGIN = np.zeros(3)
 SENSOR = SensorProfile()  # rotating Hokuyo: raw intensities
 CALIBRATED = SensorProfile(intensity_calibrated=True)
 CFG = BehindConfig()
-
-
-def _wall(x: float, half: float = 1.0, step: float = 0.02) -> np.ndarray:
-    g = np.arange(-half, half + 1e-9, step)
-    yy, zz = np.meshgrid(g, g)
-    return np.c_[np.full(yy.size, x), yy.ravel(), zz.ravel()]
 
 
 ROOM = np.vstack([_wall(2.0), _wall(-1.0)])

@@ -11,6 +11,9 @@ larger set differs from the smaller's.
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -29,16 +32,13 @@ from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight
 from reflectfilter.spatial.geometry import Plane
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from analytic import wall_grid as _wall
+
 PLANE = Plane(np.array([-1.0, 0.0, 0.0]), 5.0)  # x = 5
 ORIGIN = np.zeros(3)
 SENSOR = SensorProfile()
 CFG = BehindConfig()
-
-
-def _wall(x: float, half: float = 1.0, step: float = 0.02) -> np.ndarray:
-    g = np.arange(-half, half + 1e-9, step)
-    yy, zz = np.meshgrid(g, g)
-    return np.c_[np.full(yy.size, x), yy.ravel(), zz.ravel()]
 
 
 ROOM = np.vstack([_wall(2.0), _wall(-1.0)])
