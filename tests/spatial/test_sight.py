@@ -12,6 +12,28 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=1)[:, None]
 
 
+def _check_summary(
+    got: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    index: np.ndarray,
+    ranges: np.ndarray,
+    q_rng: np.ndarray,
+) -> None:
+    """A summary against the one computed from the k nearest returns ``index`` (the number
+    of returns where none): nearest and farthest range, and the return nearest in range to
+    each query's (ties to the first in the nearest-first order) with its gap."""
+    low, high, src, gap = got
+    n = ranges.shape[0]
+    found = index < n
+    nbr = np.where(found, ranges[np.minimum(index, n - 1)], np.nan)
+    assert np.array_equal(low, np.where(found, nbr, np.inf).min(axis=1))
+    assert np.array_equal(high, np.where(found, nbr, -np.inf).max(axis=1))
+    d = np.abs(np.where(found, nbr, np.inf) - q_rng[:, None])
+    best = np.argmin(d, axis=1)
+    rows = np.arange(index.shape[0])
+    assert np.array_equal(gap, d[rows, best])
+    assert np.array_equal(src, np.where(found.any(axis=1), index[rows, best], -1))
+
+
 def _lattice_directions() -> np.ndarray:
     # A scanner's regular grid of azimuth and elevation: many neighbours at equal angles.
     az, el = np.meshgrid(np.deg2rad(np.arange(-60, 60, 0.4)), np.deg2rad(np.arange(-15, 15, 1.0)))
@@ -60,14 +82,7 @@ def test_summary_reduces_what_the_kdtree_finds() -> None:
     low, high, src, gap = DirectionGrid(dirs, 0.03).summary(query, q_rng, ranges, 9)
     index, _ = DirectionGridReference(dirs, 0.03).look(query, ranges, 9)
     found = index < dirs.shape[0]
-    nbr = np.where(found, ranges[np.minimum(index, dirs.shape[0] - 1)], np.nan)
-    assert np.array_equal(low, np.where(found, nbr, np.inf).min(axis=1))
-    assert np.array_equal(high, np.where(found, nbr, -np.inf).max(axis=1))
-    d = np.abs(np.where(found, nbr, np.inf) - q_rng[:, None])
-    best = np.argmin(d, axis=1)
-    rows = np.arange(query.shape[0])
-    assert np.array_equal(gap, d[rows, best])
-    assert np.array_equal(src, np.where(found.any(axis=1), index[rows, best], -1))
+    _check_summary((low, high, src, gap), index, ranges, q_rng)
     assert src[-1] == -1 and np.isinf(gap[-1]) and found.any(axis=1).sum() > 200
     plain = DirectionGridReference(dirs, 0.03).summary(query, q_rng, ranges, 9)
     for got, want in zip((low, high, src, gap), plain, strict=True):
@@ -137,12 +152,6 @@ def test_look_and_summary_in_crowded_and_sparse_directions() -> None:
     nbr = np.where(found, ranges[np.minimum(want, dirs.shape[0] - 1)], np.nan)
     assert np.array_equal(first, np.where(found, nbr, np.inf).min(axis=1))
     q_rng = rng.uniform(0, 10, query.shape[0])
-    low, high, src, gap = DirectionGrid(dirs, radius).summary(query, q_rng, ranges, k)
-    assert np.array_equal(low, np.where(found, nbr, np.inf).min(axis=1))
-    assert np.array_equal(high, np.where(found, nbr, -np.inf).max(axis=1))
-    # Nearest in range, ties to the first in the nearest-first order.
-    d = np.abs(np.where(found, nbr, np.inf) - q_rng[:, None])
-    best = np.argmin(d, axis=1)
-    rows = np.arange(query.shape[0])
-    assert np.array_equal(gap, d[rows, best])
-    assert np.array_equal(src, np.where(found.any(axis=1), want[rows, best], -1))
+    _check_summary(
+        DirectionGrid(dirs, radius).summary(query, q_rng, ranges, k), want, ranges, q_rng
+    )
