@@ -107,6 +107,16 @@ class Outputs:
             c.close()
 
 
+def fresh_status(out: Outputs, node: Any) -> dict[str, str]:
+    """The node's status from a diagnostics message sent after this call: not one from
+    before, when a scan may have been in the filter."""
+    seen = len(out.diag.items)
+    wait_for(lambda: len(out.diag.items) > seen + 1, "fresh diagnostics", node)
+    st = out.status()
+    assert st is not None
+    return st
+
+
 def connected(pub: Any, out: Outputs) -> bool:
     return bool(pub.get_num_connections() > 0 and out.labelled.sub.get_num_connections() > 0)
 
@@ -256,6 +266,7 @@ def test_fast_driver_slow_subscriber_drops_counted_memory_flat(
     msgs = [to_msg(parts, 10**9 * (k + 1), "laser") for k in range(3)]
     sent = 0
     rss: list[int] = []
+    heap: list[float] = []
 
     def settled(expect: int) -> bool:
         st = out.status()
@@ -282,19 +293,22 @@ def test_fast_driver_slow_subscriber_drops_counted_memory_flat(
                     break
             wait_for(partial(settled, sent), f"the node to settle after {sent} scans", node)
             rss.append(node.rss_kb())
+            heap.append(float(fresh_status(out, node)["heap in use MB"]))
         st = out.status()
         assert st is not None
         assert int(st["scans failed"]) == 0
         assert int(st["scans dropped"]) > 0  # the filter cannot keep up with ~100 Hz
         assert int(st["scans published"]) > 0
-        # Memory after the 12th batch within 10 % of the most after the first eight. Those
-        # grow the allocator's pools and rospy's buffers to their working size: measured,
-        # the node's RSS climbs by 20-40 MB in steps over its first ~120 scans received,
-        # then stays (the same with glibc's arenas or its mmap threshold pinned); on a slow
-        # day one such step came after the fourth batch (+32 MB, then flat to the kB). A
-        # queue that kept its 3.5 MB clouds would add ~100 MB a batch, one that kept only
-        # the clouds it filters (a few a batch) > 37 MB over the last four.
-        assert rss[-1] <= 1.10 * max(rss[:8]), rss
+        # What the node holds after the 12th batch within 20 MB of the most after the first
+        # eight. A queue that kept its 3.5 MB clouds would add ~100 MB a batch, one that kept
+        # only the clouds it filters (a few a batch) > 37 MB over the last four. The heap in
+        # use, not the resident size: that climbs by 20-40 MB in steps while the allocator's
+        # pools grow to their working size, at moments that vary from run to run (measured:
+        # one such step after the fourth batch on one run, after the eleventh on another).
+        assert heap[-1] <= max(heap[:8]) + 20.0, heap
+        # ... and the resident size within 100 MB of it (2.5 such steps), for what the
+        # allocator does not count: a climb without bound.
+        assert rss[-1] <= max(rss[:8]) + 100 * 1024, rss
     finally:
         out.close()
 

@@ -54,6 +54,7 @@ from reflectfilter.node.convert import (
     wire_cloud,
     wire_cloud_parts,
 )
+from reflectfilter.node.memory import heap_in_use
 from reflectfilter.node.messages import (
     DEBIAN_PACKAGES,
     RosMissingError,
@@ -420,6 +421,8 @@ class ReflectFilterNode:
         status = self.worker.status()
         values = [*status.values(), ("messages lost before the node", str(self.gaps.lost))]
         values.append(("filter workers", f"{self.options.workers} ({self.options.worker_mode})"))
+        if (heap := heap_in_use()) is not None:
+            values.append(("heap in use MB", f"{heap / 2**20:.1f}"))
         if self.spec.kind == "dual":
             values.append(("clouds unpaired", str(self.pairer.unpaired)))
         if self.post is not None:
