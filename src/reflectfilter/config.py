@@ -334,14 +334,10 @@ class PostFilterConfig(_Section):
 
 
 class BehindConfig(_Section):
-    """Beyond the paper: a decision per point behind each detected plane.
-
-    Real glass both transmits and reflects, so behind one pane lie phantoms of the room and
-    real surfaces outside. With ``per_point`` each point behind a mirror or glass plane is
-    decided on its own evidence (:mod:`reflectfilter.prefilter.decision`); the object's type
-    and checks stay the paper's. Off: every point behind a plane takes the object's type
-    (the paper).
-    """
+    """Beyond the paper: a decision per point behind each detected plane on its own evidence
+    (:mod:`reflectfilter.prefilter.decision`): real glass both transmits and reflects, so
+    phantoms of the room and real surfaces outside lie behind one pane. Off: every point
+    behind a plane takes the object's type (the paper)."""
 
     per_point: bool = True
     #: A point reflected across the plane *lands* on the room when a valid point lies within
@@ -451,6 +447,9 @@ class BehindConfig(_Section):
     #: that show the front reflects, and 60 % of its phantoms image places the sensor did
     #: not see, which the prior decides: phantom recall 0.38 on, 0.90 off).
     prior_geometry_only: bool = False
+    #: Behind glass a point without evidence takes the prior only where the decided points'
+    #: share of phantoms lies within this of 0 or 1; else it is unresolved (0.5: always).
+    guess_share: float = Field(0.5, ge=0, le=0.5)
 
 
 class Config(_Section):

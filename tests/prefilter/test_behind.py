@@ -15,6 +15,7 @@ import pytest
 
 from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
 from reflectfilter.labels import ObjectType
+from reflectfilter.prefilter import glass_evidence
 from reflectfilter.prefilter.behind import (
     NONE,
     PHANTOM,
@@ -512,7 +513,9 @@ def _floor(z: float, x: tuple[float, float], step: float = 0.02) -> np.ndarray:
     return np.c_[xx.ravel(), yy.ravel(), np.full(xx.size, z)]
 
 
-def test_behind_glass_the_ground_at_the_floors_height_is_real_where_its_pulses_end() -> None:
+def test_behind_glass_the_ground_at_the_floors_height_is_real_where_its_pulses_end(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """The sensor 1 m above a floor (z = -1) that runs up to the pane x = 5; outside, the
     ground goes on at the floor's height. A ground point (x, y, -1) behind the pane
     reflects to (10 - x, y, -1), on the floor: it lands and continues the floor, so where
@@ -547,8 +550,10 @@ def test_behind_glass_the_ground_at_the_floors_height_is_real_where_its_pulses_e
     nearer = nearer_echo(xyz, ORIGIN, pulse)
     last = last_after_nearer(PLANE, xyz, nearer, np.arange(len(behind)), 0.1)
     assert last.tolist() == [True] * n_g + [False] * 4 + [True]
-    # Brightness alone calls no landing real here (as the spinning lidar's profile sets it).
+    # Brightness alone calls no landing real here (as the spinning lidar's profile sets it),
+    # nor a continuing one (its own test, below).
     cfg = CFG.model_copy(update={"glass_brighter_factor": 1.0})
+    monkeypatch.setattr(glass_evidence, "CONTINUE_BRIGHT_RATIO", 10.0)
 
     def decide(
         last: np.ndarray | None, pts: np.ndarray = behind, bright: np.ndarray = intensity
@@ -575,6 +580,18 @@ def test_behind_glass_the_ground_at_the_floors_height_is_real_where_its_pulses_e
     assert d.geometry.tolist() == [NONE] * n_g + [PHANTOM] * 3 + [REAL, NONE]
     assert d.phantom_share == pytest.approx(0.75)
     assert d.phantom[:n_g].all() and d.phantom[-1]
+    # Carried to its own incidence (cos θ_p / cos θ_q = |q| / |p| on a level floor) the
+    # ground is 1.3-2.4 × its source, brighter than any phantom there (R² ≤ 0.12): the floor
+    # continued, real by its brightness whatever its pulses. Unless half of the pane's
+    # continuing landings are as dim as a reflection: then they are largely phantoms.
+    monkeypatch.setattr(glass_evidence, "CONTINUE_BRIGHT_RATIO", 0.35)
+    d = decide(None)
+    assert (d.intensity[:n_g] == REAL).all() and not d.phantom[:n_g].any()
+    half = intensity.copy()
+    half[: n_g // 2] = 5.0
+    d = decide(None, bright=half)
+    assert (d.intensity[:n_g] == NONE).all() and d.phantom[:n_g].all()
+    monkeypatch.setattr(glass_evidence, "CONTINUE_BRIGHT_RATIO", 10.0)
     d = decide(last)
     assert d.ground.tolist() == [REAL] * n_g + [NONE] * 4 + [REAL]
     assert d.phantom.tolist() == [False] * n_g + [True] * 3 + [False, False]

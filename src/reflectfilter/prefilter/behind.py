@@ -17,12 +17,14 @@ Each point behind the plane is decided here on its own evidence:
   of a phantom only where the point does not *continue* the surface it lands on
   (:func:`~reflectfilter.prefilter.continuation.continues_surface`): the walls, floor and
   ceiling of a corridor perpendicular to the pane reflect onto themselves, so every real
-  point on them behind the pane lands, and
-  a phantom of them would lie exactly where the real surface does. There only brightness
-  tells them: a phantom is at most R² ≤ ``continue_dim_ratio`` of its source (ranges, and
-  for raw amplitudes the incidence, taken out), the continuation (1 − R)² of its own; a
-  brighter point's landing is no evidence (3DRef's front phantoms reach 0.7–0.9 of the
-  return matched as their source), a dimmer one keeps its landing. Failure cases: a dark real
+  point on them behind the pane lands, and a phantom of them would lie exactly where the
+  real surface does. There only brightness tells them: a phantom is at most R² ≤
+  ``continue_dim_ratio`` of its source (ranges, and for raw amplitudes the incidence, taken
+  out): that dim, it keeps its landing. The continuation keeps (1 − R)² ≥ 0.42 of its own:
+  a calibrated one brighter than ``CONTINUE_BRIGHT_RATIO`` × its source carried to its own
+  incidence is real, where the pane's continuing landings are not largely dim (3DRef's
+  front phantoms reach 0.7–0.9 of the return matched as their source; between the two
+  bounds, no evidence). Failure cases: a dark real
   surface behind the pane that continues a bright one is taken for a phantom; the matched
   source is not the true one (another return in that direction); a phantom of a surface
   tilted by less than ``continue_angle_deg`` from perpendicular is taken for its
@@ -53,8 +55,10 @@ Each point behind the plane is decided here on its own evidence:
   behind glass that mirrors onto a bright one stays a phantom.
 - **prior**: the share of phantoms among the points behind the same plane that have
   geometric evidence (the object's type when none has). It decides the points without
-  evidence; behind a mirror (and glass without the type test's view of the room) it also
-  tips weak evidence, e.g. a phantom seen "free" at a grazing table top stays a phantom.
+  evidence (behind glass only within ``guess_share`` of 0 or 1, else they are unresolved:
+  they are no sample of the decided); behind a mirror (and glass without the type test's
+  view of the room) it also tips weak evidence, e.g. a phantom seen "free" at a grazing
+  table top stays a phantom.
   Behind glass with the type test's geometry it decides those points only: a point is a
   phantom there on its own evidence (a pane that lets most through still shows the
   phantoms that land, 3DRef: a fifth of the points behind its front), and adds to those
@@ -109,6 +113,12 @@ from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight, Walls
 from reflectfilter.spatial.geometry import FloatArray, Plane
 from reflectfilter.spatial.sight import DirectionGrid
+
+#: The share of a pane's continuing landings as dim as a reflection above which a brighter one
+#: is no evidence of the continuation: a real continuation is dim only on the dark objects on
+#: it (dev split, QT64 partitions: 5-12 %); the 3DRef front's continuing landings, mostly
+#: phantoms, are about half dim.
+CONTINUE_DIM_SHARE = 0.25
 
 
 def lands_on_room(
@@ -227,6 +237,9 @@ class BehindDecision:
     #: −1 behind glass: the ground the floor continues through the pane, the last echo of
     #: its pulse (:mod:`reflectfilter.prefilter.ground`)
     ground: NDArray[np.int8] = field(default_factory=lambda: np.zeros(0, np.int8))
+    #: Behind glass: no evidence of its own and a prior too near even to decide it
+    #: (``BehindConfig.guess_share``): neither phantom nor real
+    unresolved: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, np.bool_))
 
     @property
     def n_phantom(self) -> int:
@@ -304,7 +317,7 @@ def point_evidence(
     if n == 0:
         e_b, e_i, e_f = np.zeros(0, np.bool_), np.zeros(0, np.int8), np.zeros(0)
         e_n = np.zeros((0, 3))
-        return PointEvidence(e_f, e_b, e_i, e_b, e_i, e_b, glass_test, e_b, e_b, e_n, e_b, e_b)
+        return PointEvidence(e_f, e_b, e_i, e_b, e_i, e_b, glass_test, e_b, e_b, e_n, e_b, e_b, e_b)
     q = plane.reflect(xyz)
     rng = np.linalg.norm(q - sight.origin, axis=1)  # as ``sight.look`` measures it
     tol = landing_tolerance(rng, cfg, sensor)
@@ -323,9 +336,10 @@ def point_evidence(
     by_brightness = np.zeros(n, np.bool_)
     e_b = np.zeros(n, np.bool_)
     floor = (e_b, e_b, np.zeros((n, 3)), e_b, e_b)  # the ground's inputs: behind glass only
+    transmits = e_b
     if glass_test:
         assert room is not None and checks is not None
-        geometry, lands, by_brightness, floor = glass_point_geometry(
+        geometry, lands, by_brightness, floor, transmits = glass_point_geometry(
             plane, xyz, intensity, target, room, cfg, checks, sensor, landing, walls
         )
         # The returns in a reflected point's direction are read only by the intensity cue,
@@ -375,7 +389,15 @@ def point_evidence(
     too_bright = brighter_than_glass_reflects(intensity, xyz, origin, kind, cfg, sensor)
     intensity_cue[too_bright] = REAL
     return PointEvidence(
-        landing, lands, geometry, by_brightness, intensity_cue, too_bright, glass_test, *floor
+        landing,
+        lands,
+        geometry,
+        by_brightness,
+        intensity_cue,
+        too_bright,
+        glass_test,
+        *floor,
+        transmits,
     )
 
 
@@ -399,6 +421,18 @@ def decide_from_evidence(
         )
     landing, geometry, by_brightness = ev.landing, ev.geometry, ev.by_brightness
     intensity_cue, too_bright, glass_test = ev.intensity, ev.too_bright, ev.glass_test
+    if glass_test and ev.bright.any():
+        # A surface continued through the pane is there as a whole or not: seen through, its
+        # points keep (1 − R)² of their own brightness, and only a dark object on it is as
+        # dim as a reflection (R² of the source). Where more than ``CONTINUE_DIM_SHARE`` of
+        # the pane's continuing landings are that dim, what continues is largely the
+        # phantoms of the room's surface (the real world behind lies elsewhere: 3DRef's
+        # front, half of whose floor phantoms are dim), and a brighter one is as likely a
+        # phantom of a mismatched source (a quarter of those are brighter than 0.35 of it).
+        dim = np.count_nonzero(ev.dim & ev.continues)
+        if dim <= CONTINUE_DIM_SHARE * np.count_nonzero(ev.continues):
+            intensity_cue = intensity_cue.copy()
+            intensity_cue[ev.bright] = REAL
     if beside is not None and not glass_test:
         # Inside the room, not beyond the wall the mirror stands against: no image, so
         # no evidence of what the mirror's image is either (decided real below).
@@ -439,11 +473,21 @@ def decide_from_evidence(
         + cfg.weight_real * ground
         - cfg.weight_too_bright * too_bright
     ).astype(np.float64)
+    unresolved = np.zeros(n, np.bool_)
     if glass_test:
         # Behind glass the prior decides only the points without evidence: a pane that lets
         # most through still shows the phantoms that land on the room (a glass front, 3DRef:
         # a fifth of the points behind it).
         score = np.where(evidence != 0, evidence, cfg.weight_prior * prior)
+        # And only where the decided points nearly all agree. Those without evidence are no
+        # sample of the decided: a surface continued through the pane, or a place the sensor
+        # did not see, holds the real points and phantoms the evidence could not tell, so a
+        # share near one half says nothing of them (an even share flipped from 0.47 to 0.51
+        # made 1,600 real points behind a tinted partition phantoms at once). Fails for a
+        # pane of nearly all phantoms whose real points all lack evidence (taken for
+        # phantoms), and loses the phantoms without evidence of a pane in between.
+        guess = min(prior_share, 1.0 - prior_share) <= cfg.guess_share
+        unresolved = (evidence == 0) & (not guess) & bool(decided.any())
         # A real partner makes an echo the reflected part only if the pane split the pulse,
         # not a footprint straddling an edge behind it: as likely as the pane reflects, the
         # prior (a phantom partner is weighed by the share above). Fails for a phantom known
@@ -459,6 +503,16 @@ def decide_from_evidence(
         phantom |= (score == 0) & (kind is ObjectType.MIRROR)
     if beside is not None:
         phantom &= ~beside
+    phantom &= ~unresolved
     return BehindDecision(
-        phantom, score, landing, geometry, pulse_cue, intensity_cue, share, transmitted, ground
+        phantom,
+        score,
+        landing,
+        geometry,
+        pulse_cue,
+        intensity_cue,
+        share,
+        transmitted,
+        ground,
+        unresolved,
     )

@@ -24,13 +24,16 @@ def clean_scan_tuple(
     """Label the points of each object (in place); mirrored points move back across the mirror.
 
     With a decision per point behind the plane (``obj.phantom``) each point there is mirrored
-    or behind glass on its own; without, all take the object's type.
+    or behind glass on its own, or unresolved where its evidence cannot decide it (then never
+    a phantom); without, all take the object's type.
     """
     for obj in objects:
         labels[obj.surface] = SURFACE_LABEL[obj.type]
         if obj.phantom is not None:
             mirrored = obj.behind[obj.phantom]
             labels[obj.behind] = Label.BEHIND_GLASS
+            if obj.unresolved is not None:
+                labels[obj.behind[obj.unresolved]] = Label.UNRESOLVED
             labels[mirrored] = Label.MIRRORED
             corrected[mirrored] = obj.rectangle.plane.reflect(xyz[mirrored])
             continue

@@ -85,8 +85,9 @@ class BehindRule(Protocol):
 
     def decide(
         self, rect: Rectangle, surface: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType
-    ) -> NDArray[np.bool_] | None:
-        """Per point behind the plane, a phantom or not; None: all take the object's type."""
+    ) -> BehindDecision | None:
+        """Per point behind the plane, a phantom or not, or unresolved; None: all take the
+        object's type."""
         ...
 
     def transmits_to(self, rect: Rectangle, obj: DetectedObject) -> bool:
@@ -200,7 +201,7 @@ class PaperRule:
 
     def decide(
         self, rect: Rectangle, surface: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType
-    ) -> NDArray[np.bool_] | None:
+    ) -> BehindDecision | None:
         return None
 
     def transmits_to(self, rect: Rectangle, obj: DetectedObject) -> bool:
@@ -253,10 +254,10 @@ class PerPointRule:
 
     def decide(
         self, rect: Rectangle, surface: NDArray[np.intp], behind: NDArray[np.intp], kind: ObjectType
-    ) -> NDArray[np.bool_] | None:
+    ) -> BehindDecision | None:
         if kind is ObjectType.UNRESOLVED:
             return None
-        return self.decision(rect, behind, kind).phantom
+        return self.decision(rect, behind, kind)
 
     def decision(
         self, rect: Rectangle, behind: NDArray[np.intp], kind: ObjectType
@@ -398,6 +399,7 @@ class PerPointRule:
                     surface,
                     split.behind,
                     decision.phantom,
+                    decision.unresolved,
                 )
                 out.append(pane)
                 queue.extend([pane, parent])  # the parent's plane may hold more panes
@@ -437,7 +439,9 @@ class PerPointRule:
                         continue
                     points = np.unique(np.concatenate([b.behind, a.surface, a.behind]))
                     decision = self.decision(b.rectangle, points, ObjectType.GLASS)
-                    found[found.index(b)] = replace(b, behind=points, phantom=decision.phantom)
+                    found[found.index(b)] = replace(
+                        b, behind=points, phantom=decision.phantom, unresolved=decision.unresolved
+                    )
                     found.remove(a)
                     merged = True
                     break

@@ -290,9 +290,10 @@ def _mirror_on(
         )
         if checks.type is not ObjectType.MIRROR:
             continue
-        phantom = rule.decide(rect, split.surface, split.behind, ObjectType.MIRROR)
+        d = rule.decide(rect, split.surface, split.behind, ObjectType.MIRROR)
+        phantom, unresolved = (None, None) if d is None else (d.phantom, d.unresolved)
         return DetectedObject(
-            0, ObjectType.MIRROR, rect, checks, split.surface, split.behind, phantom
+            0, ObjectType.MIRROR, rect, checks, split.surface, split.behind, phantom, unresolved
         )
     return None
 

@@ -45,6 +45,11 @@ class PointEvidence:
     normal: FloatArray
     planar: NDArray[np.bool_]
     contradicted: NDArray[np.bool_]
+    #: Behind glass: a landing on a surface continued through the pane, brighter than a
+    #: phantom there can be (the continuation's brightness); counted where the pane's
+    #: continuing landings are not largely dim (:func:`~reflectfilter.prefilter.behind.
+    #: decide_from_evidence`).
+    bright: NDArray[np.bool_]
 
     @property
     def floor(

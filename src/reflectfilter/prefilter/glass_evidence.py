@@ -25,6 +25,12 @@ from reflectfilter.prefilter.type_cues import RoomSight, Walls, reflect_and_look
 from reflectfilter.prefilter.walls import wall_normals
 from reflectfilter.spatial.geometry import FloatArray, Plane, unit_rows
 
+#: On a surface continued through a pane, carried to the point's own incidence, a point
+#: brighter than this times its source is the continuation: a phantom there returns R² ≤ 0.12
+#: of it (R ≤ 0.35; × 3 for the noise and a normal fitted a few degrees off), the
+#: continuation (1 − R)² ≥ 0.42 of its own. Between it and ``continue_dim_ratio``: no evidence.
+CONTINUE_BRIGHT_RATIO = 0.35
+
 
 def landing_tolerance(ranges: FloatArray, cfg: BehindConfig, sensor: SensorProfile) -> FloatArray:
     """How near a valid point must lie to a reflected point at these ranges for it to land.
@@ -91,12 +97,13 @@ def glass_point_geometry(
     sensor: SensorProfile,
     landing: FloatArray | None = None,
     walls: Walls | None = None,
-) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_], FloorInputs]:
+) -> tuple[NDArray[np.int8], NDArray[np.bool_], NDArray[np.bool_], FloorInputs, NDArray[np.bool_]]:
     """The geometric evidence behind glass (see :mod:`reflectfilter.prefilter.behind`) but
     the ground's cue, which depends on the set: per point, its geometric evidence, whether
     it lands, whether its landing counts by its brightness only (on a continuing surface),
-    and its inputs to the ground's cue (:func:`ground_of`). ``landing``: the reflected
-    points' distances to the room, if asked already (as
+    its inputs to the ground's cue (:func:`ground_of`), and whether it is a continuing
+    surface too bright for a phantom there (evidence of a real point by its brightness).
+    ``landing``: the reflected points' distances to the room, if asked already (as
     :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them). ``walls``: the
     room's largest planes, asked where the room's points give no evidence."""
     r = reflect_and_look(plane, xyz, room, target.nearest_distance, checks, sensor, landing)
@@ -119,6 +126,7 @@ def glass_point_geometry(
     by_brightness = np.zeros(xyz.shape[0], np.bool_)
     n = xyz.shape[0]
     continues, dim_on, planar = np.zeros(n, np.bool_), np.zeros(n, np.bool_), np.zeros(n, np.bool_)
+    transmits = np.zeros(n, np.bool_)
     normal = np.zeros((n, 3))
     if cfg.continue_surfaces:
         on = np.flatnonzero(r.lands)
@@ -137,21 +145,37 @@ def glass_point_geometry(
         own = range_free(intensity[on], np.linalg.norm(xyz[on] - room.origin, axis=1), sensor)
         theirs = range_free(room.intensity[np.maximum(src, 0)], room.ranges[src], sensor)
         known = (src >= 0) & np.isfinite(theirs) & np.isfinite(own)
-        if not sensor.intensity_calibrated:
-            # A raw amplitude also follows the cosine of incidence. The reflected beam meets
-            # a continuing surface at ``q`` as the direct one meets it at the point (its
-            # mirror image), not as the sensor sees ``q``: the source's brightness is
-            # carried over to the point's incidence.
-            m = normals[0]
-            cos_p = np.abs(np.sum(m * unit_rows(xyz[on] - room.origin), axis=1))
-            cos_q = np.abs(np.sum(m * unit_rows(r.q[on] - room.origin), axis=1))
-            theirs = theirs * cos_p / np.maximum(cos_q, 1e-3)
-        dim = own <= cfg.continue_dim_ratio * theirs
+        # A raw amplitude and a calibrated reflectivity (which takes out the range only)
+        # both follow the cosine of incidence. The reflected beam meets a continuing surface
+        # at ``q`` as the direct one meets it at the point (its mirror image), not as the
+        # sensor sees ``q``: the source's brightness is carried over to the point's
+        # incidence (a calibrated one only where a plane fits at ``q``: its normal).
+        carry = normals[1] | (not sensor.intensity_calibrated)
+        m = normals[0][carry]
+        cos_p = np.abs(np.sum(m * unit_rows(xyz[on[carry]] - room.origin), axis=1))
+        cos_q = np.abs(np.sum(m * unit_rows(r.q[on[carry]] - room.origin), axis=1))
+        carried = theirs.copy()
+        carried[carry] = theirs[carry] * cos_p / np.maximum(cos_q, 1e-3)
+        # A calibrated reflectivity's dim test stays on the source as measured, the looser
+        # bound where the point lies farther and grazier than its source (a floor): carried,
+        # a third of the 3DRef floor's phantoms lost their evidence and the prior they make.
+        dim = own <= cfg.continue_dim_ratio * (theirs if sensor.intensity_calibrated else carried)
         geometry[on[same & ~(known & dim)]] = NONE
         by_brightness[on[same & known & dim]] = True
+        # The continuation keeps (1 − R)² ≥ 0.42 of its own brightness, a phantom there R²
+        # ≤ 0.12 of its source's at the same incidence: brighter than
+        # ``continue_bright_ratio`` × that it is the real surface continued. Between the two
+        # bounds: no evidence. Fails for a dark real surface behind that continues a bright
+        # one (taken for a phantom above), where the matched source is another return in
+        # that direction, and where the surface is tilted off the fitted normal. A calibrated
+        # reflectivity only: on a raw amplitude the bound of any glass reflection of a white
+        # target does it (``glass_phantom_max``), and this ratio cost 4 Hokuyo partitions of
+        # the dev split 1-6 % of their phantoms and kept none more.
+        bright = sensor.intensity_calibrated & (own > CONTINUE_BRIGHT_RATIO * carried)
+        transmits[on[same & known & carry & bright]] = True
         continues[on], dim_on[on], normal[on], planar[on] = same, known & dim, *normals
     # A contradiction beats a landing, as in the type test.
     contradicted = r.free | (r.hidden & ~r.lands)
     geometry[contradicted] = REAL
     floor = (continues, dim_on, normal, planar, contradicted)
-    return geometry, r.lands, by_brightness & ~contradicted, floor
+    return geometry, r.lands, by_brightness & ~contradicted, floor, transmits & ~contradicted

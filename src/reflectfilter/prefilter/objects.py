@@ -153,6 +153,9 @@ class DetectedObject:
     #: Per point behind the plane, decided on its own: a phantom (True) or a real surface seen
     #: through (False); None: the paper's rule, every point behind takes the object's type.
     phantom: NDArray[np.bool_] | None = None
+    #: Per point behind the plane, with ``phantom``: neither phantom nor real, the evidence
+    #: cannot decide it (labelled unresolved); None: every point decided.
+    unresolved: NDArray[np.bool_] | None = None
 
     @property
     def width(self) -> float:

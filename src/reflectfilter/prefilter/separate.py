@@ -134,8 +134,11 @@ def _take(
     if checks.type is ObjectType.MIRROR and rule.on_a_wall(rect):
         split = Split(rect, scan, pool, measured, mirror_band(cfg.clean))
     obj_surface = rule.pane_surface(split.surface, split.behind, checks.type)
-    phantom = rule.decide(rect, obj_surface, split.behind, checks.type)
-    return DetectedObject(len(found), checks.type, rect, checks, obj_surface, split.behind, phantom)
+    d = rule.decide(rect, obj_surface, split.behind, checks.type)
+    phantom, unresolved = (None, None) if d is None else (d.phantom, d.unresolved)
+    return DetectedObject(
+        len(found), checks.type, rect, checks, obj_surface, split.behind, phantom, unresolved
+    )
 
 
 def _panes_on_room_planes(
