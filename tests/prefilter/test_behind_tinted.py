@@ -25,6 +25,7 @@ import numpy as np
 from reflectfilter.config import BehindConfig, CheckConfig, SensorProfile
 from reflectfilter.labels import ObjectType
 from reflectfilter.prefilter.behind import BehindDecision, SightLines, decide_behind
+from reflectfilter.prefilter.glass_evidence import brighter_than_its_wall
 from reflectfilter.prefilter.pulse_cues import NONE, PHANTOM, REAL
 from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight
@@ -134,3 +135,31 @@ def test_a_point_without_evidence_behind_a_pane_of_mixed_share_is_unresolved() -
     d = _decide(BEHIND[mostly], INTENSITY[mostly], cfg)
     assert d.phantom_share == 1.0
     assert not d.unresolved.any() and d.phantom[-1]
+
+
+def test_a_continued_wall_whose_image_the_sensor_did_not_see_is_told_by_the_walls_brightness() -> (
+    None
+):
+    """The side wall in front measured only up to x = 2.5 (a cabinet hid the rest from the
+    sensor): the point (7.2, 1.5, 0) behind the pane images (2.8, 1.5, 0), where the sensor
+    has no return. The wall's nearest return on its plane, 0.3 m off at (2.5, 1.5, 0),
+    carried to the point's own incidence, is the bound: the continuation seen through the
+    pane ((1 − R)² + R² = 0.58 of it) is brighter than 0.35 of it, a phantom of the wall
+    (R² = 0.09) is not. Without a return on the wall within a metre: no evidence."""
+    seen = SIDE[SIDE[:, 0] <= 2.5]
+    sight = RoomSight.of(seen, _lambert(seen, 1).astype(np.float32), ORIGIN)
+    pts = np.array([[7.2, 1.5, 0.0], [7.2, 1.5, 0.0], [9.0, 1.5, 0.0]])
+    q = PLANE.reflect(pts)
+    lit = _lambert(pts, 1)
+    intensity = (np.array([(1 - R) ** 2 + R**2, R**2, 1.0]) * lit).astype(np.float32)
+    normal = np.tile([0.0, 1.0, 0.0], (3, 1))
+    tol = np.full(3, 0.1)
+    got = brighter_than_its_wall(pts, q, normal, intensity, sight, SPINNING, tol)
+    # The last images (1, 1.5, 0), seen: its nearest return lies on it, and it is as bright.
+    assert got.tolist() == [True, False, True]
+    far = np.array([[5.5, 1.5, 0.0]])  # images (4.5, 1.5, 0): 2 m from the wall's returns
+    assert not brighter_than_its_wall(
+        far, PLANE.reflect(far), normal[:1], intensity[:1], sight, SPINNING, tol[:1]
+    )[0]
+    raw = SensorProfile()
+    assert not brighter_than_its_wall(pts, q, normal, intensity, sight, raw, tol).any()

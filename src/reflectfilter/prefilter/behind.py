@@ -116,8 +116,8 @@ from reflectfilter.spatial.sight import DirectionGrid
 
 #: The share of a pane's continuing landings as dim as a reflection above which a brighter one
 #: is no evidence of the continuation: a real continuation is dim only on the dark objects on
-#: it (dev split, QT64 partitions: 5-12 %); the 3DRef front's continuing landings, mostly
-#: phantoms, are about half dim.
+#: it (dev split, QT64 partitions: 2-12 %); the 3DRef front's continuing landings, mostly
+#: phantoms, a third to a half.
 CONTINUE_DIM_SHARE = 0.25
 
 

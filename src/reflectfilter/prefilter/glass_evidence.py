@@ -24,12 +24,60 @@ from reflectfilter.prefilter.room import IcpTarget
 from reflectfilter.prefilter.type_cues import RoomSight, Walls, reflect_and_look
 from reflectfilter.prefilter.walls import wall_normals
 from reflectfilter.spatial.geometry import FloatArray, Plane, unit_rows
+from reflectfilter.spatial.nearest import nearest_within
 
 #: On a surface continued through a pane, carried to the point's own incidence, a point
 #: brighter than this times its source is the continuation: a phantom there returns R² ≤ 0.12
 #: of it (R ≤ 0.35; × 3 for the noise and a normal fitted a few degrees off), the
 #: continuation (1 − R)² ≥ 0.42 of its own. Between it and ``continue_dim_ratio``: no evidence.
 CONTINUE_BRIGHT_RATIO = 0.35
+
+
+#: A wall's (floor's, ceiling's) material is taken as one over this distance: a place of it the
+#: sensor did not see is as bright as the wall's nearest return within it.
+WALL_SOURCE_RADIUS = 1.0
+
+
+def brighter_than_its_wall(
+    xyz: FloatArray,
+    q: FloatArray,
+    normal: FloatArray,
+    intensity: NDArray[np.float32],
+    room: RoomSight,
+    sensor: SensorProfile,
+    tol: FloatArray,
+) -> NDArray[np.bool_]:
+    """Which points ``xyz`` behind glass, continuing a wall of the room (``normal``) whose
+    reflected place ``q`` the sensor did not see, are brighter than a phantom of that wall.
+
+    A phantom at the point returns R² ≤ 0.12 of the wall's brightness at the point's own
+    incidence (the reflected beam meets the wall at ``q`` as the direct one would meet it at
+    the point); the continuation seen through the pane (1 − R)² ≥ 0.42 of its own. The
+    wall's brightness is its nearest return to ``q`` on its plane (within ``tol`` of it),
+    within ``WALL_SOURCE_RADIUS``, carried to the point's incidence (a calibrated
+    reflectivity ρ cos θ). Brighter than ``CONTINUE_BRIGHT_RATIO`` × that: real. Calibrated
+    reflectivities only (a raw amplitude has its own bound, ``glass_phantom_max``). Fails
+    where the wall changes its material (a darker floor covering) within the radius, for a
+    dark object on the continuation, and where the nearest return is a saturated one.
+    """
+    n = xyz.shape[0]
+    out = np.zeros(n, np.bool_)
+    if n == 0 or not sensor.intensity_calibrated or room.ranges.size == 0:
+        return out
+    pts = room.origin + room.directions * room.ranges[:, None]
+    k = 8
+    _, idx = nearest_within(q, pts, WALL_SOURCE_RADIUS, k)
+    found = idx < pts.shape[0]
+    cand = pts[np.minimum(idx, pts.shape[0] - 1)]
+    off = np.abs(np.einsum("nkj,nj->nk", cand - q[:, None, :], normal))
+    on = found & (off <= tol[:, None])
+    has = on.any(axis=1)
+    j = idx[np.arange(n), np.argmax(on, axis=1)][has]
+    cos_src = np.abs(np.sum(normal[has] * unit_rows(pts[j] - room.origin), axis=1))
+    cos_p = np.abs(np.sum(normal[has] * unit_rows(xyz[has] - room.origin), axis=1))
+    carried = room.intensity[j] * cos_p / np.maximum(cos_src, 1e-3)
+    out[has] = np.nan_to_num(intensity[has]) > CONTINUE_BRIGHT_RATIO * carried
+    return out
 
 
 def landing_tolerance(ranges: FloatArray, cfg: BehindConfig, sensor: SensorProfile) -> FloatArray:
@@ -107,7 +155,9 @@ def glass_point_geometry(
     :func:`~reflectfilter.prefilter.type_cues.reflect_and_look` takes them). ``walls``: the
     room's largest planes, asked where the room's points give no evidence."""
     r = reflect_and_look(plane, xyz, room, target.nearest_distance, checks, sensor, landing)
-    geometry = np.zeros(xyz.shape[0], np.int8)
+    n = xyz.shape[0]
+    transmits = np.zeros(n, np.bool_)
+    geometry = np.zeros(n, np.int8)
     geometry[r.lands] = PHANTOM
     if walls is not None:
         # Neither landing nor contradicted: the sensor's view of the reflected place was
@@ -122,11 +172,21 @@ def glass_point_geometry(
             depth = np.abs(plane.signed_distance(xyz[loose]))
             off = 2.0 * depth * np.abs(m @ plane.normal)
             slack = 2.0 * depth * np.sin(np.deg2rad(cfg.continue_angle_deg))
-            geometry[loose[on_wall & (off > np.maximum(r.tolerance[loose], slack))]] = PHANTOM
+            away = off > np.maximum(r.tolerance[loose], slack)
+            geometry[loose[on_wall & away]] = PHANTOM
+            # Continuing the wall, its source unseen: the wall's nearest return is asked.
+            cont = np.flatnonzero(on_wall & ~away)
+            transmits[loose[cont]] = brighter_than_its_wall(
+                xyz[loose[cont]],
+                r.q[loose[cont]],
+                m[cont],
+                intensity[loose[cont]],
+                room,
+                sensor,
+                r.tolerance[loose[cont]],
+            )
     by_brightness = np.zeros(xyz.shape[0], np.bool_)
-    n = xyz.shape[0]
     continues, dim_on, planar = np.zeros(n, np.bool_), np.zeros(n, np.bool_), np.zeros(n, np.bool_)
-    transmits = np.zeros(n, np.bool_)
     normal = np.zeros((n, 3))
     if cfg.continue_surfaces:
         on = np.flatnonzero(r.lands)
