@@ -262,8 +262,7 @@ class CheckConfig(_Section):
     #: as only a glass reflection makes it: R² ≤ 0.35² = 0.12 for glass, ≥ 0.8² = 0.64 for a
     #: mirror; 0.28 is their geometric mean.
     dim_ratio: float = Field(0.28, gt=0)
-    #: ... its source carried to the phantom's incidence on a calibrated sensor
-    #: (``cue_geometry.at_phantom_incidence``): a reflectivity takes out the range only.
+    #: ... its source carried to the phantom's incidence (``cue_geometry.at_phantom_incidence``).
     brightness_incidence: bool = True
     #: Fewer landing or contradicted (with a source, for the brightness): abstains (50: ±7 %).
     cue_min_points: int = Field(50, ge=1)
@@ -276,9 +275,10 @@ class CheckConfig(_Section):
     #: calibrated, sources carried to the phantom's incidence: at most 0.29.
     dim_threshold: float = Field(0.4, gt=0, lt=1)
     dim_image_is_glass: bool = True
-    #: A raw amplitude follows the incidence too (differing on the phantom's path): on the
-    #: Hokuyo the test said "not dim" behind 9 of 9 dev mirrors and 9 of 9 panes. Abstains.
-    brightness_raw: bool = False
+    brightness_raw: bool = True  #: a raw amplitude too, carried as a reflectivity is
+    #: Raw sensors: landing points' median below a mirror's least R² → glass (``checks.py``).
+    transmission_ratio: float = Field(0.64, ge=0, lt=1)
+    transmission_floor: float = Field(0.42, ge=0, lt=1)
     #: The weight of each check in the weighted vote. Fitted on the dev split, 50 scenes of
     #: every family with a reflector together (a grid over 0–4 per weight, the share of
     #: scenes typed right, each family counting alike; `benchmarks.object_types --json`

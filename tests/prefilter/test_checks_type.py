@@ -19,6 +19,7 @@ from reflectfilter import Config, Label, Pose, PreFilter
 from reflectfilter.config import CheckConfig, SensorProfile, VoteMode
 from reflectfilter.labels import ObjectType, Vote
 from reflectfilter.prefilter.checks import (
+    BrightnessResult,
     CheckResult,
     GeometryResult,
     analyze_object_type,
@@ -499,3 +500,83 @@ def test_the_partitions_plane_leaves_a_corridor_pane_glass() -> None:
     assert g_fitted.contradicted > cfg.contradicted_threshold
     assert g.contradicted > cfg.contradicted_threshold
     assert g.contradicted > 0.5 * end_share
+
+
+#: A box room halved by a divider at x = 0: each half the other's mirror image.
+HALL_LO, HALL_HI = np.array([-3.0, -1.0, 0.0]), np.array([3.0, 1.0, 2.4])
+
+
+def halved_hall_scene(mirror: bool, r: float) -> analytic.AnalyticScan:
+    """The box halved at x = 0 by a divider filling its section, the sensor in the front
+    half: a mirror of reflectance ``r`` (``mirror``) or a tinted pane of reflectance ``r``.
+
+    Through the pane a beam meets the back half, which returns (1 − r)² of its brightness;
+    off the mirror it meets the front half, and the phantom, at the whole path length,
+    returns r² of what that surface sends back along the reflected beam. The hall being
+    symmetric about the divider, both put their points behind it at the same places, and
+    all of them reflect onto the front half: only the brightness tells them.
+    """
+    pose = analytic.yaw_pose((-1.6, 0.2, 1.0), 8.0)
+    rng = np.random.default_rng(0)
+    dirs_s, beam = analytic.grid((-180.0, 178.5), (-30.0, 90.0))
+    dirs = dirs_s @ pose.rotation_matrix().T
+    o = pose.translation
+    divider = analytic.Rect(
+        np.array([0.0, 0.0, 1.2]), np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0]), 1.0, 1.2
+    )
+    n = dirs.shape[0]
+    wall_t, wall_f = _box_hit(HALL_LO, HALL_HI, o, dirs)
+    tp, on = divider.hit(o, dirs)
+    on &= tp < wall_t
+    zeros = np.zeros((n, 3))
+    direct = (~on, wall_t, wall_f * analytic.curve(wall_t) * _noise(rng, n), Label.VALID, zeros)
+    # The divider's own echo, weak (dust, or a pane near normal incidence).
+    own_label = Label.MIRROR_SURFACE if mirror else Label.GLASS_SURFACE
+    own = (on, tp, rng.uniform(150.0, 450.0, n), own_label, zeros)
+    if mirror:
+        hit = o + dirs * np.where(on, tp, 0.0)[:, None]
+        refl = dirs - 2.0 * (dirs @ divider.normal)[:, None] * divider.normal
+        s, f = np.zeros(n), np.zeros(n)
+        s[on], f[on] = _box_hit(HALL_LO, HALL_HI, hit[on], refl[on])
+        path = tp + s
+        i_behind = r**2 * f * analytic.curve(path) * _noise(rng, n)
+        behind = (on, path, i_behind, Label.MIRRORED, hit + refl * s[:, None])
+    else:
+        i_behind = (1.0 - r) ** 2 * wall_f * analytic.curve(wall_t) * _noise(rng, n)
+        behind = (on, wall_t, i_behind, Label.BEHIND_GLASS, zeros)
+    return analytic._assemble(pose, dirs, beam, [direct, own, behind], divider)
+
+
+def _noise(rng: np.random.Generator, n: int) -> F64:
+    out: F64 = rng.normal(1.0, 0.03, n)
+    return out
+
+
+def test_a_tinted_pane_halving_a_symmetric_hall_is_told_by_its_transmission() -> None:
+    """Behind a tinted pane (R = 0.3) halving the hall the real back half lands on the front
+    half, as a mirror's image of it would: the geometry cannot tell them. Its brightness
+    against the front half's, carried to the incidence of a phantom's beam, is (1 − R)²
+    = 0.49 by the geometry and the materials (every face alike), below a mirror's least
+    R² (0.64): glass, and the landings are no evidence of an image."""
+    scene = halved_hall_scene(mirror=False, r=0.3)
+    geo, bright = _truth_checks(scene, Label.BEHIND_GLASS, brightness_raw=True)
+    assert isinstance(bright, BrightnessResult) and bright.median_ratio is not None
+    assert abs(bright.median_ratio - 0.49) < 0.05
+    assert bright.vote is Vote.GLASS
+    # Margin from a mirror's least R² (0.64) to the dimmest tinted pane's (1 − 0.35)².
+    assert abs(bright.margin - (0.64 - 0.49) / (0.64 - 0.4225)) < 0.25
+    assert geo.vote is Vote.ABSTAIN  # the image it found is no mirror's
+    # Landing nearly all: the geometry alone would have voted mirror.
+    assert isinstance(geo, GeometryResult) and geo.lands > 0.8
+
+
+def test_a_mirror_halving_the_same_hall_keeps_its_image() -> None:
+    """A mirror (R = 0.85) in the same place puts its phantoms where the pane's real points
+    were, at R² = 0.72 of their sources: brighter than any tinted pane lets through, no
+    vote from the brightness, and the geometry's mirror vote stands."""
+    scene = halved_hall_scene(mirror=True, r=0.85)
+    geo, bright = _truth_checks(scene, Label.MIRRORED, brightness_raw=True)
+    assert isinstance(bright, BrightnessResult) and bright.median_ratio is not None
+    assert abs(bright.median_ratio - 0.85**2) < 0.05
+    assert bright.vote is Vote.ABSTAIN
+    assert geo.vote is Vote.MIRROR

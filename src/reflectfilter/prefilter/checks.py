@@ -451,6 +451,17 @@ def reflection_checks(
         thr = c.dim_threshold
         is_glass = b.dim > thr
         margin = (b.dim - thr) / (1.0 - thr) if is_glass else 0.0
+        top, floor = c.transmission_ratio, c.transmission_floor
+        if not cfg.sensor.intensity_calibrated and b.median_ratio < top and floor < top:
+            # What only glass shows: landing points dimmer than any mirror's image (R ≥ 0.8:
+            # R² ≥ 0.64) are real surfaces seen through a tinted pane, at (1 − R)² of their
+            # own (R 0.15–0.35: 0.42–0.72), that land where the room is symmetric about it;
+            # the margin reaches 1 at (1 − 0.35)². Dev split 0-99, Hokuyo, sources carried
+            # to the phantom's incidence: mirrors' medians 0.63–0.91 but two (0.26, 0.44),
+            # panes with landing real points 0.51–0.70. Not on a calibrated sensor: there
+            # (the QT64's strongest/last returns) mirrors measured down to 0.51 (dev).
+            is_glass = True
+            margin = max(margin, min(1.0, (top - b.median_ratio) / (top - floor)))
         bright = BrightnessResult(
             b.dim, Vote.GLASS if is_glass else Vote.ABSTAIN, margin, b.median_ratio, b.n
         )

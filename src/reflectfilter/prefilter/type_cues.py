@@ -26,10 +26,14 @@ the plane. What the scan shows about ``q`` is evidence:
   real surfaces behind glass carry their own reflectivity times (1 − R)², unrelated to the
   place they mirror onto. So among the points that land, the share at most as bright as a
   glass reflection can make them (``dim_ratio`` × the source) is what only glass shows.
-  Failure cases: the return matched as the source is not the true one (another surface in
-  that direction, a dual-return sensor's strongest/last choice); a raw amplitude also
-  follows the incidence, which differs between the phantom's path and the direct view; a
-  dark real surface behind clear glass that mirrors onto a bright one looks dim.
+  So is, where a room symmetric about a tinted pane makes its real points land, their
+  median brightness below a mirror's least R²: they come back at (1 − R)² of their own.
+  Both intensities follow the cosine of incidence, a raw amplitude as a reflectivity: the
+  source is carried to the incidence of the phantom's beam. Failure cases: the return
+  matched as the source is not the true one (another surface in that direction, a
+  dual-return sensor's strongest/last choice); a dark real surface behind clear glass
+  that mirrors onto a bright one looks dim; behind clear glass (R ≤ 0.1) a symmetric
+  room's real points are as bright as a mirror's phantoms.
 """
 
 from __future__ import annotations
@@ -481,7 +485,7 @@ def reflection_brightness(
     src = r.source[use]
     mine = range_free(own[use], own_ranges[use], sensor)
     theirs = range_free(sight.intensity[src], sight.ranges[src], sensor)
-    if incidence is not None and sensor.intensity_calibrated:
+    if incidence is not None:
         theirs = theirs * incidence(r.q[use], r.tolerance[use])
     ok = np.isfinite(mine) & np.isfinite(theirs) & (theirs > 0) & (mine >= 0)
     if not ok.any():
