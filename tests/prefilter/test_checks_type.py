@@ -40,7 +40,8 @@ from reflectfilter.prefilter.type_cues import (
 )
 from reflectfilter.prefilter.type_cues import tested_geometry as geometry_of
 from reflectfilter.prefilter.walls import Wall, room_walls
-from reflectfilter.spatial.geometry import Plane, Rectangle
+from reflectfilter.spatial.geometry import Plane, Rectangle, unit_rows
+from reflectfilter.spatial.outline import even_sample
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import analytic
@@ -580,3 +581,37 @@ def test_a_mirror_halving_the_same_hall_keeps_its_image() -> None:
     assert abs(bright.median_ratio - 0.85**2) < 0.05
     assert bright.vote is Vote.ABSTAIN
     assert geo.vote is Vote.MIRROR
+
+
+def test_a_raw_brightness_compares_only_sources_carried_to_the_phantoms_incidence() -> None:
+    """On a raw sensor a source seen, directly or from the sensor's mirror image, at more
+    than 75° off its face's normal cannot be carried to the phantom's incidence: it is left
+    out of the comparison. Which sources those are follows from the hall's faces (axis
+    normals) and the two viewpoints."""
+    scene = halved_hall_scene(mirror=True, r=0.85)
+    _, bright = _truth_checks(scene, Label.MIRRORED, brightness_raw=True)
+    assert isinstance(bright, BrightnessResult)
+    behind = np.flatnonzero(scene.label == Label.MIRRORED)
+    xyz = scene.scan.xyz
+    tested = np.sort(behind[even_sample(xyz[behind], CheckConfig().cue_max_points)])
+    q = xyz[tested] * np.array([-1.0, 1.0, 1.0])  # reflected across x = 0
+    # The face each reflected point lies on: the nearest of the six, its normal an axis.
+    gaps = np.stack([np.abs(q - HALL_LO), np.abs(q - HALL_HI)], axis=1).min(axis=1)
+    normal = np.eye(3)[np.argmin(gaps, axis=1)]
+    o = scene.scan.origin
+    image = o * np.array([-1.0, 1.0, 1.0])
+    cos_d = np.abs(np.sum(normal * unit_rows(q - o), axis=1))
+    cos_i = np.abs(np.sum(normal * unit_rows(q - image), axis=1))
+    carried = np.minimum(cos_d, cos_i) >= np.cos(np.deg2rad(75.0))
+    grazing = int((~carried).sum())
+    assert grazing > 100  # the hall has grazing sources to leave out
+    assert bright.n <= carried.sum()
+    # Not carried at all (no incidence asked), every landing source is compared: the ones
+    # left out are about the grazing ones (and a few at the hall's edges, where no plane fits).
+    cfg = Config().updated(checks={"brightness_raw": True, "brightness_incidence": False})
+    plane = Plane(np.array([-1.0, 0.0, 0.0]), 0.0)
+    rect = Rectangle.from_points(plane, scene.rect.corners())
+    target = IcpTarget(xyz, 0.05, scene.label == Label.VALID, 0.5)
+    _, every = reflection_checks(scene.scan, rect, behind, target, cfg)
+    assert isinstance(every, BrightnessResult)
+    assert 0.5 * grazing <= every.n - bright.n <= 2.0 * grazing
