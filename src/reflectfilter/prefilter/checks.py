@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import CheckConfig, Config, SensorProfile, VoteMode
 from reflectfilter.labels import ObjectType, Vote
 from reflectfilter.prefilter.continuation import surface_normals
-from reflectfilter.prefilter.cue_geometry import at_phantom_incidence
+from reflectfilter.prefilter.cue_geometry import GRAZING_COS, at_phantom_incidence
 from reflectfilter.prefilter.room import IcpTarget, room_planes, room_sight
 from reflectfilter.prefilter.type_cues import (
     echo_vote,
@@ -30,7 +30,7 @@ from reflectfilter.prefilter.type_cues import (
     tested_geometry,
 )
 from reflectfilter.scan import ScanTuple
-from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle, unit_rows
 from reflectfilter.spatial.outline import even_sample
 
 
@@ -440,7 +440,16 @@ def reflection_checks(
             normal, planar = surface_normals(
                 q, b_cfg.continue_tolerances * tol, target.points, b_cfg.continue_min_points
             )
-            return at_phantom_incidence(plane, scan.origin, q, normal, planar)
+            factor = at_phantom_incidence(plane, scan.origin, q, normal, planar)
+            if not cfg.sensor.intensity_calibrated:
+                # A raw amplitude is compared by its median against R² bounds a few per cent
+                # apart (``transmission_ratio``): a source that cannot be carried to the
+                # phantom's incidence (no plane at it, or grazing) is left out (NaN).
+                image = plane.reflect(scan.origin[None, :])[0]
+                cos_d = np.abs(np.sum(normal * unit_rows(q - scan.origin), axis=1))
+                cos_i = np.abs(np.sum(normal * unit_rows(q - image), axis=1))
+                factor[~planar | (np.minimum(cos_d, cos_i) < GRAZING_COS)] = np.nan
+            return factor
 
     b = reflection_brightness(r, scan.intensity[idx], own_rng, sight, c, cfg.sensor, incidence)
     if b.n < c.cue_min_points:
@@ -451,6 +460,17 @@ def reflection_checks(
         thr = c.dim_threshold
         is_glass = b.dim > thr
         margin = (b.dim - thr) / (1.0 - thr) if is_glass else 0.0
+        top, floor = c.transmission_ratio, c.transmission_floor
+        if not cfg.sensor.intensity_calibrated and b.median_ratio < top and floor < top:
+            # What only glass shows: landing points dimmer than any mirror's image (R ≥ 0.8:
+            # R² ≥ 0.64) are real surfaces seen through a tinted pane, at (1 − R)² of their
+            # own (R 0.15–0.35: 0.42–0.72), that land where the room is symmetric about it;
+            # the margin reaches 1 at (1 − 0.35)². Dev split 0-99, Hokuyo, sources carried
+            # to the phantom's incidence: mirrors' medians 0.63–0.91 but two (0.26, 0.44),
+            # panes with landing real points 0.51–0.70. Not on a calibrated sensor: there
+            # (the QT64's strongest/last returns) mirrors measured down to 0.51 (dev).
+            is_glass = True
+            margin = max(margin, min(1.0, (top - b.median_ratio) / (top - floor)))
         bright = BrightnessResult(
             b.dim, Vote.GLASS if is_glass else Vote.ABSTAIN, margin, b.median_ratio, b.n
         )
