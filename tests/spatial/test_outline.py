@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.spatial import ConvexHull
 
@@ -19,6 +19,7 @@ from reflectfilter.spatial.outline import (
 
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 100_000), st.integers(3, 2000), st.sampled_from(["spread", "grid", "thin"]))
+@example(27149, 3, "grid")  # three grid points on one line
 def test_hull_corners_are_qhulls(seed: int, n: int, kind: str) -> None:
     rng = np.random.default_rng(seed)
     if kind == "grid":  # ties and points along the edges
@@ -30,6 +31,12 @@ def test_hull_corners_are_qhulls(seed: int, n: int, kind: str) -> None:
     if np.unique(p, axis=0).shape[0] < 3:
         return
     hull = convex_hull_2d(p)
+    if np.linalg.matrix_rank(p - p[0]) < 2:
+        # All on one line (three grid points can be): Qhull has no hull for it; the outline
+        # is the segment between the least and the greatest point by x then y.
+        order = np.lexsort((p[:, 1], p[:, 0]))
+        assert {tuple(c) for c in hull} == {tuple(p[order[0]]), tuple(p[order[-1]])}
+        return
     truth = p[ConvexHull(p).vertices]  # counter-clockwise corners, none along an edge
     assert {tuple(c) for c in hull} == {tuple(c) for c in truth}
     # Counter-clockwise, from the least point by x then y.
@@ -83,6 +90,7 @@ def test_rectangle_of_a_rotated_pane_is_the_pane(seed: int, n: int) -> None:
 
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 100_000), st.integers(2, 2048), st.sampled_from(["scan", "line", "blob"]))
+@example(0, 3, "line")  # a triangle with no area
 def test_rectangle_equals_the_numpy_outline(seed: int, n: int, kind: str) -> None:
     """The compiled outline and the numpy one from the principal axes give one rectangle
     (up to rounding), widened by the same sample spacing: on scan-like grids, on points
@@ -104,7 +112,8 @@ def test_rectangle_equals_the_numpy_outline(seed: int, n: int, kind: str) -> Non
         # all have twice its area: a tie, and either outline may take any of them.
         _, _, half = rectangle_in_plane(pts, normal, d, False)
         _, _, rhalf = rectangle_in_plane_reference(pts, normal, d, False)
-        np.testing.assert_allclose(half.prod(), rhalf.prod(), rtol=1e-9)
+        # (On a line both areas are rounding, ~1e-16 m²: compared in m² to 1e-12.)
+        np.testing.assert_allclose(half.prod(), rhalf.prod(), rtol=1e-9, atol=1e-12)
         return
     for sampled in (False, True):
         c, ax, half = rectangle_in_plane(pts, normal, d, sampled)
