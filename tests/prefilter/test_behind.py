@@ -24,7 +24,6 @@ from reflectfilter.prefilter.behind import (
     SightLines,
     decide_behind,
     landing_tolerance,
-    lands_on_room,
     pulse_evidence,
 )
 from reflectfilter.prefilter.continuation import continues_surface
@@ -270,8 +269,11 @@ def test_landing_tolerance_grows_with_range() -> None:
 def test_lands_on_room() -> None:
     pts = np.array([[8.0, 0.0, 0.0], [12.0, 0.0, 0.0]])
     target = IcpTarget(ROOM, 0.01)
-    assert lands_on_room(PLANE, ORIGIN, pts, target, CFG, SENSOR).tolist() == [True, False]
-    assert lands_on_room(PLANE, ORIGIN, pts[:0], target, CFG, SENSOR).size == 0
+    assert glass_evidence.lands_on_room(PLANE, ORIGIN, pts, target, CFG, SENSOR).tolist() == [
+        True,
+        False,
+    ]
+    assert glass_evidence.lands_on_room(PLANE, ORIGIN, pts[:0], target, CFG, SENSOR).size == 0
 
 
 def test_empty_behind_set() -> None:

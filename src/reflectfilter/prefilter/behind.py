@@ -10,6 +10,9 @@ Each point behind the plane is decided here on its own evidence:
   sensor measured returns in the direction of ``q`` farther than ``q`` (no surface can have
   been there), *hidden* when all returns in that direction lie in front of it (the sensor
   cannot have seen a surface there, directly or by recognising it); neither without returns.
+  Behind a mirror, hidden decides a point only if its ray could have passed beside it
+  (:mod:`~reflectfilter.prefilter.opaque`), elsewhere it counts in the prior only: the
+  mirror sees past what stands before the sensor, and what another mirror images.
 - **behind glass** the geometry is that of the type test
   (:func:`reflectfilter.prefilter.type_cues.reflect_and_look`): the point is *contradicted*
   (real) when the sensor saw through ``q`` or the ray from the plane to ``q`` crosses a
@@ -119,23 +122,6 @@ from reflectfilter.spatial.sight import DirectionGrid
 #: it (dev split, QT64 partitions: 2-12 %); the 3DRef front's continuing landings, mostly
 #: phantoms, a third to a half.
 CONTINUE_DIM_SHARE = 0.25
-
-
-def lands_on_room(
-    plane: Plane,
-    origin: FloatArray,
-    xyz: FloatArray,
-    target: IcpTarget,
-    cfg: BehindConfig,
-    sensor: SensorProfile,
-) -> NDArray[np.bool_]:
-    """Whether each point, reflected across the plane, lands on a valid point."""
-    if xyz.shape[0] == 0 or target.n_points == 0:
-        return np.zeros(xyz.shape[0], np.bool_)
-    q = plane.reflect(xyz)
-    tol = landing_tolerance(np.linalg.norm(q - origin, axis=1), cfg, sensor)
-    out: NDArray[np.bool_] = target.nearest_distance(q, tol) <= tol
-    return out
 
 
 @nb.njit(cache=True, nogil=True)
@@ -317,7 +303,9 @@ def point_evidence(
     if n == 0:
         e_b, e_i, e_f = np.zeros(0, np.bool_), np.zeros(0, np.int8), np.zeros(0)
         e_n = np.zeros((0, 3))
-        return PointEvidence(e_f, e_b, e_i, e_b, e_i, e_b, glass_test, e_b, e_b, e_n, e_b, e_b, e_b)
+        return PointEvidence(
+            e_f, e_b, e_i, e_b, e_i, e_b, glass_test, e_b, e_b, e_n, e_b, e_b, e_b, e_b
+        )
     q = plane.reflect(xyz)
     rng = np.linalg.norm(q - sight.origin, axis=1)  # as ``sight.look`` measures it
     tol = landing_tolerance(rng, cfg, sensor)
@@ -336,7 +324,7 @@ def point_evidence(
     by_brightness = np.zeros(n, np.bool_)
     e_b = np.zeros(n, np.bool_)
     floor = (e_b, e_b, np.zeros((n, 3)), e_b, e_b)  # the ground's inputs: behind glass only
-    transmits = e_b
+    transmits = hidden_only = e_b
     if glass_test:
         assert room is not None and checks is not None
         geometry, lands, by_brightness, floor, transmits = glass_point_geometry(
@@ -363,6 +351,7 @@ def point_evidence(
         # Seen free beats landing: a valid point may lie near the place the sensor saw
         # through (beside an edge), but nothing stood where the beam passed.
         geometry[free | (hidden & ~lands)] = REAL
+        hidden_only = hidden & ~lands & ~free
 
     intensity_cue = np.zeros(n, np.int8)
     limit = brighter_limit(kind, cfg, sensor)
@@ -398,6 +387,7 @@ def point_evidence(
         glass_test,
         *floor,
         transmits,
+        hidden_only,
     )
 
 
@@ -409,10 +399,13 @@ def decide_from_evidence(
     alone: NDArray[np.bool_] | None = None,
     beside: NDArray[np.bool_] | None = None,
     ground: NDArray[np.int8] | None = None,
+    through: NDArray[np.bool_] | None = None,
 ) -> BehindDecision:
     """The decision of :func:`decide_behind` from the points' own evidence ``ev`` and what
     depends on the set: the pulse partners among the points, the prior, the weights, and
-    the ``ground``'s cue (:func:`~reflectfilter.prefilter.glass_evidence.ground_of`)."""
+    the ``ground``'s cue (:func:`~reflectfilter.prefilter.glass_evidence.ground_of`).
+    ``through``: behind a mirror, whose ray met the mirror (:mod:`~reflectfilter.prefilter.
+    opaque`): a place hidden from the sensor does not decide the point, only the prior."""
     n = ev.geometry.shape[0]
     if n == 0:
         empty_i = np.zeros(0, np.int8)
@@ -438,7 +431,15 @@ def decide_from_evidence(
         # no evidence of what the mirror's image is either (decided real below).
         geometry = geometry.copy()
         geometry[beside] = NONE
-    pulse_cue = pulse_evidence(pulse, geometry)
+    own = geometry
+    if through is not None and not glass_test:
+        # Behind an opaque mirror the sensor's blocked view of the reflected place does not
+        # decide a point: the mirror sees it past what stands before the sensor, or via
+        # another mirror. It still counts in the plane's share (the prior): behind an object
+        # typed mirror that is none (an opening, a pane), most places are hidden.
+        own = geometry.copy()
+        own[through & ev.hidden] = NONE
+    pulse_cue = pulse_evidence(pulse, own)
     if ground is None:
         ground = np.zeros(n, np.int8)
 
@@ -464,9 +465,9 @@ def decide_from_evidence(
     # The partner is a phantom: this echo is the transmitted part as likely as the pane
     # transmits (the share of real points among those decided behind it; ~0 for a mirror).
     pulse_weight = np.where(pulse_cue < 0, 1.0 - share, 1.0) * cfg.weight_pulse
-    geometry_weight = np.where(geometry > 0, cfg.weight_lands, cfg.weight_real)
+    geometry_weight = np.where(own > 0, cfg.weight_lands, cfg.weight_real)
     evidence = (
-        geometry_weight * geometry
+        geometry_weight * own
         + pulse_weight * pulse_cue
         + cfg.weight_intensity * intensity_cue
         + cfg.weight_alone * transmitted
@@ -508,7 +509,7 @@ def decide_from_evidence(
         phantom,
         score,
         landing,
-        geometry,
+        own,
         pulse_cue,
         intensity_cue,
         share,

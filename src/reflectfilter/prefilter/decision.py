@@ -29,7 +29,6 @@ from reflectfilter.prefilter.behind import (
     BehindDecision,
     SightLines,
     decide_from_evidence,
-    lands_on_room,
     point_evidence,
 )
 from reflectfilter.prefilter.checks import analyze_object_type
@@ -41,8 +40,9 @@ from reflectfilter.prefilter.extent import (
     grow_until_stable,
     joinable_near,
 )
-from reflectfilter.prefilter.glass_evidence import ground_of
+from reflectfilter.prefilter.glass_evidence import ground_of, lands_on_room
 from reflectfilter.prefilter.objects import Candidates, DetectedObject, Split, cluster
+from reflectfilter.prefilter.opaque import through_the_mirror
 from reflectfilter.prefilter.pane_echoes import pane_echoes
 from reflectfilter.prefilter.pulse_cues import alone_behind, last_after_nearer, nearer_echo
 from reflectfilter.prefilter.room import IcpTarget, room_planes, room_sight
@@ -232,7 +232,7 @@ class PerPointRule:
         return kind is not ObjectType.UNRESOLVED
 
     def explained(self, plane: Plane, deep: FloatArray) -> NDArray[np.bool_]:
-        """Landing judged at the room's beam spacing (:func:`behind.lands_on_room`)."""
+        """Landing judged at the room's beam spacing (:func:`glass_evidence.lands_on_room`)."""
         cfg = self.cfg
         return lands_on_room(
             plane, self.cands.scan.origin, deep, self.target, cfg.behind, cfg.sensor
@@ -268,9 +268,12 @@ class PerPointRule:
             self._sight = SightLines(
                 scan.xyz, scan.intensity, scan.origin, cfg.sensor, select=self.cands.measured
             )
-        alone = beside = None
+        alone = beside = through = None
         if kind is ObjectType.MIRROR:
             beside = self.beside(rect, scan.xyz[behind])
+            margin = cfg.clean.vision_cone_margin
+            step = cfg.sensor.beam_step
+            through = through_the_mirror(rect, scan.xyz[behind], scan.origin, step, margin)
         if kind is ObjectType.GLASS and cfg.sensor.max_echoes >= cfg.behind.alone_min_echoes:
             # The sensor reports a pulse's nearest echoes: the pane's own, the transmitted
             # and the reflected part all fit (see ``behind.transmitted_evidence``).
@@ -307,7 +310,7 @@ class PerPointRule:
             xyz = scan.xyz[behind]
             ground = ground_of(xyz, room.origin, ev.lands, ev.floor, last, cfg.behind, cfg.sensor)
         pulse = self.cands.pulse[behind]
-        return decide_from_evidence(ev, pulse, cfg.behind, kind, alone, beside, ground)
+        return decide_from_evidence(ev, pulse, cfg.behind, kind, alone, beside, ground, through)
 
     def beside(self, rect: Rectangle, points: FloatArray) -> NDArray[np.bool_]:
         """Which points behind a mirror are the room seen beside it

@@ -50,6 +50,9 @@ class PointEvidence:
     #: continuing landings are not largely dim (:func:`~reflectfilter.prefilter.behind.
     #: decide_from_evidence`).
     bright: NDArray[np.bool_]
+    #: Behind a mirror: real by its reflected place hidden from the sensor, not seen free (a
+    #: mirror sees behind what stands before the sensor, and images what another mirror does)
+    hidden: NDArray[np.bool_]
 
     @property
     def floor(

@@ -92,6 +92,23 @@ def landing_tolerance(ranges: FloatArray, cfg: BehindConfig, sensor: SensorProfi
     return out
 
 
+def lands_on_room(
+    plane: Plane,
+    origin: FloatArray,
+    xyz: FloatArray,
+    target: IcpTarget,
+    cfg: BehindConfig,
+    sensor: SensorProfile,
+) -> NDArray[np.bool_]:
+    """Whether each point, reflected across the plane, lands on a valid point."""
+    if xyz.shape[0] == 0 or target.n_points == 0:
+        return np.zeros(xyz.shape[0], np.bool_)
+    q = plane.reflect(xyz)
+    tol = landing_tolerance(np.linalg.norm(q - origin, axis=1), cfg, sensor)
+    out: NDArray[np.bool_] = target.nearest_distance(q, tol) <= tol
+    return out
+
+
 #: Per point behind glass, what the ground's cue reads of it: whether it lands on a surface
 #: continued through the pane, is as dim as a reflection there, the fitted normal of that
 #: surface and whether it is planar, and whether the point is contradicted.
