@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from reflectfilter.config import CheckConfig, Config, SensorProfile, VoteMode
 from reflectfilter.labels import ObjectType, Vote
 from reflectfilter.prefilter.continuation import surface_normals
-from reflectfilter.prefilter.cue_geometry import GRAZING_COS, at_phantom_incidence
+from reflectfilter.prefilter.cue_geometry import at_phantom_incidence
 from reflectfilter.prefilter.room import IcpTarget, room_planes, room_sight
 from reflectfilter.prefilter.type_cues import (
     echo_vote,
@@ -30,7 +30,7 @@ from reflectfilter.prefilter.type_cues import (
     tested_geometry,
 )
 from reflectfilter.scan import ScanTuple
-from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle, unit_rows
+from reflectfilter.spatial.geometry import FloatArray, Plane, Rectangle
 from reflectfilter.spatial.outline import even_sample
 
 
@@ -440,16 +440,11 @@ def reflection_checks(
             normal, planar = surface_normals(
                 q, b_cfg.continue_tolerances * tol, target.points, b_cfg.continue_min_points
             )
-            factor = at_phantom_incidence(plane, scan.origin, q, normal, planar)
-            if not cfg.sensor.intensity_calibrated:
-                # A raw amplitude is compared by its median against R² bounds a few per cent
-                # apart (``transmission_ratio``): a source that cannot be carried to the
-                # phantom's incidence (no plane at it, or grazing) is left out (NaN).
-                image = plane.reflect(scan.origin[None, :])[0]
-                cos_d = np.abs(np.sum(normal * unit_rows(q - scan.origin), axis=1))
-                cos_i = np.abs(np.sum(normal * unit_rows(q - image), axis=1))
-                factor[~planar | (np.minimum(cos_d, cos_i) < GRAZING_COS)] = np.nan
-            return factor
+            # A raw amplitude is compared by its median against R² bounds a few per cent
+            # apart (``transmission_ratio``): a source that cannot be carried to the
+            # phantom's incidence (no plane at it, or grazing) is left out (NaN).
+            uncarried = 1.0 if cfg.sensor.intensity_calibrated else np.nan
+            return at_phantom_incidence(plane, scan.origin, q, normal, planar, uncarried)
 
     b = reflection_brightness(r, scan.intensity[idx], own_rng, sight, c, cfg.sensor, incidence)
     if b.n < c.cue_min_points:

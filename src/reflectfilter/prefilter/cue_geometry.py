@@ -71,6 +71,7 @@ def at_phantom_incidence(
     q: FloatArray,
     normal: FloatArray,
     planar: NDArray[np.bool_],
+    uncarried: float = 1.0,
 ) -> FloatArray:
     """Per reflected point ``q`` (the source a phantom would image, its surface's unit
     ``normal`` where ``planar``), the factor cos θ' / cos θ by which its directly measured
@@ -84,8 +85,8 @@ def at_phantom_incidence(
     more obliquely than its source is seen directly is no dimmer for that. Behind glass the
     real point p at q's reflection returns (1 − R)² ρ_p cos θ_p, and where the room is
     symmetric about the pane θ_p is θ' at q: the ratio stays (1 − R)² ρ_p / ρ_q, unrelated to
-    R², as uncorrected. 1 where the room gives no plane at ``q`` or either incidence is beyond
-    75° (:data:`GRAZING_COS`).
+    R², as uncorrected. ``uncarried`` (1: the source as measured) where the room gives no
+    plane at ``q`` or either incidence is beyond 75° (:data:`GRAZING_COS`).
 
     >>> plane = Plane(np.array([-1.0, 0, 0]), 5.0)  # x = 5; the sensor's image at x = 10
     >>> q = np.array([[-1.0, 0.9, 0.0], [-1.0, 5.0, 0.0]])  # on a wall x = -1
@@ -97,6 +98,6 @@ def at_phantom_incidence(
     cos_direct = np.abs(np.sum(normal * unit_rows(q - origin), axis=1))
     cos_image = np.abs(np.sum(normal * unit_rows(q - image), axis=1))
     ok = planar & (np.minimum(cos_direct, cos_image) >= GRAZING_COS)
-    out = np.ones(q.shape[0])
+    out = np.full(q.shape[0], uncarried)
     out[ok] = cos_image[ok] / cos_direct[ok]
     return out

@@ -38,6 +38,28 @@ CONTINUE_BRIGHT_RATIO = 0.35
 WALL_SOURCE_RADIUS = 1.0
 
 
+def carried_to(
+    brightness: FloatArray,
+    normal: FloatArray,
+    point: FloatArray,
+    source: FloatArray,
+    origin: FloatArray,
+) -> FloatArray:
+    """A surface's ``brightness`` measured at ``source``, carried to the incidence the sensor
+    at ``origin`` sees its continuation at ``point`` with (both on planes of unit ``normal``):
+    × cos θ_point / cos θ_source, a diffuse surface returning ρ cos θ.
+
+    >>> n = np.array([[1.0, 0.0, 0.0]])
+    >>> carried_to(np.array([10.0]), n, np.array([[2.0, 2.0, 0.0]]), np.array([[2.0, 0.0, 0.0]]),
+    ...            np.zeros(3)).round(3).tolist()
+    [7.071]
+    """
+    cos_point = np.abs(np.sum(normal * unit_rows(point - origin), axis=1))
+    cos_source = np.abs(np.sum(normal * unit_rows(source - origin), axis=1))
+    out: FloatArray = brightness * cos_point / np.maximum(cos_source, 1e-3)
+    return out
+
+
 def brighter_than_its_wall(
     xyz: FloatArray,
     q: FloatArray,
@@ -73,9 +95,7 @@ def brighter_than_its_wall(
     on = found & (off <= tol[:, None])
     has = on.any(axis=1)
     j = idx[np.arange(n), np.argmax(on, axis=1)][has]
-    cos_src = np.abs(np.sum(normal[has] * unit_rows(pts[j] - room.origin), axis=1))
-    cos_p = np.abs(np.sum(normal[has] * unit_rows(xyz[has] - room.origin), axis=1))
-    carried = room.intensity[j] * cos_p / np.maximum(cos_src, 1e-3)
+    carried = carried_to(room.intensity[j], normal[has], xyz[has], pts[j], room.origin)
     out[has] = np.nan_to_num(intensity[has]) > CONTINUE_BRIGHT_RATIO * carried
     return out
 
@@ -228,11 +248,10 @@ def glass_point_geometry(
         # sensor sees ``q``: the source's brightness is carried over to the point's
         # incidence (a calibrated one only where a plane fits at ``q``: its normal).
         carry = normals[1] | (not sensor.intensity_calibrated)
-        m = normals[0][carry]
-        cos_p = np.abs(np.sum(m * unit_rows(xyz[on[carry]] - room.origin), axis=1))
-        cos_q = np.abs(np.sum(m * unit_rows(r.q[on[carry]] - room.origin), axis=1))
         carried = theirs.copy()
-        carried[carry] = theirs[carry] * cos_p / np.maximum(cos_q, 1e-3)
+        carried[carry] = carried_to(
+            theirs[carry], normals[0][carry], xyz[on[carry]], r.q[on[carry]], room.origin
+        )
         # A calibrated reflectivity's dim test stays on the source as measured, the looser
         # bound where the point lies farther and grazier than its source (a floor): carried,
         # a third of the 3DRef floor's phantoms lost their evidence and the prior they make.
